@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Install the Debian packages vergecal needs, when they are missing.
+#   scripts/system-deps.sh          check, and install what is missing (as root, with apt-get)
+# Not root: prints the exact apt-get command to run and exits 1.
+set -euo pipefail
+
+# libusb-1.0-0 : open3d's Python module links it
+# arduino-*, gcc-avr, avr-libc : compile the firmware sketch for the Nano (hw/firmware)
+# simavr, libsimavr-dev, libsimavrparts1, libelf-dev, pkg-config : run that firmware, UART on a pty
+# g++ : the firmware's protocol core compiled and tested on the host
+PACKAGES=(
+  libusb-1.0-0
+  arduino-mk arduino-core-avr gcc-avr avr-libc
+  simavr libsimavr-dev libsimavrparts1 libelf-dev pkg-config
+  g++ make
+)
+
+missing=()
+for pkg in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")
+done
+[ ${#missing[@]} -eq 0 ] && exit 0
+
+if [ "$(id -u)" -ne 0 ]; then
+  echo "vergecal needs these Debian packages: ${missing[*]}" >&2
+  echo "install them with:  sudo apt-get update && sudo apt-get install -y ${missing[*]}" >&2
+  exit 1
+fi
+echo "installing Debian packages: ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+apt-get update -q >/dev/null || { echo "apt-get update failed" >&2; exit 1; }
+apt-get install -y -q --no-install-recommends "${missing[@]}" >/dev/null
