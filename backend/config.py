@@ -1,0 +1,39 @@
+"""Service settings: the one place where vergecal reads its environment (``VERGECAL_*``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+SIMULATED = "sim"
+"""Value of ``serial`` that starts the firmware simulator in-process on a pseudo-terminal."""
+
+
+class Settings(BaseSettings):
+    """Settings of ``vergecal serve``, from ``VERGECAL_*`` variables or a ``--config`` env file.
+
+    Attributes:
+        data_dir: where the database and blobs live.
+        host: address to bind; 127.0.0.1 unless a deployment says otherwise.
+        port: HTTP port of the dashboard and API.
+        cameras: stereo source URL (``hw.cameras.open_source``); default: the simulated rig.
+        serial: the canister controller's port URL, or ``"sim"`` for the firmware simulator.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="VERGECAL_", extra="ignore")
+
+    data_dir: Path = Path("./var")
+    host: str = "127.0.0.1"
+    port: int = 8000
+    cameras: str = "sim://?target=scene&scale=0.5&fps=5"
+    serial: str = SIMULATED
+
+
+def load_settings(config_file: Path | None = None, **overrides: object) -> Settings:
+    """Settings from the environment, an optional env-style ``config_file``, then ``overrides``."""
+    if config_file is not None:
+        base = Settings(_env_file=config_file)  # type: ignore[call-arg]
+    else:
+        base = Settings()
+    return base.model_copy(update={k: v for k, v in overrides.items() if v is not None})
