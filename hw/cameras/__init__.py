@@ -67,7 +67,9 @@ def open_source(url: str, **kwargs: Any) -> StereoSource:
     module_name = SCHEMES.get(parsed.scheme)
     if module_name is None:
         known = ", ".join(f"{s}://" for s in sorted(SCHEMES))
-        raise ValueError(f"unknown camera source scheme {parsed.scheme}:// in {url!r} (known: {known})")
+        raise ValueError(
+            f"unknown camera source scheme {parsed.scheme}:// in {url!r} (known: {known})"
+        )
     module = importlib.import_module(module_name)
     source: StereoSource = module.open_url(parsed, **kwargs)
     return source

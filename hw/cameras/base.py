@@ -25,7 +25,7 @@ class SourceError(Exception):
     """The source cannot deliver: cannot open, device gone, no frame in time, garbage frames."""
 
 
-class SourceClosed(Exception):
+class SourceClosed(Exception):  # noqa: N818 - the name the interface contract uses
     """No more pairs: the end of a file or folder source, or the source was closed."""
 
 
@@ -88,7 +88,8 @@ class StereoSource(ABC):
 
     Attributes:
         url: the URL the source was opened with.
-        image_size: (w, h) pixels of every image of the source.
+        image_size: (w, h) pixels of every image of the source; (0, 0) until the first pair if
+            the device does not report it.
         timeout_s: default read timeout, seconds (used when ``read`` gets ``timeout=None``).
         dropped: pairs the source captured but discarded (e.g. left/right skew too large).
     """
@@ -96,9 +97,7 @@ class StereoSource(ABC):
     url: str
     image_size: tuple[int, int]
 
-    def __init__(
-        self, url: str, *, fps: float = 0.0, timeout_s: float = DEFAULT_TIMEOUT_S
-    ) -> None:
+    def __init__(self, url: str, *, fps: float = 0.0, timeout_s: float = DEFAULT_TIMEOUT_S) -> None:
         if timeout_s <= 0:
             raise ValueError(f"timeout must be > 0 seconds, got {timeout_s}")
         self.url = url
@@ -175,7 +174,10 @@ class StereoSource(ABC):
                 raise SourceError(
                     f"{self.url}: frame size changed from {self.image_size} to {size} mid-stream"
                 )
-            log.warning("%s: frames are %s, the device reported %s", self.url, size, self.image_size)
+            if self.image_size != (0, 0):
+                log.warning(
+                    "%s: frames are %s, not the reported %s", self.url, size, self.image_size
+                )
             self.image_size = size
         self._size_checked = True
 

@@ -75,7 +75,9 @@ class FolderSource(StereoSource):
                 ", ".join(str(p.relative_to(self.directory)) for p in self.unmatched),
             )
         if not listing.pairs:
-            raise SourceError(f"{self.url}: no image pairs (left/NAME + right/NAME or leftNN + rightNN)")
+            raise SourceError(
+                f"{self.url}: no image pairs (left/NAME + right/NAME or leftNN + rightNN)"
+            )
         self.loop = loop
         self.skip_bad = skip_bad
         self.skipped: list[str] = []

@@ -221,11 +221,10 @@ def load_pair_meta(directory: str | Path, names: list[str]) -> dict[str, PairMet
     truth_path = root / "truth.json"
     if truth_path.is_file():
         truth = _load_json(truth_path)
-        views = truth.get("views") if isinstance(truth.get("views"), list) else []
+        views = truth.get("views")
+        views = views if isinstance(views, list) else []
         per_view = {
-            v["name"]: v.get("verge_steps")
-            for v in views
-            if isinstance(v, dict) and "name" in v
+            v["name"]: v.get("verge_steps") for v in views if isinstance(v, dict) and "name" in v
         }
         steps.update(_steps_from_json(truth, truth_path, per_view))
     steps_path = root / "steps.json"

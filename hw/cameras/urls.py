@@ -59,12 +59,12 @@ class SourceUrl:
 
         Args:
             count: how many are expected (2 for a stereo pair).
-            what: what one target is, for the message (e.g. ``"device index or path"``).
+            what: what the targets are, plural, for the message (e.g. ``"device paths"``).
         """
         items = [unquote(item.strip()) for item in self.targets.split(",")]
         if len(items) != count or not all(items):
             raise ValueError(
-                f"{self.url!r}: expected {count} comma-separated {what}s after "
+                f"{self.url!r}: expected {count} comma-separated {what} after "
                 f"{self.scheme}://, got {self.targets!r}"
             )
         return items
