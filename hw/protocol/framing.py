@@ -1,8 +1,9 @@
 """Line framing of the rig serial protocol (see ``PROTOCOL.md`` beside this file).
 
-A message is ``<seq> <TYPE>[ <arg>]...*<crc>\\n`` in printable ASCII, with a CRC-16/CCITT-FALSE of the
-bytes before ``*``. ``encode`` builds such a line, ``decode`` checks one and returns a ``Message`` or
-raises ``FrameError`` with one of the reason names of ``PROTOCOL.md``. Nothing here does I/O.
+A message is ``<seq> <TYPE>[ <arg>]...*<crc>\\n`` in printable ASCII, with a CRC-16/CCITT-FALSE of
+the bytes before ``*``. ``encode`` builds such a line, ``decode`` checks one and returns a
+``Message`` or raises ``FrameError`` with one of the reason names of ``PROTOCOL.md``. Nothing here
+does I/O.
 """
 
 from __future__ import annotations
@@ -140,9 +141,9 @@ def decode(line: bytes) -> Message:
 class LineSplitter:
     """Split a byte stream into lines, with a bound on line length.
 
-    Memory stays bounded: bytes past ``MAX_LINE_BYTES`` without a ``\\n`` are discarded up to the next
-    ``\\n``, and the over-long line is still yielded (cut to ``MAX_LINE_BYTES + 1`` bytes) so that
-    ``decode`` rejects and counts it as ``too_long``.
+    Memory stays bounded: bytes past ``MAX_LINE_BYTES`` without a ``\\n`` are discarded up to the
+    next ``\\n``, and the over-long line is still yielded (cut to ``MAX_LINE_BYTES + 1`` bytes) so
+    that ``decode`` rejects and counts it as ``too_long``.
     """
 
     def __init__(self) -> None:
