@@ -2,7 +2,7 @@
 
 A pairs folder holds either ``left/NAME.ext`` and ``right/NAME.ext``, or ``leftNN.ext`` and
 ``rightNN.ext`` side by side (as OpenCV's stereo sample does); pairs match by NAME (``NN``), sorted
-naturally (``2`` before ``10``). Optional metadata next to the images:
+naturally (``2`` before ``10``). Hidden files (``.name``) are ignored. Optional metadata next to the images:
 
 - ``frames.csv`` (written by ``hw.cameras.recorder``): per pair ``name, seq, t_left, t_right,
   skew_s, verge_left, verge_right``;
@@ -63,7 +63,10 @@ class PairListing:
 
 
 def _is_image(path: Path) -> bool:
-    return path.is_file() and path.suffix.lower() in IMAGE_EXTENSIONS
+    """An image file by its extension; hidden files (e.g. a recorder's temporaries) are not."""
+    return (
+        not path.name.startswith(".") and path.is_file() and path.suffix.lower() in IMAGE_EXTENSIONS
+    )
 
 
 def _by_name(files: list[tuple[str, Path]], unmatched: list[Path]) -> dict[str, Path]:
