@@ -2,7 +2,8 @@
 
 A pairs folder holds either ``left/NAME.ext`` and ``right/NAME.ext``, or ``leftNN.ext`` and
 ``rightNN.ext`` side by side (as OpenCV's stereo sample does); pairs match by NAME (``NN``), sorted
-naturally (``2`` before ``10``). Hidden files (``.name``) are ignored. Optional metadata next to the images:
+naturally (``2`` before ``10``). Hidden files (``.name``) are ignored. Optional metadata next to
+the images:
 
 - ``frames.csv`` (written by ``hw.cameras.recorder``): per pair ``name, seq, t_left, t_right,
   skew_s, verge_left, verge_right``;
