@@ -1,0 +1,243 @@
+"""Serve a ``FirmwareSim`` on a pseudo-terminal, in real time, so hosts use their real serial code.
+
+The server opens a pty (raw mode, no echo), runs the simulator on the master side in a thread and
+exposes the slave side's path, which a host opens exactly like the Nano's ``/dev/ttyUSB0``. With
+``link_path`` it keeps a symlink there (a stable name, like ``/dev/serial/by-id/...``). ``vanish``
+and ``reappear`` pull and replug the "cable"; the test hooks inject bytes into what the host
+receives or drop the controller's next replies.
+
+Clock: the simulator's ``now_s`` is seconds since ``start()`` (build it with ``start_s=0``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import logging
+import os
+import select
+import threading
+import time
+import tty
+from collections.abc import Iterable, Iterator
+from types import TracebackType
+
+from hw.protocol.framing import FrameError, decode
+from hw.serial.firmware_sim import FirmwareSim
+
+logger = logging.getLogger(__name__)
+
+_TX_BACKLOG_BYTES = 4096
+"""Controller lines are dropped while this much is waiting for a host that does not read."""
+
+
+class PtyServer:
+    """The firmware simulator on a pty, with real timing.
+
+    Args:
+        sim: the simulator to serve (``start_s=0``: the server's clock starts at ``start()``).
+        link_path: keep a symlink to the current pty slave here (created, replaced, removed).
+        tick_s: period of the simulator's periodic work, seconds.
+    """
+
+    def __init__(self, sim: FirmwareSim, *, link_path: str | None = None, tick_s: float = 0.005):
+        self.sim = sim
+        self.link_path = link_path
+        self.tick_s = tick_s
+        self._lock = threading.Lock()
+        self._master: int | None = None
+        self._slave: int | None = None
+        self._slave_path = ""
+        self._tx = bytearray()
+        self._drop: dict[str, int] = {}
+        self._running = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._wake_r, self._wake_w = os.pipe()
+        self._t0 = 0.0
+        self.bytes_from_host = 0
+        self.lines_to_host = 0
+        self.lines_lost = 0
+        """Controller lines the host did not take (not reading, or no pty): dropped, like a UART."""
+
+    # --- life cycle
+
+    def start(self) -> None:
+        """Open the pty (and the link) and start serving."""
+        if self._thread is not None:
+            raise RuntimeError("server already started")
+        self._t0 = time.monotonic()
+        self._open_pty()
+        self._running.set()
+        self._thread = threading.Thread(target=self._run, name="PtyServer", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        """Stop serving, close the pty and remove the link."""
+        self._running.clear()
+        os.write(self._wake_w, b"x")
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self._close_pty()
+        for fd in (self._wake_r, self._wake_w):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+    def __enter__(self) -> PtyServer:
+        if self._thread is None:
+            self.start()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    @property
+    def slave_path(self) -> str:
+        """The current pty slave, e.g. ``/dev/pts/3`` (empty while vanished)."""
+        return self._slave_path
+
+    @property
+    def device_path(self) -> str:
+        """What a host should open: the link if there is one, else the slave."""
+        return self.link_path or self._slave_path
+
+    def now_s(self) -> float:
+        """The simulator's clock: seconds since ``start()``."""
+        return time.monotonic() - self._t0
+
+    # --- the cable
+
+    def vanish(self) -> None:
+        """Close the pty and remove the link: the port disappears, as when a USB cable is pulled.
+
+        The simulator keeps running (its watchdog will notice the silence).
+        """
+        os.write(self._wake_w, b"x")
+        self._close_pty()
+
+    def reappear(self) -> None:
+        """Open a new pty and point the link at it (a host reconnects through the link)."""
+        with self._lock:
+            if self._master is not None:
+                return
+        self._open_pty()
+        os.write(self._wake_w, b"x")
+
+    # --- test hooks
+
+    def inject(self, data: bytes) -> None:
+        """Send ``data`` to the host as it is, between two of the controller's lines.
+
+        Injected bytes are never dropped: they wait until the host has read what came before.
+        """
+        with self._lock:
+            self._tx += data
+        os.write(self._wake_w, b"x")
+
+    def inject_lines(self, lines: Iterable[bytes]) -> None:
+        """Send each line to the host (``\\n`` added where missing), between the controller's."""
+        self.inject(b"".join(line if line.endswith(b"\n") else line + b"\n" for line in lines))
+
+    def drop_to_host(self, count: int, type_: str = "ACK") -> None:
+        """Lose the controller's next ``count`` lines of ``type_`` on their way to the host."""
+        with self._lock:
+            self._drop[type_] = self._drop.get(type_, 0) + count
+
+    # --- serving
+
+    def _open_pty(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)  # no echo, no line editing, no CR/NL translation: a clean 8-bit line
+        flags = fcntl.fcntl(master, fcntl.F_GETFL)
+        fcntl.fcntl(master, fcntl.F_SETFL, flags | os.O_NONBLOCK)
+        path = os.ttyname(slave)
+        if self.link_path is not None:
+            tmp = f"{self.link_path}.{os.getpid()}.tmp"
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            os.symlink(path, tmp)
+            os.replace(tmp, self.link_path)
+        with self._lock:
+            self._master, self._slave, self._slave_path = master, slave, path
+        logger.info("firmware simulator on %s", self.device_path)
+
+    def _close_pty(self) -> None:
+        with self._lock:
+            self._tx.clear()
+            fds = (self._master, self._slave)
+            self._master = self._slave = None
+            self._slave_path = ""
+            if self.link_path is not None:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(self.link_path)
+        for fd in fds:
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+
+    def _run(self) -> None:
+        while self._running.is_set():
+            with self._lock:
+                master = self._master
+            watch = [self._wake_r] if master is None else [self._wake_r, master]
+            writable = [master] if master is not None and self._tx else []
+            try:
+                ready, _, _ = select.select(watch, writable, [], self.tick_s)
+            except (OSError, ValueError):
+                continue  # the pty was closed under select (vanish)
+            if self._wake_r in ready:
+                with contextlib.suppress(OSError):
+                    os.read(self._wake_r, 64)
+            data = b""
+            if master is not None and master in ready:
+                with self._lock, contextlib.suppress(OSError):
+                    if self._master == master:
+                        data = os.read(master, 4096)
+            now = self.now_s()
+            out = self.sim.feed(data, now) if data else self.sim.tick(now)
+            self.bytes_from_host += len(data)
+            self._send(out)
+
+    def _send(self, lines: list[bytes]) -> None:
+        with self._lock:
+            for line in lines:
+                if self._dropped(line):
+                    continue
+                if self._master is None or len(self._tx) > _TX_BACKLOG_BYTES:
+                    self.lines_lost += 1
+                    continue
+                self._tx += line
+                self.lines_to_host += 1
+            if self._master is not None and self._tx:
+                try:
+                    written = os.write(self._master, self._tx)
+                except OSError:  # EAGAIN: the host's input queue is full
+                    written = 0
+                del self._tx[:written]
+
+    def _dropped(self, line: bytes) -> bool:
+        try:
+            type_ = decode(line).type
+        except FrameError:
+            return False
+        if self._drop.get(type_, 0) > 0:
+            self._drop[type_] -= 1
+            return True
+        return False
+
+
+@contextlib.contextmanager
+def serve_sim(
+    sim: FirmwareSim | None = None, *, link_path: str | None = None
+) -> Iterator[PtyServer]:
+    """Run ``sim`` (default: a fresh ``FirmwareSim()``) on a ``PtyServer`` for a ``with`` block."""
+    server = PtyServer(sim or FirmwareSim(), link_path=link_path)
+    server.start()
+    try:
+        yield server
+    finally:
+        server.close()
