@@ -69,7 +69,7 @@ class SimSource(StereoSource):
         fps: float = 0.0,
         steps: StepsCallback | None = None,
         view_every: int = 0,
-        sync_skew_s: float = 0.0,
+        sync_skew_s: float | None = None,
         timeout_s: float = DEFAULT_TIMEOUT_S,
     ) -> None:
         """Wrap ``rig``.
@@ -81,7 +81,8 @@ class SimSource(StereoSource):
             steps: returns the current (left, right) stepper positions, logical steps; None =
                 the rig stays where it is.
             view_every: call ``rig.next_view()`` before every N-th pair after the first; 0 = never.
-            sync_skew_s: added to ``t_right``, seconds (a simulated trigger skew).
+            sync_skew_s: added to ``t_right``, seconds (a simulated trigger skew); None = the
+                ``sync_skew_ms`` of the rig's description (``rig.rig``) if it has one, else 0.
             timeout_s: unused (rendering always finishes); kept for a uniform interface.
         """
         super().__init__(url, fps=fps, timeout_s=timeout_s)
@@ -91,6 +92,9 @@ class SimSource(StereoSource):
         self.image_size = tuple(rig.image_size)  # type: ignore[assignment]
         self._steps = steps
         self._view_every = view_every
+        if sync_skew_s is None:
+            description = getattr(rig, "rig", None)
+            sync_skew_s = float(getattr(description, "sync_skew_ms", 0.0)) / 1000.0
         self._sync_skew_s = sync_skew_s
         self._rendered = 0
 
@@ -107,11 +111,14 @@ class SimSource(StereoSource):
                     self.rig.set_steps(left_steps, right_steps)
                 except ValueError as exc:
                     raise SourceError(f"{self.url}: cannot move the rig: {exc}") from exc
-        if self._view_every and self._rendered and self._rendered % self._view_every == 0:
-            self.rig.next_view()
         verge = (int(self.rig.steps[0]), int(self.rig.steps[1]))
         t_left = time.time()
-        left, right = self.rig.render()
+        try:
+            if self._view_every and self._rendered and self._rendered % self._view_every == 0:
+                self.rig.next_view()
+            left, right = self.rig.render()
+        except ValueError as exc:  # hw.sim.SimError: e.g. no board pose visible at this verge
+            raise SourceError(f"{self.url}: the simulator failed: {exc}") from exc
         self._rendered += 1
         return t_left, t_left + self._sync_skew_s, left, right, verge
 
@@ -166,7 +173,6 @@ def open_url(url: SourceUrl, **kwargs: Any) -> SimSource:
             )
         except (OSError, ValueError) as exc:
             raise SourceError(f"{url.url}: cannot set up the simulated rig: {exc}") from exc
-        options["sync_skew_s"] = description.sync_skew_ms / 1000.0
     elif set(url.options) & {"target", "medium", "scale", "supersample", "seed", "rig"}:
         raise ValueError(f"{url.url!r}: rig options in the URL conflict with sim_rig=")
     if start is not None:
