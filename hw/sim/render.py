@@ -1,0 +1,201 @@
+"""Ray-cast rendering: cached camera rays, open3d ``RaycastingScene``, shading, water, noise.
+
+Radiometry (values in [0, 1], 1 = 255 DN): a Lambertian surface of albedo ``a`` lit by a lamp
+next to the cameras plus ambient light gives ``I0 = a * (ambient + diffuse * cos(i) * falloff)``;
+in water, along the water path ``r`` (outer port face to the surface),
+``I = I0 exp(-c r) + B (1 - exp(-c r))`` with the veiling light
+``B = backscatter * BACKSCATTER_BGR``. Then Gaussian sensor noise of ``noise_sigma`` DN and
+clipping to uint8.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+
+from hw.sim.camera import PinholeCamera
+from hw.sim.geometry import invert
+from hw.sim.mount import CameraPose
+from hw.sim.port import through_port
+from hw.sim.rig import RigDescription
+from hw.sim.scenes import SceneObject
+
+AMBIENT = 0.3
+DIFFUSE = 0.75
+FALLOFF_REF_M = 1.5  # inverse-square falloff of the lamp, capped at 1 closer than this
+AIR_BACKGROUND = 0.02
+BACKSCATTER_BGR = np.array([0.95, 1.0, 0.45], dtype=np.float32)  # bluish-green veiling light
+CHUNK_RAYS = 1 << 20
+
+
+@dataclass(frozen=True)
+class CameraRays:
+    """The fixed rays of one camera in its own frame, one per sample, image order.
+
+    Attributes:
+        origins: (N, 3) float32 metres (the optical centre in air, the outer port face in water).
+        directions: (N, 3) float32 unit directions (in water: after refraction).
+        valid: (N,) bool, False for rays that graze the port.
+        shape: (h, w, samples per pixel).
+    """
+
+    origins: np.ndarray
+    directions: np.ndarray
+    valid: np.ndarray
+    shape: tuple[int, int, int]
+
+
+def camera_rays(
+    camera: PinholeCamera, *, medium: str, rig: RigDescription, supersample: int
+) -> CameraRays:
+    """Compute the rays of ``camera`` once (pixel rays, then the port in water)."""
+    rays = camera.pixel_rays(supersample=supersample)
+    shape = (rays.shape[0], rays.shape[1], rays.shape[2])
+    directions = rays.reshape(-1, 3)
+    if medium == "water":
+        water = through_port(directions, rig.port, n_water=rig.n_water)
+        return CameraRays(
+            origins=water.origins.astype(np.float32),
+            directions=water.directions.astype(np.float32),
+            valid=water.valid,
+            shape=shape,
+        )
+    return CameraRays(
+        origins=np.zeros_like(directions, dtype=np.float32),
+        directions=directions.astype(np.float32),
+        valid=np.ones(len(directions), dtype=bool),
+        shape=shape,
+    )
+
+
+class SceneCaster:
+    """An open3d ``RaycastingScene`` over scene objects placed in the mount frame."""
+
+    def __init__(self, objects: Sequence[SceneObject]) -> None:
+        self.objects = list(objects)
+        self._scene = o3d.t.geometry.RaycastingScene()
+        self._object_of_id: dict[int, int] = {}
+        for k, obj in enumerate(self.objects):
+            mesh = o3d.geometry.TriangleMesh(obj.mesh)
+            mesh.transform(obj.T_mount_object)
+            geometry_id = self._scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+            self._object_of_id[int(geometry_id)] = k
+        self._T_object_mount = [invert(obj.T_mount_object) for obj in self.objects]
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray) -> dict[str, np.ndarray]:
+        """Cast (N, 3) float32 mount-frame rays: ``t_hit`` (N,), ``geometry_ids``, ``normals``."""
+        tensor = o3d.core.Tensor.from_numpy(np.concatenate([origins, directions], axis=1))
+        result = self._scene.cast_rays(tensor)
+        return {
+            "t_hit": result["t_hit"].numpy(),
+            "geometry_ids": result["geometry_ids"].numpy(),
+            "normals": result["primitive_normals"].numpy(),
+        }
+
+    def albedo(self, geometry_ids: np.ndarray, points_mount: np.ndarray) -> np.ndarray:
+        """(N, 3) float32 BGR albedo of hit points, each in its object's own frame."""
+        out = np.zeros((len(points_mount), 3), dtype=np.float32)
+        for geometry_id, k in self._object_of_id.items():
+            mask = geometry_ids == geometry_id
+            if np.any(mask):
+                T = self._T_object_mount[k]
+                points_obj = points_mount[mask] @ T[:3, :3].T + T[:3, 3]
+                out[mask] = self.objects[k].albedo(points_obj)
+        return out
+
+
+class Renderer:
+    """Renders one medium for a set of cameras; the camera rays are computed once and cached.
+
+    Args:
+        cameras: camera per side ("left", "right").
+        rig: the rig description (port, water, attenuation, backscatter, noise).
+        medium: "air" or "water".
+        supersample: ``s``, ``s * s`` samples per pixel on a rotated grid (box-filtered).
+        rng: generator of the sensor noise.
+    """
+
+    def __init__(
+        self,
+        cameras: dict[str, PinholeCamera],
+        *,
+        rig: RigDescription,
+        medium: str,
+        supersample: int,
+        rng: np.random.Generator,
+    ) -> None:
+        self._cameras = cameras
+        self._rig = rig
+        self._medium = medium
+        self._supersample = supersample
+        self._rng = rng
+        self._rays: dict[str, CameraRays] = {}
+
+    def rays(self, side: str) -> CameraRays:
+        """The cached rays of camera ``side``."""
+        if side not in self._rays:
+            self._rays[side] = camera_rays(
+                self._cameras[side],
+                medium=self._medium,
+                rig=self._rig,
+                supersample=self._supersample,
+            )
+        return self._rays[side]
+
+    def radiance(
+        self, caster: SceneCaster, pose: CameraPose, side: str, *, lamp_mount: np.ndarray
+    ) -> np.ndarray:
+        """Noise-free (h, w, samples, 3) float32 BGR radiance in [0, 1] of every sample."""
+        rays = self.rays(side)
+        R = pose.R_mount_cam.astype(np.float32)
+        t = pose.t_mount_cam.astype(np.float32)
+        out = np.empty((len(rays.directions), 3), dtype=np.float32)
+        for start in range(0, len(out), CHUNK_RAYS):
+            part = slice(start, start + CHUNK_RAYS)
+            origins = rays.origins[part] @ R.T + t
+            directions = rays.directions[part] @ R.T
+            out[part] = self._shade(caster, origins, directions, lamp_mount, rays.valid[part])
+        return out.reshape(*rays.shape, 3)
+
+    def expose(self, radiance: np.ndarray) -> np.ndarray:
+        """Box-filter supersamples, add sensor noise, clip: (h, w, 3) uint8 BGR."""
+        pixels = radiance.mean(axis=2) * 255.0
+        if self._rig.noise_sigma > 0:
+            pixels += self._rng.standard_normal(pixels.shape, dtype=np.float32) * np.float32(
+                self._rig.noise_sigma
+            )
+        return np.clip(np.rint(pixels), 0, 255).astype(np.uint8)
+
+    def _shade(
+        self,
+        caster: SceneCaster,
+        origins: np.ndarray,
+        directions: np.ndarray,
+        lamp: np.ndarray,
+        valid: np.ndarray,
+    ) -> np.ndarray:
+        hits = caster.cast(origins, directions)
+        t_hit = hits["t_hit"]
+        hit = np.isfinite(t_hit) & valid
+        t_safe = np.where(hit, t_hit, 0.0).astype(np.float32)
+        points = origins + directions * t_safe[:, None]
+        normals = hits["normals"]
+        facing = np.sign(np.einsum("ij,ij->i", normals, directions))
+        normals = normals * -facing[:, None]
+        to_lamp = lamp.astype(np.float32)[None, :] - points
+        lamp_dist = np.maximum(np.linalg.norm(to_lamp, axis=1), 1e-6)
+        cos_i = np.clip(np.einsum("ij,ij->i", normals, to_lamp) / lamp_dist, 0.0, 1.0)
+        falloff = np.minimum(1.0, (FALLOFF_REF_M / lamp_dist) ** 2)
+        irradiance = AMBIENT + DIFFUSE * cos_i * falloff
+        albedo = caster.albedo(np.where(hit, hits["geometry_ids"], -1), points)
+        direct = albedo * irradiance[:, None]
+        if self._medium == "water":
+            transmission = np.where(hit, np.exp(-self._rig.attenuation_per_m * t_safe), 0.0)
+            veil = np.float32(self._rig.backscatter) * BACKSCATTER_BGR
+            return (
+                direct * transmission[:, None] + veil[None, :] * (1.0 - transmission)[:, None]
+            ).astype(np.float32)
+        return np.where(hit[:, None], direct, np.float32(AIR_BACKGROUND)).astype(np.float32)

@@ -1,0 +1,268 @@
+"""``SimRig``: the simulated stereo rig (mount, cameras, port, scene) behind one small API."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hw.sim.camera import PinholeCamera
+from hw.sim.geometry import apply, invert, rigid, rot_ypr
+from hw.sim.mount import CameraPose, VergeMount
+from hw.sim.port import air_ray_of
+from hw.sim.render import Renderer, SceneCaster
+from hw.sim.rig import SIDES, RigDescription
+from hw.sim.scenes import Board, SceneObject, chessboard_scene, pipes_scene, tank_scene
+
+MEDIA = ("air", "water")
+TARGETS = ("chessboard", "scene", "pipes")
+BOARD_DISTANCE_M = (0.6, 2.5)
+BOARD_TILT_RAD = np.radians(35.0)
+BOARD_ROLL_RAD = np.radians(15.0)
+BOARD_MARGIN_PX = 24.0  # at full size; scaled with the image
+BOARD_POSE_ATTEMPTS = 20000
+
+
+class SimError(ValueError):
+    """The simulator cannot do what was asked (bad argument, no visible board pose)."""
+
+
+class SimRig:
+    """The simulated rig: a verging mount of two cameras looking at one scene, in air or water.
+
+    Args:
+        rig: the rig description (default: the Mako G125C tank rig).
+        medium: "air" or "water" (water adds the flat port, attenuation and backscatter).
+        target: "chessboard", "scene" (the tank objects) or "pipes" (pipes on a seabed).
+        seed: session seed (slop of every move, board poses / pipe layouts, sensor noise).
+        image_scale: render scale; K and the image size scale together (e.g. 0.5).
+        supersample: ``s``, ``s * s`` samples per pixel (2 or more anti-aliases calibration images).
+        board: the chessboard (default 9x6 inner corners of 34 mm).
+    """
+
+    def __init__(
+        self,
+        rig: RigDescription | None = None,
+        *,
+        medium: str = "air",
+        target: str = "scene",
+        seed: int = 0,
+        image_scale: float = 1.0,
+        supersample: int = 1,
+        board: Board | None = None,
+    ) -> None:
+        if medium not in MEDIA:
+            raise SimError(f"unknown medium {medium!r} (choose from {', '.join(MEDIA)})")
+        if target not in TARGETS:
+            raise SimError(f"unknown target {target!r} (choose from {', '.join(TARGETS)})")
+        if not 0.05 <= image_scale <= 4.0:
+            raise SimError(f"image_scale must be within 0.05..4, got {image_scale}")
+        if not 1 <= supersample <= 8:
+            raise SimError(f"supersample must be within 1..8, got {supersample}")
+        self.rig = rig or RigDescription()
+        self.medium = medium
+        self.target = target
+        self.seed = seed
+        self.image_scale = image_scale
+        self.supersample = supersample
+        self.board = board or Board()
+        slop_seed, view_seed, noise_seed = np.random.SeedSequence(seed).spawn(3)
+        self._view_rng = np.random.default_rng(view_seed)
+        self.mount = VergeMount(self.rig, rng=np.random.default_rng(slop_seed))
+        self.cameras = {
+            side: PinholeCamera(
+                K=self.rig.K(side), dist=self.rig.dist(side), image_size=self.rig.image_size
+            ).scaled(image_scale)
+            for side in SIDES
+        }
+        self._renderer = Renderer(
+            self.cameras,
+            rig=self.rig,
+            medium=medium,
+            supersample=supersample,
+            rng=np.random.default_rng(noise_seed),
+        )
+        self._T_mount_board: np.ndarray | None = None
+        self._objects: list[SceneObject] = []
+        self._caster: SceneCaster | None = None
+        if target == "scene":
+            self._set_objects(tank_scene(seed=seed))
+        else:
+            self.next_view()
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(w, h) of the rendered images, pixels."""
+        return self.cameras["left"].image_size
+
+    @property
+    def steps(self) -> tuple[int, int]:
+        """(left, right) commanded step positions."""
+        return self.mount.steps
+
+    def set_steps(self, left: int, right: int) -> None:
+        """Move the mount to absolute steps (each moved camera draws new slop)."""
+        self.mount.set_steps(left, right)
+
+    def pose(self, side: str) -> CameraPose:
+        """True pose of camera ``side`` in the mount frame."""
+        return self.mount.pose(side)
+
+    def T_cam_mount(self, side: str) -> np.ndarray:  # noqa: N802 (pose names say both frames)
+        """(4, 4) transform mapping mount-frame points into camera ``side``'s frame."""
+        pose = self.pose(side)
+        return invert(rigid(pose.R_mount_cam, pose.t_mount_cam))
+
+    def project(self, side: str, points_mount: np.ndarray) -> np.ndarray:
+        """True image positions of (N, 3) mount-frame points in camera ``side``: (N, 2) pixels.
+
+        In water the refraction of the port is included exactly (``port.air_ray_of``).
+        """
+        points_cam = apply(self.T_cam_mount(side), np.asarray(points_mount, dtype=np.float64))
+        camera = self.cameras[side]
+        if np.any(points_cam[:, 2] <= 0):
+            return np.full((len(points_cam), 2), np.nan)
+        if self.medium == "water":
+            return camera.distort(air_ray_of(points_cam, self.rig.port, n_water=self.rig.n_water))
+        return camera.project(points_cam)
+
+    def next_view(self) -> None:
+        """Chessboard: a new random board pose; pipes: a new pipe layout; scene: unchanged."""
+        if self.target == "chessboard":
+            self._T_mount_board = self._sample_board_pose()
+            self._set_objects(chessboard_scene(self.board, self._T_mount_board, seed=self.seed))
+        elif self.target == "pipes":
+            self._set_objects(pipes_scene(self._view_rng, seed=self.seed))
+
+    def render(self) -> tuple[np.ndarray, np.ndarray]:
+        """Render both cameras: (H, W, 3) uint8 BGR left and right images."""
+        left = self.render_side("left")
+        return left, self.render_side("right")
+
+    def render_side(self, side: str) -> np.ndarray:
+        """Render camera ``side`` alone: (H, W, 3) uint8 BGR."""
+        assert self._caster is not None
+        lamp = 0.5 * (self.pose("left").t_mount_cam + self.pose("right").t_mount_cam)
+        lamp = lamp + np.array([0.0, -0.05, 0.0])
+        radiance = self._renderer.radiance(self._caster, self.pose(side), side, lamp_mount=lamp)
+        return self._renderer.expose(radiance)
+
+    def truth(self) -> dict[str, Any]:
+        """Ground truth of the current state (JSON-ready): poses, K, dist, extrinsics, objects.
+
+        ``K`` and ``dist`` are the in-air intrinsics of the rendered images (scaled with
+        ``image_scale``); in water the port (``rig.port``, ``rig.n_water``) refracts on top.
+        """
+        R_right_left, T_right_left = self.mount.extrinsics()
+        out: dict[str, Any] = {
+            "rig": self.rig.to_dict(),
+            "medium": self.medium,
+            "target": self.target,
+            "seed": self.seed,
+            "image_scale": self.image_scale,
+            "supersample": self.supersample,
+            "steps": list(self.steps),
+        }
+        for side in SIDES:
+            pose = self.pose(side)
+            camera = self.cameras[side]
+            out[side] = {
+                "K": camera.K.tolist(),
+                "dist": camera.dist.tolist(),
+                "image_size": list(camera.image_size),
+                f"R_mount_{side}": pose.R_mount_cam.tolist(),
+                f"t_mount_{side}": pose.t_mount_cam.tolist(),
+                "yaw_deg": float(np.degrees(pose.yaw_rad)),
+                "commanded_yaw_deg": float(np.degrees(self.mount.commanded_yaw_rad(side))),
+                "pitch_deg": float(np.degrees(pose.pitch_rad)),
+                "roll_deg": float(np.degrees(pose.roll_rad)),
+            }
+        out["R"] = R_right_left.tolist()
+        out["T"] = T_right_left.tolist()
+        out["baseline_m"] = float(np.linalg.norm(T_right_left))
+        out.update(self.view_truth())
+        return out
+
+    def view_truth(self) -> dict[str, Any]:
+        """The truth of the current view only: the board pose or the objects, left camera frame."""
+        T_left_mount = self.T_cam_mount("left")
+        if self.target == "chessboard":
+            assert self._T_mount_board is not None
+            T_left_board = T_left_mount @ self._T_mount_board
+            board = self.board
+            return {
+                "board": {"cols": board.cols, "rows": board.rows, "square_m": board.square_m},
+                "R_left_board": T_left_board[:3, :3].tolist(),
+                "T_left_board": T_left_board[:3, 3].tolist(),
+            }
+        return {"objects": [_object_truth(obj, T_left_mount) for obj in self._objects if obj.truth]}
+
+    def _set_objects(self, objects: list[SceneObject]) -> None:
+        self._objects = objects
+        self._caster = SceneCaster(objects)
+
+    def _sample_board_pose(self) -> np.ndarray:
+        """A random T_mount_board with every corner inside both images (with a margin)."""
+        rng = self._view_rng
+        corners = self.board.corners()
+        centre = corners.mean(axis=0)
+        T_mount_left = invert(self.T_cam_mount("left"))
+        camera = self.cameras["left"]
+        w, h = camera.image_size
+        margin = BOARD_MARGIN_PX * self.image_scale
+        for _ in range(BOARD_POSE_ATTEMPTS):
+            z = rng.uniform(*BOARD_DISTANCE_M)
+            u, v = rng.uniform(0, w), rng.uniform(0, h)
+            ray = np.append(camera.undistort(np.array([[u, v]]))[0], 1.0)
+            R_left_board = rot_ypr(
+                yaw=rng.uniform(-BOARD_TILT_RAD, BOARD_TILT_RAD),
+                pitch=rng.uniform(-BOARD_TILT_RAD, BOARD_TILT_RAD),
+                roll=rng.uniform(-BOARD_ROLL_RAD, BOARD_ROLL_RAD),
+            )
+            T_left_board = rigid(R_left_board, ray * z - R_left_board @ centre)
+            T_mount_board = T_mount_left @ T_left_board
+            corners_mount = apply(T_mount_board, corners)
+            if all(
+                _inside(self.project(side, corners_mount), (w, h), margin) for side in SIDES
+            ) and self._faces_both(T_mount_board):
+                return T_mount_board
+        raise SimError("no board pose is visible to both cameras at this verge position")
+
+    def _faces_both(self, T_mount_board: np.ndarray) -> bool:
+        """Both optical centres on the printed side (board z < 0), under ~75 degrees off normal."""
+        for side in SIDES:
+            centre_board = apply(invert(T_mount_board), self.pose(side).t_mount_cam[None, :])[0]
+            if centre_board[2] > -0.25 * np.linalg.norm(centre_board):
+                return False
+        return True
+
+
+def _inside(pixels: np.ndarray, size: tuple[int, int], margin: float) -> bool:
+    w, h = size
+    return bool(
+        np.all(np.isfinite(pixels))
+        and np.all(pixels >= margin)
+        and np.all(pixels[:, 0] <= w - 1 - margin)
+        and np.all(pixels[:, 1] <= h - 1 - margin)
+    )
+
+
+def _object_truth(obj: SceneObject, T_left_mount: np.ndarray) -> dict[str, Any]:
+    """Name, kind, reference position (left camera frame, metres), z_m, range_m, axis, radius."""
+    T_left_object = T_left_mount @ obj.T_mount_object
+    position = apply(T_left_object, obj.reference_m[None, :])[0]
+    out: dict[str, Any] = {
+        "name": obj.name,
+        "kind": obj.kind,
+        "position_m": position.tolist(),
+        "z_m": float(position[2]),
+        "range_m": float(np.linalg.norm(position)),
+    }
+    if obj.axis is not None:
+        out["axis_point_m"] = position.tolist()
+        out["axis_direction"] = (T_left_object[:3, :3] @ obj.axis).tolist()
+    if obj.radius_m is not None:
+        out["radius_m"] = obj.radius_m
+    if obj.length_m is not None:
+        out["length_m"] = obj.length_m
+    return out
