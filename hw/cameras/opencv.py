@@ -9,8 +9,9 @@ URL forms (first = left camera, second = right camera):
   URLs (percent-encode ``&`` and ``?`` inside them); an existing file path counts as a file.
 
 Software synchronisation: both cameras ``grab()`` back to back on one worker thread, then both
-``retrieve()``. Live cameras are stamped with ``time.time()`` as each ``grab()`` returns; video
-files with their stream positions (``CAP_PROP_POS_MSEC``) added to the time the source was opened.
+``retrieve()``. V4L2 cameras are stamped with their driver's buffer timestamps, network streams
+with ``time.time()`` as each ``grab()`` returns, video files with their stream positions
+(``CAP_PROP_POS_MSEC``) added to the time the source was opened (option ``clock``).
 Options: ``fps``, ``timeout``, ``open_timeout``, ``max_skew_ms``, ``loop``, ``clock``, ``width``,
 ``height``, ``fourcc``, ``buffersize``, ``api`` (see ``docs/cameras.md``).
 """
@@ -54,6 +55,8 @@ APIS = {
     "gstreamer": cv2.CAP_GSTREAMER,
 }
 DEFAULT_OPEN_TIMEOUT_S = 20.0
+CLOCKS = ("auto", "wall", "stream", "driver")
+MAX_DRIVER_AGE_S = 5.0  # a driver timestamp further than this from now is not CLOCK_MONOTONIC
 
 
 class CaptureLike(Protocol):
@@ -136,12 +139,19 @@ class CaptureSettings:
 
 
 class _Camera:
-    """One opened capture and its clock state (used only on the worker thread)."""
+    """One opened capture and its clock state (used only on the worker thread).
 
-    def __init__(self, spec: CameraSpec, capture: CaptureLike, *, stream_clock: bool) -> None:
+    Clocks: ``wall`` = ``time.time()`` as ``grab()`` returns; ``stream`` = the stream position
+    (``CAP_PROP_POS_MSEC``, seconds from the start, loops added; the source adds its open time);
+    ``driver`` = the V4L2 buffer timestamp (``CAP_PROP_POS_MSEC`` of a V4L2 capture, the kernel's
+    CLOCK_MONOTONIC) moved onto the ``time.time()`` clock, falling back to ``wall`` if it is
+    missing or implausible.
+    """
+
+    def __init__(self, spec: CameraSpec, capture: CaptureLike, *, clock: str) -> None:
         self.spec = spec
         self.capture = capture
-        self.stream_clock = stream_clock
+        self.clock = clock
         fps = capture.get(cv2.CAP_PROP_FPS)
         self.period_s = 1.0 / fps if fps and np.isfinite(fps) and fps > 0 else 0.0
         self.offset_s = 0.0  # added to stream positions: earlier loops' durations
@@ -154,13 +164,21 @@ class _Camera:
         )
 
     def grab(self) -> tuple[bool, float]:
-        """``grab()`` and the capture time: wall clock, or stream position (seconds)."""
+        """``grab()`` and the capture time in seconds (see the class docstring for the clocks)."""
         ok = bool(self.capture.grab())
-        if not self.stream_clock:
-            return ok, time.time()
-        if ok:
-            self.last_pos_s = self.capture.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
-        return ok, self.offset_s + self.last_pos_s
+        now = time.time()
+        if self.clock == "wall" or not ok:
+            return ok, now
+        position_s = self.capture.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
+        if self.clock == "stream":
+            self.last_pos_s = position_s
+            return ok, self.offset_s + position_s
+        stamp = position_s + now - time.monotonic()
+        if position_s > 0 and abs(stamp - now) < MAX_DRIVER_AGE_S:
+            return ok, stamp
+        log.warning("%s: no usable driver timestamp; using the wall clock", self.spec.label)
+        self.clock = "wall"
+        return ok, now
 
     def rewind(self) -> None:
         self.offset_s += self.last_pos_s + self.period_s
@@ -214,8 +232,9 @@ class OpenCvSource(StereoSource):
             open_timeout_s: how long opening both cameras may take, seconds.
             max_skew_ms: drop pairs whose left/right skew exceeds this, milliseconds.
             loop: loop video files.
-            clock: ``"auto"`` (stream positions for files, wall clock for live cameras),
-                ``"wall"`` or ``"stream"``.
+            clock: how pairs are stamped: ``"auto"`` (``stream`` for files, ``driver`` for
+                V4L2 devices, ``wall`` for network streams), ``"wall"``, ``"stream"`` or
+                ``"driver"`` (see ``_Camera``).
             settings: capture properties to set after opening.
             capture_factory: opens one camera (default ``cv2.VideoCapture(target, api)``).
         """
@@ -224,8 +243,8 @@ class OpenCvSource(StereoSource):
             fps=fps,
             timeout_s=timeout_s,
         )
-        if clock not in ("auto", "wall", "stream"):
-            raise ValueError(f"clock must be auto, wall or stream, got {clock!r}")
+        if clock not in CLOCKS:
+            raise ValueError(f"clock must be one of {CLOCKS}, got {clock!r}")
         self.left_spec, self.right_spec = left, right
         self.max_skew_s = max_skew_ms / 1000.0 if max_skew_ms else None
         self.loop = loop
@@ -274,8 +293,10 @@ class OpenCvSource(StereoSource):
             raise SourceError(f"{spec.label}: cannot open ({hint})")
         if spec.kind != "file":
             self._settings.apply(capture, spec.label)
-        stream_clock = self._clock == "stream" or (self._clock == "auto" and spec.kind == "file")
-        return _Camera(spec, capture, stream_clock=stream_clock)
+        clock = self._clock
+        if clock == "auto":
+            clock = {"file": "stream", "device": "driver", "stream": "wall"}[spec.kind]
+        return _Camera(spec, capture, clock=clock)
 
     def _open_both(self) -> list[_Camera]:
         left = self._open_one(self.left_spec)
@@ -313,9 +334,9 @@ class OpenCvSource(StereoSource):
             left, right = (camera.retrieve() for camera in self._cameras)
         except cv2.error as exc:
             raise SourceError(f"{self.url}: OpenCV failed while capturing: {exc}") from None
-        if self._cameras[0].stream_clock:
+        if self._cameras[0].clock == "stream":
             t_left += self._t0
-        if self._cameras[1].stream_clock:
+        if self._cameras[1].clock == "stream":
             t_right += self._t0
         return t_left, t_right, left, right
 
@@ -400,7 +421,7 @@ def open_url(url: SourceUrl, **kwargs: Any) -> OpenCvSource:
         "open_timeout_s": url.get_float("open_timeout", DEFAULT_OPEN_TIMEOUT_S, minimum=1e-3),
         "max_skew_ms": url.get_float("max_skew_ms", 0.0, minimum=0.0) or None,
         "loop": url.get_bool("loop", False),
-        "clock": url.get_choice("clock", ("auto", "wall", "stream"), "auto"),
+        "clock": url.get_choice("clock", CLOCKS, "auto"),
         "settings": CaptureSettings(
             width or None, height or None, fourcc, None, buffersize or None
         ),

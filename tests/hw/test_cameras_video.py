@@ -210,3 +210,36 @@ def test_opencv_exceptions_become_source_errors(pair_of_videos: tuple[Path, Path
     with open_source(f"video://{left},{right}", capture_factory=factory) as source:
         with pytest.raises(SourceError, match="OpenCV failed while capturing"):
             source.read()
+
+
+def test_driver_timestamps_are_moved_onto_the_wall_clock(
+    pair_of_videos: tuple[Path, Path],
+) -> None:
+    class V4l2Stamps(SlowCapture):
+        """Reports buffer timestamps as V4L2 does: CLOCK_MONOTONIC ms, here 0.5 s old."""
+
+        def get(self, prop: int) -> float:
+            if prop == cv2.CAP_PROP_POS_MSEC:
+                return (time.monotonic() - 0.5) * 1000.0
+            return super().get(prop)
+
+    def factory(spec: CameraSpec) -> CaptureLike:
+        return V4l2Stamps(default_capture(spec))
+
+    left, right = pair_of_videos
+    with open_source(f"video://{left},{right}?clock=driver", capture_factory=factory) as source:
+        before = time.time()
+        pair = source.read()
+    assert before - 0.6 < pair.t_left < before - 0.4
+    assert 0 <= pair.skew_s < 0.1
+
+
+def test_driver_clock_without_driver_stamps_falls_back_to_wall(
+    pair_of_videos: tuple[Path, Path],
+) -> None:
+    left, right = pair_of_videos
+    with open_source(f"video://{left},{right}?clock=driver") as source:
+        before = time.time()
+        pairs = [source.read() for _ in range(3)]
+    assert all(p.t_left >= before for p in pairs)  # position 0 of a file is no timestamp
+    assert pairs[0].t_left <= pairs[1].t_left <= pairs[2].t_left
