@@ -9,7 +9,7 @@ controller's protocol, motion and canister physics as a pure class; ``PtyServer`
 from hw.serial.errors import CommandRejected, LinkDown, LinkError, LinkTimeout
 from hw.serial.firmware_sim import FirmwareSim
 from hw.serial.link import Gap, LinkStats, SerialLink
-from hw.serial.pty_server import PtyServer, serve_sim
+from hw.serial.pty_server import PtyServer, serve_sim, simulated_link
 from hw.serial.sim_motion import MotionConfig
 from hw.serial.stepper import RigStatus, StepperController
 from hw.serial.telemetry import TelemetryReader, TelemetrySample
@@ -30,4 +30,5 @@ __all__ = [
     "TelemetryReader",
     "TelemetrySample",
     "serve_sim",
+    "simulated_link",
 ]

@@ -21,9 +21,11 @@ import time
 import tty
 from collections.abc import Iterable, Iterator
 from types import TracebackType
+from typing import Any
 
 from hw.protocol.framing import FrameError, decode
 from hw.serial.firmware_sim import FirmwareSim
+from hw.serial.link import SerialLink
 
 logger = logging.getLogger(__name__)
 
@@ -241,3 +243,26 @@ def serve_sim(
         yield server
     finally:
         server.close()
+
+
+@contextlib.contextmanager
+def simulated_link(
+    sim: FirmwareSim | None = None,
+    *,
+    link_path: str | None = None,
+    **link_options: Any,
+) -> Iterator[tuple[PtyServer, SerialLink]]:
+    """A started ``SerialLink`` to ``sim`` served on a ``PtyServer``, for a ``with`` block.
+
+    Args:
+        sim: the simulator (default: a fresh ``FirmwareSim()``).
+        link_path: the server's symlink (the link opens it, so it can reconnect through it).
+        **link_options: keyword arguments of ``SerialLink`` (``ping_interval_s=None`` ...).
+    """
+    with serve_sim(sim, link_path=link_path) as server:
+        link = SerialLink(server.device_path, **link_options)
+        link.start()
+        try:
+            yield server, link
+        finally:
+            link.close()

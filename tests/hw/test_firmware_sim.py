@@ -1,0 +1,248 @@
+"""The firmware simulator on its injectable clock: motion timing, mount slop, telemetry, physics,
+threshold shutdown. No sleeping: the clock is driven by the test."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from hw.protocol.framing import Message, decode, encode
+from hw.serial.firmware_sim import FirmwareSim
+from hw.serial.sim_motion import MotionConfig
+from hw.serial.sim_physics import lm35_celsius
+
+
+class Host:
+    """Drives a simulator like the vector runner does: framed commands, a clock in seconds."""
+
+    def __init__(self, sim: FirmwareSim) -> None:
+        self.sim = sim
+        self.now_s = 0.0
+        self.seq = 0
+        self.received: list[Message] = [decode(line) for line in sim.tick(0.0)]
+
+    def send(self, type_: str, *args: object) -> list[Message]:
+        self.seq += 1
+        out = [decode(line) for line in self.sim.feed(encode(self.seq, type_, *args), self.now_s)]
+        self.received += out
+        return [m for m in out if m.type != "TEL"]
+
+    def wait(self, seconds: float, *, ping_every_s: float | None = 0.5) -> list[Message]:
+        """Advance the clock, feeding the watchdog with PINGs unless ``ping_every_s`` is None."""
+        out: list[Message] = []
+        end = self.now_s + seconds
+        while self.now_s < end - 1e-12:
+            step = min(end - self.now_s, ping_every_s or seconds)
+            self.now_s += step
+            out += [decode(line) for line in self.sim.tick(self.now_s)]
+            if ping_every_s is not None:
+                out += self.send("PING")
+        self.received += out
+        return out
+
+    def tel(self) -> list[dict[str, str]]:
+        return [m.fields() for m in self.received if m.type == "TEL"]
+
+    def events(self) -> list[tuple[str, ...]]:
+        return [m.args for m in self.received if m.type == "EVT"]
+
+
+def test_boot_event_then_telemetry_every_200_ms() -> None:
+    host = Host(FirmwareSim())
+    assert host.events() == [("BOOT",)]
+    host.wait(1.0)
+    times = [int(f["t"]) for f in host.tel()]
+    assert times == [200, 400, 600, 800, 1000]
+    fields = host.tel()[0]
+    assert list(fields) == [
+        *("t", "cpu", "ssd", "bat", "air", "rh", "v", "l", "r", "lt", "rt", "st", "bad")
+    ]
+
+
+def test_positions_advance_one_step_per_step_period() -> None:
+    motion = MotionConfig(pulses_per_step=64, pulse_rate_hz=800.0)  # 80 ms per logical step
+    sim = FirmwareSim(motion=motion)
+    seen: list[tuple[int, int]] = []
+    sim.on_steps(seen.append)
+    host = Host(sim)
+    host.send("VERGE", -3)
+    assert sim.state == "MOVING"
+    host.wait(0.079, ping_every_s=None)
+    assert sim.positions == (0, 0)
+    host.wait(0.002, ping_every_s=None)
+    assert sim.positions == (-1, -1)
+    host.wait(0.2, ping_every_s=None)
+    assert sim.positions == (-3, -3)
+    assert sim.state == "IDLE"
+    assert seen == [(-1, -1), (-2, -2), (-3, -3)]
+
+
+def test_stop_mid_move_stays_at_the_current_step() -> None:
+    host = Host(FirmwareSim())
+    host.send("GOTO", "L", 8)
+    host.wait(0.25, ping_every_s=None)  # three steps of 80 ms done
+    assert host.send("STOP")[0].args == (str(host.seq), "STOP")
+    assert host.sim.positions == (3, 0)
+    assert host.sim.targets == (3, 0)
+    host.wait(1.0)
+    assert host.sim.positions == (3, 0)
+
+
+def test_the_true_angle_carries_the_mount_slop_and_the_report_does_not() -> None:
+    sim = FirmwareSim(seed=3, motion=MotionConfig(slop_deg=0.3))
+    host = Host(sim)
+    errors = []
+    for target in (4, -4, 2, 7, 0, -6, 5, 1):
+        host.send("GOTO", "R", target)
+        host.wait(1.2)
+        assert sim.positions[1] == target
+        errors.append(sim.true_yaw_deg[1] - target * 5.625)
+    assert all(abs(e) <= 0.3 for e in errors)
+    assert len({round(e, 6) for e in errors}) == len(errors)  # a new error after every move
+    assert max(errors) - min(errors) > 0.1
+
+
+def test_the_same_seed_gives_the_same_run() -> None:
+    def run(seed: int) -> list[bytes]:
+        sim = FirmwareSim(seed=seed)
+        sim.feed(encode(1, "VERGE", -2), 0.0)
+        return [line for t in range(1, 30) for line in sim.tick(t * 0.1)]
+
+    assert run(5) == run(5)
+    assert run(5) != run(6)
+
+
+def test_a_status_retransmission_gets_a_fresh_sta() -> None:
+    sim = FirmwareSim()
+    sim.tick(0.0)
+    line = encode(1, "STATUS")
+    first = [decode(x) for x in sim.feed(line, 0.0)]
+    again = [decode(x) for x in sim.feed(line, 0.01)]
+    assert [m.type for m in first] == [m.type for m in again] == ["ACK", "STA"]
+    assert again[0].args == first[0].args
+
+
+def test_lm35_quantisation_is_the_10_bit_adc_on_1v1() -> None:
+    assert lm35_celsius(1) == pytest.approx(0.1074, abs=1e-4)
+    assert lm35_celsius(1023) == pytest.approx(109.9, abs=0.1)
+
+
+def test_sensor_errors_stay_within_the_data_sheets() -> None:
+    host = Host(FirmwareSim(seed=11))
+    physics = host.sim.physics
+    for _ in range(50):
+        host.wait(0.2)
+        f = host.tel()[-1]
+        for name in ("cpu", "ssd", "bat"):
+            assert abs(float(f[name]) - physics.temps_c[name]) <= 0.8 + 0.11  # +-0.8 C + 1 count
+        assert abs(int(f["air"]) - physics.temps_c["air"]) <= 2.5
+        assert abs(int(f["rh"]) - physics.rh_pct) <= 5.5
+        assert f["air"].isdigit() and f["rh"].isdigit()  # DHT11 integers
+
+
+def test_a_sensor_that_does_not_answer_reads_nan() -> None:
+    sim = FirmwareSim()
+    sim.fail_sensor("ssd")
+    sim.fail_sensor("dht")
+    host = Host(sim)
+    host.wait(0.4)
+    f = host.tel()[-1]
+    assert (f["ssd"], f["air"], f["rh"]) == ("nan", "nan", "nan")
+    assert f["cpu"] != "nan"
+
+
+def test_the_cpu_reaches_60_c_in_water_under_full_load() -> None:
+    sim = FirmwareSim(medium="water", ambient_c=15.0, time_scale=60.0)  # a clock second = 1 min
+    sim.load = 1.0
+    assert sim.physics.steady_state_c("cpu") == pytest.approx(60.0, abs=1.0)
+    host = Host(sim)
+    host.wait(60.0, ping_every_s=1.0)
+    assert float(host.tel()[-1]["cpu"]) == pytest.approx(60.0, abs=1.5)
+    assert sim.state != "SHUTDOWN"
+
+
+def test_the_cpu_reaches_72_c_in_air_after_15_minutes_then_shuts_down() -> None:
+    sim = FirmwareSim(medium="air", ambient_c=22.0, cold_start=True, time_scale=60.0)
+    sim.load = 1.0
+    host = Host(sim)
+    host.wait(15.0, ping_every_s=1.0)
+    assert float(host.tel()[-1]["cpu"]) == pytest.approx(72.0, abs=2.0)
+    assert sim.state != "SHUTDOWN"
+    host.wait(30.0, ping_every_s=1.0)
+    assert ("SHUTDOWN", "cpu") in host.events()
+    assert sim.power_off
+    # Three readings in a row past 80 C: the last TEL before the shutdown already read >= 80.
+    cpu = [float(f["cpu"]) for f in host.tel()]
+    first_shutdown = next(i for i, f in enumerate(host.tel()) if f["st"] == "SHUTDOWN")
+    assert all(c >= 80.0 for c in cpu[first_shutdown - 2 : first_shutdown + 1])
+    assert host.send("MOVE", "L", 1)[0].args[1] == "shutdown"
+    # The computer is off: the heat sink cools down.
+    host.wait(20.0, ping_every_s=1.0)
+    assert float(host.tel()[-1]["cpu"]) < 50.0
+
+
+def test_motors_heat_the_batteries_and_sag_the_supply() -> None:
+    quiet = Host(FirmwareSim(seed=1))
+    quiet.wait(2.0)
+    busy = Host(FirmwareSim(seed=1))
+    for i in range(5):
+        busy.send("GOTO", "L", 8 if i % 2 else -8)
+        busy.send("GOTO", "R", -8 if i % 2 else 8)
+        busy.wait(0.4, ping_every_s=0.2)
+    idle_v = [float(f["v"]) for f in quiet.tel()]
+    moving_v = [float(f["v"]) for f in busy.tel() if f["st"] == "MOVING"]
+    assert len(moving_v) >= 5
+    assert sum(moving_v) / len(moving_v) < sum(idle_v) / len(idle_v) - 0.08
+    physics = busy.sim.physics
+    assert physics.steady_state_c("bat", motors=2) > physics.steady_state_c("bat", motors=0) + 5
+
+
+def test_a_leak_raises_the_humidity_until_the_controller_shuts_down() -> None:
+    sim = FirmwareSim(rh_pct=35.0, time_scale=60.0)
+    host = Host(sim)
+    sim.start_leak(5.0)  # % per physics minute: per clock second here
+    host.wait(4.0)
+    rh = [float(f["rh"]) for f in host.tel()]
+    assert rh[-1] > rh[0] + 12
+    assert sim.state != "SHUTDOWN"
+    host.wait(6.0)
+    assert ("SHUTDOWN", "rh") in host.events()
+    assert sim.shutdown_why == "rh"
+
+
+def test_two_readings_past_a_threshold_are_not_enough() -> None:
+    sim = FirmwareSim()
+    host = Host(sim)
+    physics = sim.physics
+    for _ in range(5):
+        physics.rh_pct = 90.0
+        host.wait(0.4, ping_every_s=0.2)  # two readings
+        physics.rh_pct = 30.0
+        host.wait(0.2)  # one reading below
+    assert sim.state != "SHUTDOWN"
+    physics.rh_pct = 90.0
+    host.wait(0.6, ping_every_s=0.2)
+    assert sim.shutdown_why == "rh"
+
+
+def test_time_scale_speeds_the_physics_not_the_protocol() -> None:
+    slow, fast = FirmwareSim(), FirmwareSim(time_scale=600.0)
+    for sim in (slow, fast):
+        sim.load = 1.0
+    hosts = [Host(slow), Host(fast)]
+    for host in hosts:
+        host.wait(1.0)
+    assert [int(f["t"]) for f in hosts[1].tel()] == [200, 400, 600, 800, 1000]
+    warm_slow, warm_fast = (h.sim.physics.temps_c["cpu"] for h in hosts)
+    assert warm_fast > warm_slow + 10
+
+
+def test_bad_arguments_and_a_bad_load_are_refused() -> None:
+    with pytest.raises(ValueError):
+        FirmwareSim(time_scale=0.0)
+    with pytest.raises(ValueError):
+        FirmwareSim().load = 1.5
+    with pytest.raises(ValueError):
+        FirmwareSim().fail_sensor("gps")
+    assert math.isfinite(FirmwareSim().physics.steady_state_c("air"))
