@@ -3,8 +3,8 @@
 Heavy libraries (numpy, OpenCV, open3d) are imported inside the sub-command runners, never at module
 level here, so ``vergecal --help`` and argument errors answer at once.
 
-Every sub-command reports bad input as one line on stderr (``vergecal: error: ...``) and exits 2; see
-``CliError``.
+Every sub-command reports bad input as one line on stderr (``vergecal: error: ...``) and exits 2;
+see ``CliError``.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from backend.cli import sim
+from backend.cli import serve, sim
 from backend.cli.errors import EXIT_BAD_INPUT, CliError, OneLineParser
 
 Runner = Callable[[argparse.Namespace], int]
@@ -27,6 +27,7 @@ def build_parser() -> OneLineParser:
     )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     commands.required = True
+    serve.add_parser(commands)
     sim.add_parser(commands)
     return parser
 

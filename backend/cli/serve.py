@@ -1,0 +1,39 @@
+"""``vergecal serve``: start the service (thin shell over ``backend.main``)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from backend.cli.errors import CliError
+
+
+def add_parser(commands: Any) -> None:
+    """Add ``serve`` to the top-level sub-parser action ``commands``."""
+    serve = commands.add_parser(
+        "serve", help="start the dashboard and API (simulated rig by default)"
+    )
+    serve.add_argument("--host", help="address to bind (default 127.0.0.1)")
+    serve.add_argument("--port", type=int, help="HTTP port (default 8000)")
+    serve.add_argument("--config", type=Path, help="env-style file of VERGECAL_* settings")
+    serve.set_defaults(run=run_serve)
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    """Run uvicorn on the application until interrupted."""
+    if args.config is not None and not args.config.is_file():
+        raise CliError(f"config file {args.config} does not exist")
+    if args.port is not None and not 0 < args.port < 65536:
+        raise CliError(f"port {args.port} is not between 1 and 65535")
+    import uvicorn
+
+    from backend.config import load_settings
+    from backend.main import create_app
+
+    try:
+        settings = load_settings(args.config, host=args.host, port=args.port)
+    except ValueError as exc:
+        raise CliError(f"bad settings: {exc}") from exc
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
+    return 0
