@@ -13,7 +13,7 @@ class CliError(Exception):
 
 
 class OneLineParser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` whose errors are one line (with a pointer to ``--help``), exit code 2."""
+    """An ``ArgumentParser`` whose errors are one line with a pointer to ``--help``; exit 2."""
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
