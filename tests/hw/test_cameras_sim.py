@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from hw.cameras import SourceError, open_source
+from hw.cameras.folder import FolderSource
 from hw.cameras.sim import SimSource
 from hw.sim import SimRig
 
@@ -84,3 +85,16 @@ def test_an_existing_rig_can_be_shared() -> None:
         source.read()
     with pytest.raises(ValueError, match="conflict with sim_rig"):
         open_source("sim://?target=scene", sim_rig=rig)
+
+
+def test_a_sim_capture_folder_replays_with_its_verge_steps(tmp_path: Path) -> None:
+    from hw.sim import capture
+
+    truth = capture(
+        tmp_path, pairs=2, verge_steps=-2, image_scale=0.1, supersample=1, target="chessboard"
+    )
+    with open_source(f"file://{tmp_path}") as source:
+        assert isinstance(source, FolderSource)
+        assert source.names == [view["name"] for view in truth["views"]]
+        pairs = list(source)
+    assert [p.verge_steps for p in pairs] == [(-2, -2), (-2, -2)]
