@@ -1,0 +1,125 @@
+"""``vergecal serve`` as a user starts it: a real process, a real socket on 127.0.0.1."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+VERGECAL = str(Path(sys.executable).with_name("vergecal"))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _get(url: str) -> tuple[int, bytes]:
+    try:
+        with urllib.request.urlopen(url, timeout=5) as response:
+            return response.status, response.read()
+    except urllib.error.HTTPError as exc:
+        return exc.code, exc.read()
+
+
+@contextmanager
+def serving(tmp_path: Path, **env: str) -> Iterator[str]:
+    """Run ``vergecal serve`` on a free port until the block ends; yields the base URL."""
+    port = _free_port()
+    environment = {**os.environ, "VERGECAL_DATA_DIR": str(tmp_path / "var"), **env}
+    log = (tmp_path / "serve.log").open("w")
+    proc = subprocess.Popen(
+        [VERGECAL, "serve", "--port", str(port)], env=environment, stdout=log, stderr=log
+    )
+    base = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(600):
+            try:
+                if _get(base + "/api/health")[0] == 200:
+                    break
+            except OSError:
+                pass
+            assert proc.poll() is None, (tmp_path / "serve.log").read_text()
+            time.sleep(0.1)
+        yield base
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+        log.close()
+
+
+def _wait_for(base: str, path: str) -> bytes:
+    for _ in range(300):
+        status, body = _get(base + path)
+        if status == 200:
+            return body
+        time.sleep(0.1)
+    raise AssertionError(f"{path} never answered 200 (last {status}: {body[:200]!r})")
+
+
+@pytest.mark.slow
+def test_serve_on_the_simulated_rig(tmp_path: Path) -> None:
+    with serving(tmp_path) as base:
+        health = json.loads(_wait_for(base, "/api/health"))
+        assert set(health["parts"]) == {"cameras", "controller"}
+        assert health["parts"]["controller"]["ok"], health
+        frame = np.frombuffer(_wait_for(base, "/api/rig/frames/left.jpg"), np.uint8)
+        image = cv2.imdecode(frame, cv2.IMREAD_COLOR)
+        assert image is not None and image.shape == (482, 646, 3)
+        assert float(image.std()) > 5.0  # a rendered scene, not a blank frame
+        for _ in range(100):
+            samples = json.loads(_wait_for(base, "/api/rig/telemetry?limit=5"))
+            if samples:
+                break
+            time.sleep(0.1)
+        sample = samples[-1]
+        assert 0.0 < sample["cpu_c"] < 60.0 and 5.0 < sample["supply_v"] < 15.0
+        assert sample["steps"] == [0, 0] and sample["state"] == "IDLE"
+        assert _get(base + "/api/rig/frames/middle.jpg")[0] == 404
+        assert b"vergecal" in _wait_for(base, "/")
+        assert "/api/health" in json.loads(_wait_for(base, "/openapi.json"))["paths"]
+
+
+@pytest.mark.slow
+def test_serve_with_missing_hardware_still_answers_and_says_why(tmp_path: Path) -> None:
+    env = {
+        "VERGECAL_SERIAL": str(tmp_path / "no-such-port"),
+        "VERGECAL_CAMERAS": f"file://{tmp_path / 'no-such-folder'}",
+    }
+    with serving(tmp_path, **env) as base:
+        health = json.loads(_wait_for(base, "/api/health"))
+        assert health["status"] == "degraded"
+        assert not health["parts"]["controller"]["ok"]
+        assert "no-such-port" in health["parts"]["controller"]["detail"]
+        for _ in range(100):
+            cameras = json.loads(_wait_for(base, "/api/health"))["parts"]["cameras"]
+            if "not started" not in cameras["detail"]:
+                break
+            time.sleep(0.1)
+        assert not cameras["ok"] and "no-such-folder" in cameras["detail"]
+        assert _get(base + "/api/rig/telemetry")[0] == 503
+        assert _get(base + "/api/rig/frames/left.jpg")[0] == 503
+        assert b"vergecal" in _wait_for(base, "/")
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [(["--port", "70000"], "port 70000"), (["--config", "/no/such.env"], "does not exist")],
+)
+def test_serve_bad_arguments_exit_2_with_one_line(args: list[str], message: str) -> None:
+    proc = subprocess.run([VERGECAL, "serve", *args], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
