@@ -149,8 +149,8 @@ class TelemetryReader:
             self.parse_errors += 1
             logger.warning("ignoring a malformed TEL line: %s", exc)
             return
+        self._callbacks.emit(sample)  # before waiters wake: a returned sample has been delivered
         with self._new:
             self._samples.append(sample)
             self._total += 1
             self._new.notify_all()
-        self._callbacks.emit(sample)
