@@ -230,8 +230,9 @@ def test_driver_timestamps_are_moved_onto_the_wall_clock(
     with open_source(f"video://{left},{right}?clock=driver", capture_factory=factory) as source:
         before = time.time()
         pair = source.read()
-    assert before - 0.6 < pair.t_left < before - 0.4
-    assert 0 <= pair.skew_s < 0.1
+        after = time.time()
+    # Stamped 0.5 s before the grab, which happened between before and after.
+    assert before - 0.5 - 0.01 <= pair.t_left <= pair.t_right <= after - 0.5 + 0.01
 
 
 def test_driver_clock_without_driver_stamps_falls_back_to_wall(
