@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import json
 from typing import Any
+
+from backend.cli.errors import CliError
 
 
 def add_parser(commands: Any) -> None:
@@ -19,12 +22,71 @@ def add_parser(commands: Any) -> None:
     capture.add_argument("--medium", choices=["air", "water"], default="air")
     capture.add_argument("--verge-steps", type=int, default=0, help="signed steps, < 0 converges")
     capture.add_argument("--seed", type=int, default=0)
+    capture.add_argument(
+        "--board", default="9x6", help="chessboard inner corners COLSxROWS (default 9x6)"
+    )
+    capture.add_argument(
+        "--square", type=float, default=0.034, help="chessboard square, metres (default 0.034)"
+    )
     capture.add_argument("--json", action="store_true", help="print the result as one JSON object")
     capture.set_defaults(run=run_capture)
 
 
-def run_capture(args: argparse.Namespace) -> int:
-    """Render the requested pairs; implemented in ``hw.sim.capture``."""
-    from backend.cli.errors import CliError
+def _board_size(text: str) -> tuple[int, int]:
+    try:
+        cols, rows = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise CliError(f"--board must be COLSxROWS inner corners, e.g. 9x6, got {text!r}") from None
+    if cols < 2 or rows < 2:
+        raise CliError(f"--board needs at least 2x2 inner corners, got {text!r}")
+    return cols, rows
 
-    raise CliError("sim capture is not built yet")
+
+def run_capture(args: argparse.Namespace) -> int:
+    """Render the requested pairs with ``hw.sim.capture`` and report where they went."""
+    if args.pairs < 1:
+        raise CliError(f"--pairs must be at least 1, got {args.pairs}")
+    if not 0.001 <= args.square <= 1.0:
+        raise CliError(f"--square must be a length in metres within 0.001..1, got {args.square}")
+    cols, rows = _board_size(args.board)
+
+    from hw.sim import Board, RigError, SimError, capture, load_rig
+
+    try:
+        rig = load_rig(args.rig)
+    except RigError as exc:
+        raise CliError(str(exc)) from exc
+    try:
+        truth = capture(
+            args.out,
+            rig=rig,
+            target=args.target,
+            pairs=args.pairs,
+            medium=args.medium,
+            verge_steps=args.verge_steps,
+            seed=args.seed,
+            board=Board(cols=cols, rows=rows, square_m=args.square, margin_m=args.square),
+        )
+    except SimError as exc:
+        raise CliError(str(exc)) from exc
+    except OSError as exc:
+        raise CliError(f"cannot write to {args.out}: {exc.strerror or exc}") from exc
+    summary = {
+        "out": args.out,
+        "truth": f"{args.out.rstrip('/')}/truth.json",
+        "target": args.target,
+        "medium": args.medium,
+        "verge_steps": args.verge_steps,
+        "pairs": len(truth["views"]),
+        "image_size": truth["left"]["image_size"],
+        "baseline_m": truth["baseline_m"],
+        "views": [view["name"] for view in truth["views"]],
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"wrote {summary['pairs']} {args.target} pairs ({args.medium}, verge steps "
+            f"{args.verge_steps}) and truth.json to {args.out}"
+        )
+    return 0

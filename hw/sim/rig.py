@@ -157,12 +157,17 @@ def _number(name: str, value: Any) -> float:
 
 def _numbers(name: str, value: Any, shape: tuple[int, ...]) -> tuple[Any, ...]:
     """Parse nested lists of numbers of exactly ``shape`` into nested tuples of floats."""
-    if not isinstance(value, list) or len(value) != shape[0]:
+    array = np.asarray(value, dtype=object) if isinstance(value, list) else None
+    if array is None or array.shape != shape:
         text = "x".join(str(n) for n in shape)
         raise RigError(f"rig field {name!r} must be a {text} list of numbers, got {value!r}")
-    if len(shape) == 1:
-        return tuple(_number(name, v) for v in value)
-    return tuple(_numbers(name, v, shape[1:]) for v in value)
+    return _floats(name, value)
+
+
+def _floats(name: str, value: Any) -> Any:
+    if isinstance(value, list):
+        return tuple(_floats(name, v) for v in value)
+    return _number(name, value)
 
 
 def _positive(name: str, value: Any) -> float:

@@ -159,15 +159,16 @@ def chessboard_scene(board: Board, T_mount_board: np.ndarray, *, seed: int) -> l
     ]
 
 
-def _bar(name: str, x: float, z: float, *, width: float, seed: int) -> SceneObject:
-    """A vertical square aluminium bar standing on the tank floor (y = 0.6 m) up to y = -0.6 m."""
+def _bar(name: str, x: float, z: float, *, width: float, floor_y: float, seed: int) -> SceneObject:
+    """A vertical square aluminium bar, 1.2 m tall, standing on the tank floor at ``floor_y``."""
     height = 1.2
     return SceneObject(
         name=name,
         kind="bar",
         mesh=_box(width, height, width),
-        T_mount_object=rigid(np.eye(3), (x, 0.0, z)),
+        T_mount_object=rigid(np.eye(3), (x, floor_y - height / 2, z)),
         albedo=textured((0.35, 0.36, 0.38), (0.85, 0.86, 0.88), texel_m=0.002, seed=seed),
+        reference_m=np.array([0.0, height / 2 - floor_y, 0.0]),
         axis=np.array([0.0, 1.0, 0.0]),
         length_m=height,
     )
@@ -176,23 +177,24 @@ def _bar(name: str, x: float, z: float, *, width: float, seed: int) -> SceneObje
 def tank_scene(*, seed: int) -> list[SceneObject]:
     """The tank of the convergent-camera study: bars at 1.125 m, cone 2.125, pipe 2.675, bar 3.125.
 
-    The camera height is y = 0 with the floor at y = 0.6 m (y down); walls at x = -1.6 m and
-    x = 1.9 m, back wall at z = 4 m. Reference points lie on each object's axis at camera height
-    (the cone: its centroid).
+    The camera height is y = 0 with the floor at y = 0.45 m (y down); walls at x = -1.6 m and
+    x = 1.9 m, back wall at z = 4 m. Objects sit around the rig's midline so that both cameras see
+    them in water too (where the field of view narrows by ~n_water). Reference points lie on each
+    object's axis at camera height (the cone: its centroid).
     """
-    floor_y = 0.6
-    cone_height, cone_radius = 0.45, 0.15
+    floor_y = 0.45
+    cone_height, cone_radius = 0.4, 0.15
     pipe_radius, pipe_length = 0.055, 1.1
     cone = o3d.geometry.TriangleMesh.create_cone(cone_radius, cone_height, resolution=128)
     _rotated(cone, rot_x(np.pi / 2))  # apex toward -y (up), base at y = 0
     objects = [
-        _bar("bar_left", -0.05, 1.125, width=0.025, seed=seed + 10),
-        _bar("bar_right", 0.35, 1.125, width=0.025, seed=seed + 11),
+        _bar("bar_left", 0.04, 1.125, width=0.025, floor_y=floor_y, seed=seed + 10),
+        _bar("bar_right", 0.25, 1.125, width=0.025, floor_y=floor_y, seed=seed + 11),
         SceneObject(
             name="cone",
             kind="cone",
             mesh=cone,
-            T_mount_object=rigid(np.eye(3), (0.05, floor_y, 2.125)),
+            T_mount_object=rigid(np.eye(3), (-0.05, floor_y, 2.125)),
             albedo=textured((0.02, 0.20, 0.55), (0.10, 0.45, 0.98), texel_m=0.003, seed=seed + 12),
             reference_m=np.array([0.0, -cone_height / 4, 0.0]),
             axis=np.array([0.0, -1.0, 0.0]),
@@ -212,7 +214,7 @@ def tank_scene(*, seed: int) -> list[SceneObject]:
             radius_m=pipe_radius,
             length_m=pipe_length,
         ),
-        _bar("bar_far", 0.15, 3.125, width=0.04, seed=seed + 14),
+        _bar("bar_far", 0.15, 3.125, width=0.04, floor_y=floor_y, seed=seed + 14),
     ]
     wall_albedo = textured((0.18, 0.22, 0.20), (0.62, 0.66, 0.60), texel_m=0.006, seed=seed + 20)
     floor_albedo = textured((0.25, 0.32, 0.36), (0.55, 0.68, 0.75), texel_m=0.004, seed=seed + 21)

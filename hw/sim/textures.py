@@ -15,7 +15,7 @@ TILE = 512
 _ROW = 4096  # cv2.remap wants maps under SHRT_MAX per side: lookups go in rows of this length
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=256)
 def noise_tile(seed: int) -> np.ndarray:
     """(TILE, TILE) float32 tileable noise in [0, 1] with a 1/f spectrum (texel scale free)."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7E47]))
