@@ -28,6 +28,7 @@
 #include <unistd.h>
 
 #include "avr_adc.h"
+#include "avr_extint.h"
 #include "avr_ioport.h"
 #include "sim_avr.h"
 #include "sim_elf.h"
@@ -134,6 +135,12 @@ static int command(rig_t *rig, char *line)
 	} else if (strncmp(line, "reset", 5) == 0) {
 		avr_reset(rig->avr);
 		apply_adc(rig);
+		/* Every pin is an input after a reset: the power-off line falls back to low. */
+		rig->step_level[0] = rig->step_level[1] = 0;
+		if (rig->power_off) {
+			rig->power_off = 0;
+			printf("power_off 0\n");
+		}
 		printf("ok reset\n");
 	} else if (strncmp(line, "pulses", 6) == 0) {
 		printf("pulses L %ld R %ld\n", rig->pulses[0], rig->pulses[1]);
@@ -205,6 +212,12 @@ int main(int argc, char **argv)
 	rig.avr->vcc = rig.avr->avcc = rig.avr->aref = 5000;
 	rig.avr->log = 0;
 
+	/* INT0/INT1 sit on D2/D3 (STEP and DIR of the left axis), low most of the time, and their
+	 * default mode is "low level": strict level emulation would poll them every few cycles and
+	 * halve the simulation speed. The firmware uses no external interrupt. */
+	avr_extint_set_strict_lvl_trig(rig.avr, 0, 0);
+	avr_extint_set_strict_lvl_trig(rig.avr, 1, 0);
+
 	if (pty_uart_init(&rig.uart, rig.avr, '0') != 0) {
 		fprintf(stderr, "vergecal-avr: openpty: %s\n", strerror(errno));
 		return 2;
@@ -229,6 +242,7 @@ int main(int argc, char **argv)
 	const avr_cycle_count_t slice = FREQUENCY / 2000;
 	uint64_t start_ns = now_ns();
 	avr_cycle_count_t start_cycle = rig.avr->cycle;
+	uint64_t behind_ms = 0; /* wall time the AVR could not keep up with, in total */
 	for (;;) {
 		avr_cycle_count_t until = rig.avr->cycle + slice;
 		while (rig.avr->cycle < until) {
@@ -251,7 +265,15 @@ int main(int argc, char **argv)
 		if (avr_ns > wall_ns + 200000) {
 			struct timespec ts = {0, (long)(avr_ns - wall_ns)};
 			nanosleep(&ts, NULL);
+		} else if (wall_ns > avr_ns + 20000000) {
+			/* More than 20 ms behind (a loaded host): drop the lost time rather than
+			 * run faster than real time to catch up, which would trip the watchdog. */
+			start_ns += wall_ns - avr_ns;
+			behind_ms += (wall_ns - avr_ns) / 1000000;
 		}
 	}
+	if (behind_ms > 0)
+		fprintf(stderr, "vergecal-avr: ran %llu ms behind real time in total\n",
+			(unsigned long long)behind_ms);
 	return 0;
 }

@@ -484,6 +484,14 @@ void test_lines() {
         "SHUTDOWN retransmitted: " + join(replies, " | "));
   rig.advance(1);
   check(!rig.hal.enabled[AXIS_L] && !rig.hal.enabled[AXIS_R], "drivers off in SHUTDOWN");
+  // Checked in order: command, arguments, state, limits (as hw/serial/firmware_sim.py does).
+  rig.send("MOVE L x");
+  rig.send("MOVE L 99");
+  rig.send("LIMIT L 3 4");
+  rig.send("FLY");
+  replies = rig.messages();
+  check(join(replies, " | ") == "NAK 3 args | NAK 4 shutdown | NAK 5 args | NAK 6 unknown",
+        "NAK order in SHUTDOWN: " + join(replies, " | "));
 }
 
 void test_boot() {

@@ -124,16 +124,18 @@ void Controller::handle_line(const char* line, uint8_t length) {
 }
 
 void Controller::carry_out(const Frame& frame) {
+  // Checked in this order: the command, its arguments, the state, the limits.
   const uint8_t command = find_command(frame.type);
+  Arguments args = {0, 0, 0};
   Reply reply;
   if (command == CMD_UNKNOWN) {
     reply = Reply::NAK_UNKNOWN;
+  } else if (!parse_arguments(frame, command, &args)) {
+    reply = Reply::NAK_ARGS;
   } else if (mode_ == Mode::SHUTDOWN && !COMMANDS[command].in_shutdown) {
     reply = Reply::NAK_SHUTDOWN;
-  } else if (frame.argc != COMMANDS[command].argc) {
-    reply = Reply::NAK_ARGS;
   } else {
-    reply = run(frame, command);
+    reply = run(command, args);
   }
   last_reply_ = reply;
   last_command_ = command;
@@ -146,24 +148,36 @@ void Controller::carry_out(const Frame& frame) {
   if (command == CMD_SHUTDOWN && mode_ != Mode::SHUTDOWN) enter_shutdown("host");
 }
 
-Controller::Reply Controller::run(const Frame& frame, uint8_t command) {
-  uint8_t axis = 0;
-  int16_t value = 0;
+bool Controller::parse_arguments(const Frame& frame, uint8_t command, Arguments* args) {
+  if (frame.argc != COMMANDS[command].argc) return false;
+  switch (command) {
+    case CMD_MOVE:
+    case CMD_GOTO:
+      return parse_axis(frame.args[0], &args->axis) && parse_int16(frame.args[1], &args->a);
+    case CMD_VERGE:
+      return parse_int16(frame.args[0], &args->a);
+    case CMD_LIMIT:
+      return parse_axis(frame.args[0], &args->axis) && parse_int16(frame.args[1], &args->a) &&
+             parse_int16(frame.args[2], &args->b) && args->a <= 0 && args->b >= 0 &&
+             args->a >= -LIMIT_ABS && args->b <= LIMIT_ABS;
+    default:
+      return true;
+  }
+}
+
+Controller::Reply Controller::run(uint8_t command, const Arguments& args) {
   switch (command) {
     case CMD_MOVE:
     case CMD_GOTO: {
-      if (!parse_axis(frame.args[0], &axis) || !parse_int16(frame.args[1], &value)) {
-        return Reply::NAK_ARGS;
-      }
-      const int32_t target = command == CMD_MOVE ? int32_t{axes_[axis].target()} + value : value;
-      if (!axes_[axis].allows(target)) return Reply::NAK_LIMIT;
-      axes_[axis].set_target(static_cast<int16_t>(target));
+      AxisMotion& axis = axes_[args.axis];
+      const int32_t target = command == CMD_MOVE ? int32_t{axis.target()} + args.a : args.a;
+      if (!axis.allows(target)) return Reply::NAK_LIMIT;
+      axis.set_target(static_cast<int16_t>(target));
       return Reply::ACK;
     }
     case CMD_VERGE: {
-      if (!parse_int16(frame.args[0], &value)) return Reply::NAK_ARGS;
-      const int32_t left = int32_t{axes_[AXIS_L].target()} + value;
-      const int32_t right = int32_t{axes_[AXIS_R].target()} + value;
+      const int32_t left = int32_t{axes_[AXIS_L].target()} + args.a;
+      const int32_t right = int32_t{axes_[AXIS_R].target()} + args.a;
       if (!axes_[AXIS_L].allows(left) || !axes_[AXIS_R].allows(right)) return Reply::NAK_LIMIT;
       axes_[AXIS_L].set_target(static_cast<int16_t>(left));
       axes_[AXIS_R].set_target(static_cast<int16_t>(right));
@@ -176,26 +190,15 @@ Controller::Reply Controller::run(const Frame& frame, uint8_t command) {
     case CMD_STOP:
       stop_axes();
       return Reply::ACK;
-    case CMD_LIMIT:
-      return run_limit(frame);
+    case CMD_LIMIT: {
+      AxisMotion& axis = axes_[args.axis];
+      if (axis.target() < args.a || axis.target() > args.b) return Reply::NAK_LIMIT;
+      axis.set_limits(args.a, args.b);
+      return Reply::ACK;
+    }
     default:  // SHUTDOWN (carried out after its ACK), PING, STATUS
       return Reply::ACK;
   }
-}
-
-Controller::Reply Controller::run_limit(const Frame& frame) {
-  uint8_t axis = 0;
-  int16_t lo = 0;
-  int16_t hi = 0;
-  if (!parse_axis(frame.args[0], &axis) || !parse_int16(frame.args[1], &lo) ||
-      !parse_int16(frame.args[2], &hi) || lo > 0 || hi < 0 || lo < -LIMIT_ABS ||
-      hi > LIMIT_ABS) {
-    return Reply::NAK_ARGS;
-  }
-  const int16_t target = axes_[axis].target();
-  if (target < lo || target > hi) return Reply::NAK_LIMIT;
-  axes_[axis].set_limits(lo, hi);
-  return Reply::ACK;
 }
 
 void Controller::send_reply(uint16_t host_seq) {

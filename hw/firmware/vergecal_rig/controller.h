@@ -36,9 +36,16 @@ class Controller {
   enum class Reply : uint8_t { ACK, NAK_UNKNOWN, NAK_ARGS, NAK_LIMIT, NAK_SHUTDOWN };
 
   void handle_line(const char* line, uint8_t length);
+  // The parsed arguments of a command: an axis and up to two numbers.
+  struct Arguments {
+    uint8_t axis;
+    int16_t a;
+    int16_t b;
+  };
+
   void carry_out(const Frame& frame);
-  Reply run(const Frame& frame, uint8_t command);
-  Reply run_limit(const Frame& frame);
+  static bool parse_arguments(const Frame& frame, uint8_t command, Arguments* args);
+  Reply run(uint8_t command, const Arguments& args);
   void send_reply(uint16_t host_seq);
   void send_status();
   void send_telemetry(uint32_t now_ms);

@@ -92,6 +92,12 @@ vergecal::Controller controller(hal);
 }  // namespace
 
 void setup() {
+  // Timers 1 and 2 only serve analogWrite (PWM), which the rig does not use: stop them (less
+  // current, and far less work for simavr). Timer 0 keeps millis() and micros().
+  TCCR1A = 0;
+  TCCR1B = 0;
+  TCCR2A = 0;
+  TCCR2B = 0;
   for (uint8_t axis = 0; axis < 2; ++axis) {
     digitalWrite(pins::ENABLE[axis], HIGH);  // drivers off until the controller starts
     pinMode(pins::ENABLE[axis], OUTPUT);
