@@ -46,6 +46,11 @@ def _missing_tools() -> list[str]:
     missing = [f"{tool} ({pkgs})" for tool, pkgs in TOOLS.items() if shutil.which(tool) is None]
     if not Path("/usr/share/arduino/Arduino.mk").is_file():
         missing.append("/usr/share/arduino/Arduino.mk (arduino-mk arduino-core-avr)")
+    if (
+        shutil.which("pkg-config")
+        and subprocess.run(["pkg-config", "--exists", "simavr"]).returncode
+    ):
+        missing.append("libsimavr (libsimavr-dev libelf-dev)")
     return missing
 
 
