@@ -95,15 +95,18 @@ class SceneCaster:
             "normals": result["primitive_normals"].numpy(),
         }
 
-    def albedo(self, geometry_ids: np.ndarray, points_mount: np.ndarray) -> np.ndarray:
-        """(N, 3) float32 BGR albedo of hit points, each in its object's own frame."""
+    def albedo(
+        self, geometry_ids: np.ndarray, points_mount: np.ndarray, normals_mount: np.ndarray
+    ) -> np.ndarray:
+        """(N, 3) float32 BGR albedo of hit points, each evaluated in its object's own frame."""
         out = np.zeros((len(points_mount), 3), dtype=np.float32)
         for geometry_id, k in self._object_of_id.items():
             mask = geometry_ids == geometry_id
             if np.any(mask):
-                T = self._T_object_mount[k]
-                points_obj = points_mount[mask] @ T[:3, :3].T + T[:3, 3]
-                out[mask] = self.objects[k].albedo(points_obj)
+                R = self._T_object_mount[k][:3, :3].astype(np.float32)
+                t = self._T_object_mount[k][:3, 3].astype(np.float32)
+                points_obj = points_mount[mask] @ R.T + t
+                out[mask] = self.objects[k].albedo(points_obj, normals_mount[mask] @ R.T)
         return out
 
 
@@ -190,7 +193,7 @@ class Renderer:
         cos_i = np.clip(np.einsum("ij,ij->i", normals, to_lamp) / lamp_dist, 0.0, 1.0)
         falloff = np.minimum(1.0, (FALLOFF_REF_M / lamp_dist) ** 2)
         irradiance = AMBIENT + DIFFUSE * cos_i * falloff
-        albedo = caster.albedo(np.where(hit, hits["geometry_ids"], -1), points)
+        albedo = caster.albedo(np.where(hit, hits["geometry_ids"], -1), points, normals)
         direct = albedo * irradiance[:, None]
         if self._medium == "water":
             transmission = np.where(hit, np.exp(-self._rig.attenuation_per_m * t_safe), 0.0)

@@ -16,8 +16,9 @@ import open3d as o3d
 from hw.sim.geometry import rigid, rot_x, rot_y, rot_ypr
 from hw.sim.textures import noise3, tinted
 
-Albedo = Callable[[np.ndarray], np.ndarray]
-"""(N, 3) object-frame points, metres -> (N, 3) float32 BGR albedo in [0, 1]."""
+Albedo = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""(N, 3) object-frame points (metres), (N, 3) object-frame unit normals -> (N, 3) float32 BGR
+albedo in [0, 1]."""
 
 WHITE = 0.85
 BLACK = 0.04
@@ -49,7 +50,7 @@ class Board:
         s, m = self.square_m, self.margin_m
         return (-s - m, self.cols * s + m, -s - m, self.rows * s + m)
 
-    def albedo(self, points: np.ndarray) -> np.ndarray:
+    def albedo(self, points: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray:
         """Exact black/white squares (the square holding corner-grid cell (-1, -1) is black)."""
         s = self.square_m
         i = np.floor(points[:, 0] / s)
@@ -127,8 +128,8 @@ def textured(
 ) -> Albedo:
     """An albedo function: noise blended between two BGR colours, optional dark bands along y."""
 
-    def albedo(points: np.ndarray) -> np.ndarray:
-        value = noise3(points, texel_m=texel_m, seed=seed)
+    def albedo(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        value = noise3(points, normals, texel_m=texel_m, seed=seed)
         if bands_m is not None:
             value = value * np.where(np.mod(points[:, 1], bands_m) < 0.25 * bands_m, 0.45, 1.0)
         return tinted(value, dark, light)
@@ -214,7 +215,7 @@ def tank_scene(*, seed: int) -> list[SceneObject]:
             radius_m=pipe_radius,
             length_m=pipe_length,
         ),
-        _bar("bar_far", 0.15, 3.125, width=0.04, floor_y=floor_y, seed=seed + 14),
+        _bar("bar_far", -0.1, 3.125, width=0.04, floor_y=floor_y, seed=seed + 14),
     ]
     wall_albedo = textured((0.18, 0.22, 0.20), (0.62, 0.66, 0.60), texel_m=0.006, seed=seed + 20)
     floor_albedo = textured((0.25, 0.32, 0.36), (0.55, 0.68, 0.75), texel_m=0.004, seed=seed + 21)
@@ -232,6 +233,13 @@ def tank_scene(*, seed: int) -> list[SceneObject]:
 
 SEABED_DEPTH_M = 1.0
 SEABED_SLOPE_RAD = np.radians(25.0)
+PIPE_LAYOUT_ATTEMPTS = 200
+
+
+def _apart(axis_a: np.ndarray, radius_a: float, axis_b: np.ndarray, radius_b: float) -> bool:
+    """Whether two pipes, (M, 2) samples of their axes in the seabed plane, do not touch."""
+    gap = np.linalg.norm(axis_a[:, None, :] - axis_b[None, :, :], axis=2).min()
+    return bool(gap > radius_a + radius_b + 0.05)
 
 
 def pipes_scene(rng: np.random.Generator, *, seed: int, count: int = 4) -> list[SceneObject]:
@@ -239,7 +247,8 @@ def pipes_scene(rng: np.random.Generator, *, seed: int, count: int = 4) -> list[
 
     The seabed passes 1 m below the mount origin and rises away at 25 degrees (as if the rig looked
     down), so it fills the view from about 1.3 m. Pipes (diameter 0.1-0.2 m, length 1-2 m) lie on it
-    1.6-3.4 m along the slope, mostly across the view; ``rng`` draws the layout.
+    1.6-3.4 m along the slope, mostly across the view and apart from each other (no crossings);
+    ``rng`` draws the layout.
     """
     T_mount_seabed = rigid(rot_x(SEABED_SLOPE_RAD), (0.0, SEABED_DEPTH_M, 0.0))
     objects = [
@@ -252,12 +261,19 @@ def pipes_scene(rng: np.random.Generator, *, seed: int, count: int = 4) -> list[
             truth=False,
         )
     ]
-    along = np.linspace(1.6, 3.4, count) + rng.uniform(-0.15, 0.15, count)
+    placed: list[tuple[np.ndarray, float]] = []  # (samples along the axis in the seabed plane, r)
+    along = np.linspace(1.6, 3.4, count)
     for k, distance in enumerate(along):
-        radius = float(rng.uniform(0.05, 0.1))
-        length = float(rng.uniform(1.0, 2.0))
-        heading = float(rng.uniform(-0.7, 0.7)) + (0.0 if k == 1 else np.pi / 2)
-        centre = np.array([rng.uniform(-0.2, 0.5), -radius, distance])
+        for _ in range(PIPE_LAYOUT_ATTEMPTS):
+            radius = float(rng.uniform(0.05, 0.1))
+            length = float(rng.uniform(1.0, 2.0))
+            heading = float(rng.uniform(-0.7, 0.7)) + (0.0 if k == 1 else np.pi / 2)
+            centre = np.array([rng.uniform(-0.2, 0.5), -radius, distance + rng.uniform(-0.2, 0.2)])
+            direction = np.array([np.sin(heading), np.cos(heading)])
+            axis = centre[[0, 2]] + np.linspace(-length / 2, length / 2, 64)[:, None] * direction
+            if all(_apart(axis, radius, other, r) for other, r in placed):
+                break
+        placed.append((axis, radius))
         # the pipe frame: y along the pipe axis, lying in the seabed plane
         R_seabed_pipe = rot_ypr(yaw=heading, pitch=np.pi / 2, roll=0.0)
         objects.append(

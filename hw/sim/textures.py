@@ -44,13 +44,21 @@ def noise2(u: np.ndarray, v: np.ndarray, *, texel_m: float, seed: int) -> np.nda
     return out.reshape(-1)[:n]
 
 
-def noise3(points: np.ndarray, *, texel_m: float, seed: int) -> np.ndarray:
-    """Triplanar noise of (N, 3) object-frame points, metres; (N,) float32, mean ~0.5."""
+def noise3(points: np.ndarray, normals: np.ndarray, *, texel_m: float, seed: int) -> np.ndarray:
+    """Triplanar noise on a surface: (N,) float32 in [0, 1] with mean ~0.5.
+
+    Args:
+        points: (N, 3) object-frame points, metres.
+        normals: (N, 3) object-frame unit normals; the three planar lookups are weighted by the
+            squared normal components, so no surface sees a stretched projection.
+    """
     x, y, z = (np.ascontiguousarray(points[:, i]) for i in range(3))
-    total = noise2(x, y, texel_m=texel_m, seed=seed)
-    total += noise2(y + 17.3, z, texel_m=texel_m, seed=seed + 1)
-    total += noise2(z + 31.7, x, texel_m=texel_m, seed=seed + 2)
-    return np.clip((total / 3.0 - 0.5) * 1.8 + 0.5, 0.0, 1.0)
+    weights = np.square(normals, dtype=np.float32)
+    weights /= np.maximum(weights.sum(axis=1, keepdims=True), 1e-12)
+    total = weights[:, 2] * noise2(x, y, texel_m=texel_m, seed=seed)
+    total += weights[:, 0] * noise2(y + 17.3, z, texel_m=texel_m, seed=seed + 1)
+    total += weights[:, 1] * noise2(z + 31.7, x, texel_m=texel_m, seed=seed + 2)
+    return np.clip((total - 0.5) * 1.3 + 0.5, 0.0, 1.0)
 
 
 def tinted(

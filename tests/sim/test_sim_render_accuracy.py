@@ -1,0 +1,61 @@
+"""Rendered images against the geometry: chessboard corners in air, focal length in water."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from conftest import Detector, corner_errors, true_corners_mount
+
+from hw.sim import SimRig
+
+
+@pytest.mark.slow
+def test_air_corners_match_the_true_projection(detector: Detector) -> None:
+    """OpenCV corners in full-size, 2x2-supersampled air images within 0.3 px (median)."""
+    sim = SimRig(target="chessboard", supersample=2, seed=11)
+    pattern = (sim.board.cols, sim.board.rows)
+    errors = []
+    for _ in range(1):
+        truth = sim.truth()
+        rvec, _ = cv2.Rodrigues(np.array(truth["R_left_board"]))
+        tvec = np.array(truth["T_left_board"])
+        camera = sim.cameras["left"]
+        expected, _ = cv2.projectPoints(sim.board.corners(), rvec, tvec, camera.K, camera.dist)
+        corners = detector(sim.render_side("left"), pattern)
+        assert corners is not None
+        errors.append(corner_errors(corners, expected.reshape(-1, 2)))
+        right = detector(sim.render_side("right"), pattern)
+        assert right is not None
+        errors.append(corner_errors(right, sim.project("right", true_corners_mount(sim))))
+    assert np.median(np.concatenate(errors)) < 0.3
+
+
+def test_half_size_corners_match_in_water_too(detector: Detector) -> None:
+    """The exact refractive projection (``SimRig.project``) predicts the corners behind the port."""
+    sim = SimRig(target="chessboard", medium="water", supersample=2, image_scale=0.5, seed=12)
+    corners = detector(sim.render_side("left"), (sim.board.cols, sim.board.rows))
+    assert corners is not None
+    errors = corner_errors(corners, sim.project("left", true_corners_mount(sim)))
+    assert np.median(errors) < 0.3
+
+
+@pytest.mark.slow
+def test_water_focal_length_is_n_water_times_air(detector: Detector) -> None:
+    """A plain pinhole calibration behind the flat port sees fx about n_water times the air fx."""
+    sim = SimRig(target="chessboard", medium="water", supersample=2, image_scale=0.5, seed=13)
+    pattern = (sim.board.cols, sim.board.rows)
+    object_points, image_points = [], []
+    for k in range(12):
+        if k:
+            sim.next_view()
+        corners = detector(sim.render_side("left"), pattern)
+        if corners is not None:
+            object_points.append(sim.board.corners().astype(np.float32))
+            image_points.append(corners.astype(np.float32))
+    assert len(object_points) >= 10
+    rms, K, _, _, _ = cv2.calibrateCamera(object_points, image_points, sim.image_size, None, None)
+    fx_air = sim.cameras["left"].K[0, 0]
+    assert rms < 0.5
+    assert K[0, 0] / fx_air == pytest.approx(sim.rig.n_water, rel=0.03)
+    assert K[1, 1] / fx_air == pytest.approx(sim.rig.n_water, rel=0.03)
