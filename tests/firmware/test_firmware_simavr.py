@@ -152,6 +152,9 @@ class Rig:
         self.link = SerialLink(avr.pty, ping_interval_s=ping_interval_s)
         self.link.start()
         self.telemetry = TelemetryReader(self.link)
+        self._arrivals = 0  # TEL lines received (counted on the link's reader thread)
+        self._arrived: TelemetrySample | None = None  # the latest of them
+        self.telemetry.subscribe(self._count)
         self.stepper = StepperController(self.link)
         self.pulses_at_reset = avr.pulses()
         avr.ask("reset")
@@ -161,14 +164,16 @@ class Rig:
         return any(tuple(e.args) == args for e in self.telemetry.events)
 
     def next_sample(self, timeout_s: float = 3.0) -> TelemetrySample:
-        """The first TEL sent after this call."""
-        start = time.time()
-        assert wait_for(
-            lambda: (s := self.telemetry.latest()) is not None and s.t_host_s > start, timeout_s
-        )
-        sample = self.telemetry.latest()
-        assert sample is not None
-        return sample
+        """A TEL whose readings were taken after this call: the second one to arrive after it
+        (the first may have been sampled just before the call, and still on the line)."""
+        wanted = self._arrivals + 2
+        assert wait_for(lambda: self._arrivals >= wanted, timeout_s), "no TEL"
+        assert self._arrived is not None
+        return self._arrived
+
+    def _count(self, sample: TelemetrySample) -> None:
+        self._arrived = sample
+        self._arrivals += 1
 
     def pulses(self) -> tuple[int, int]:
         now = self.avr.pulses()
