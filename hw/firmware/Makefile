@@ -6,6 +6,9 @@
 #   make simavr     build the simavr runner (build-sim/vergecal-avr)
 #   make upload     flash a real Nano on MONITOR_PORT (default /dev/ttyUSB0)
 #   make clean
+#   PULSES_PER_STEP=N STEP_PERIOD_US=US (on any of them): driver pulses per logical step and the
+#   time of one logical step (defaults in vergecal_rig/config.h: 16 and 100000). Run `make clean`
+#   after changing them.
 #
 # Needs the Debian packages of scripts/system-deps.sh (arduino-mk, arduino-core-avr, gcc-avr,
 # avr-libc, simavr, libsimavr-dev, libelf-dev, pkg-config, g++).
@@ -13,6 +16,12 @@
 CXX      ?= g++
 CC       ?= gcc
 HOST_CXXFLAGS := -std=c++17 -Wall -Wextra -Werror -O1 -g
+ifdef PULSES_PER_STEP
+HOST_CXXFLAGS += -DVC_PULSES_PER_STEP=$(PULSES_PER_STEP)
+endif
+ifdef STEP_PERIOD_US
+HOST_CXXFLAGS += -DVC_STEP_PERIOD_US=$(STEP_PERIOD_US)UL
+endif
 SIM_CFLAGS    := -std=gnu11 -Wall -Wextra -Werror -O2
 
 CORE_SRCS := $(wildcard vergecal_rig/*.cpp)

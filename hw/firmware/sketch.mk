@@ -18,6 +18,13 @@ LOCAL_C_SRCS   =
 LOCAL_CC_SRCS  =
 LOCAL_AS_SRCS  =
 LOCAL_PDE_SRCS =
+# Motion settings (config.h): `make PULSES_PER_STEP=8 STEP_PERIOD_US=50000`.
+ifdef PULSES_PER_STEP
+CPPFLAGS      += -DVC_PULSES_PER_STEP=$(PULSES_PER_STEP)
+endif
+ifdef STEP_PERIOD_US
+CPPFLAGS      += -DVC_STEP_PERIOD_US=$(STEP_PERIOD_US)UL
+endif
 # A TX ring that holds a whole line, so a TEL does not stall the loop (and the step pulses).
 CPPFLAGS      += -Ivergecal_rig -DSERIAL_TX_BUFFER_SIZE=160
 # Debian's avr-gcc 5.4 defines DECIMAL_DIG in <float.h> for C99 only, and the Arduino 1.8.7 core's

@@ -214,11 +214,15 @@ void run_vectors(const std::string& path) {
   std::unique_ptr<Rig> rig;
   std::string session;
   std::vector<std::string> pending;  // messages since the last send/raw/expect
+  int framing_vectors = 0;
+  int sessions = 0;
   while (std::getline(file, line)) {
     ++number;
     if (line.empty() || line[0] == '#') continue;
     const std::vector<std::string> f = split(line, "\t");
     const std::string where = path + ":" + std::to_string(number) + " " + session;
+    if (f[0] == "decode" || f[0] == "encode") ++framing_vectors;
+    if (f[0] == "session") ++sessions;
     if (f[0] == "decode" && f.size() == 3) {
       const std::string got = describe_decode(unescape(f[1]));
       check(got == f[2], where + " decode: expected [" + f[2] + "], got [" + got + "]");
@@ -255,6 +259,8 @@ void run_vectors(const std::string& path) {
     }
   }
   if (rig) expect_messages(path + " end of session " + session, "-", pending);
+  check(framing_vectors > 0 && sessions > 0, "vectors.txt has framing vectors and sessions");
+  std::printf("vectors: %d decode/encode, %d sessions\n", framing_vectors, sessions);
 }
 
 // ---- what the vectors cannot say
