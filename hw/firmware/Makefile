@@ -31,7 +31,8 @@ HOST_TEST := build-host/vectors_test
 SIM       := build-sim/vergecal-avr
 VECTORS   := ../protocol/vectors.txt
 
-.PHONY: all sketch size test host-test simavr upload clean tools-avr tools-sim
+.PHONY: all sketch size test host-test simavr upload clean tools-avr tools-sim \
+        reset do_upload do_eeprom error_on_caterina
 
 all: sketch size
 
@@ -54,6 +55,10 @@ size: sketch
 
 upload: tools-avr
 	$(MAKE) -f sketch.mk upload
+
+# arduino-mk's upload runs `$(MAKE) reset` and `$(MAKE) do_upload`, which land here: pass them on.
+reset do_upload do_eeprom error_on_caterina:
+	$(MAKE) -f sketch.mk $@
 
 $(HOST_TEST): test/vectors_test.cpp test/fake_hal.h $(CORE_SRCS) $(CORE_HDRS)
 	@mkdir -p $(dir $@)
