@@ -6,6 +6,8 @@ AVR_TOOLS_DIR ?= /usr
 BOARD_TAG     = nano
 BOARD_SUB     = atmega328
 MONITOR_PORT  ?= /dev/ttyUSB0
+# Debian's avrdude configuration (arduino-mk would look for $(AVR_TOOLS_DIR)/etc/avrdude.conf).
+AVRDUDE_CONF  ?= /etc/avrdude.conf
 TARGET        = vergecal_rig
 OBJDIR        = build-nano
 # No sketchbook or preferences from $HOME: the build depends on the checkout only.
