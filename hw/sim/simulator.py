@@ -96,6 +96,16 @@ class SimRig:
         return self.cameras["left"].image_size
 
     @property
+    def renderer(self) -> Renderer:
+        """The renderer (its cached camera rays serve benchmarks and diagnostics)."""
+        return self._renderer
+
+    @property
+    def objects(self) -> list[SceneObject]:
+        """The objects of the current view (meshes in their own frames, poses, albedo)."""
+        return list(self._objects)
+
+    @property
     def steps(self) -> tuple[int, int]:
         """(left, right) commanded step positions."""
         return self.mount.steps
