@@ -168,7 +168,10 @@ class Renderer:
 
     def expose(self, radiance: np.ndarray) -> np.ndarray:
         """Box-filter supersamples, add sensor noise, clip: (h, w, 3) uint8 BGR."""
-        pixels = radiance.mean(axis=2) * 255.0
+        if radiance.shape[2] == 1:
+            pixels = radiance[:, :, 0] * np.float32(255.0)
+        else:
+            pixels = radiance.mean(axis=2, dtype=np.float32) * np.float32(255.0)
         if self._rig.noise_sigma > 0:
             pixels += self._rng.standard_normal(pixels.shape, dtype=np.float32) * np.float32(
                 self._rig.noise_sigma

@@ -20,7 +20,8 @@ BOARD_DISTANCE_M = (0.6, 2.5)
 BOARD_TILT_RAD = np.radians(35.0)
 BOARD_ROLL_RAD = np.radians(15.0)
 BOARD_MARGIN_PX = 24.0  # at full size; scaled with the image
-BOARD_POSE_ATTEMPTS = 20000
+BOARD_POSE_BATCH = 256
+BOARD_POSE_BATCHES = 40
 
 
 class SimError(ValueError):
@@ -126,15 +127,21 @@ class SimRig:
     def project(self, side: str, points_mount: np.ndarray) -> np.ndarray:
         """True image positions of (N, 3) mount-frame points in camera ``side``: (N, 2) pixels.
 
-        In water the refraction of the port is included exactly (``port.air_ray_of``).
+        In water the refraction of the port is included exactly (``port.air_ray_of``). Points
+        behind the camera (in water: not beyond the port) give NaN.
         """
         points_cam = apply(self.T_cam_mount(side), np.asarray(points_mount, dtype=np.float64))
         camera = self.cameras[side]
-        if np.any(points_cam[:, 2] <= 0):
-            return np.full((len(points_cam), 2), np.nan)
+        out = np.full((len(points_cam), 2), np.nan)
         if self.medium == "water":
-            return camera.distort(air_ray_of(points_cam, self.rig.port, n_water=self.rig.n_water))
-        return camera.project(points_cam)
+            port = self.rig.port
+            ok = points_cam[:, 2] > port.distance_m + port.thickness_m
+            xy = air_ray_of(points_cam[ok], port, n_water=self.rig.n_water)
+        else:
+            ok = points_cam[:, 2] > 0
+            xy = points_cam[ok, :2] / points_cam[ok, 2:3]
+        out[ok] = camera.distort(xy)
+        return out
 
     def next_view(self) -> None:
         """Chessboard: a new random board pose; pipes: a new pipe layout; scene: unchanged."""
@@ -212,7 +219,12 @@ class SimRig:
         self._caster = SceneCaster(objects)
 
     def _sample_board_pose(self) -> np.ndarray:
-        """A random T_mount_board with every corner inside both images (with a margin)."""
+        """A random T_mount_board with every corner inside both images (with a margin).
+
+        Candidates are drawn in batches: the board centre on the ray of a random left pixel at a
+        random depth, random tilts; the first candidate that both cameras see whole (and from the
+        printed side) is taken.
+        """
         rng = self._view_rng
         corners = self.board.corners()
         centre = corners.mean(axis=0)
@@ -220,41 +232,48 @@ class SimRig:
         camera = self.cameras["left"]
         w, h = camera.image_size
         margin = BOARD_MARGIN_PX * self.image_scale
-        for _ in range(BOARD_POSE_ATTEMPTS):
-            z = rng.uniform(*BOARD_DISTANCE_M)
-            u, v = rng.uniform(0, w), rng.uniform(0, h)
-            ray = np.append(camera.undistort(np.array([[u, v]]))[0], 1.0)
-            R_left_board = rot_ypr(
-                yaw=rng.uniform(-BOARD_TILT_RAD, BOARD_TILT_RAD),
-                pitch=rng.uniform(-BOARD_TILT_RAD, BOARD_TILT_RAD),
-                roll=rng.uniform(-BOARD_ROLL_RAD, BOARD_ROLL_RAD),
+        n = BOARD_POSE_BATCH
+        for _ in range(BOARD_POSE_BATCHES):
+            depth = rng.uniform(*BOARD_DISTANCE_M, n)
+            pixels = rng.uniform((0, 0), (w, h), (n, 2))
+            angles = rng.uniform(
+                (-BOARD_TILT_RAD, -BOARD_TILT_RAD, -BOARD_ROLL_RAD),
+                (BOARD_TILT_RAD, BOARD_TILT_RAD, BOARD_ROLL_RAD),
+                (n, 3),
             )
-            T_left_board = rigid(R_left_board, ray * z - R_left_board @ centre)
-            T_mount_board = T_mount_left @ T_left_board
-            corners_mount = apply(T_mount_board, corners)
-            if all(
-                _inside(self.project(side, corners_mount), (w, h), margin) for side in SIDES
-            ) and self._faces_both(T_mount_board):
-                return T_mount_board
-        raise SimError("no board pose is visible to both cameras at this verge position")
+            rays = np.column_stack([camera.undistort(pixels), np.ones(n)])
+            R_left_board = np.stack([rot_ypr(yaw=a, pitch=b, roll=c) for a, b, c in angles])
+            T_left_board = rays * depth[:, None] - R_left_board @ centre
+            corners_left = np.einsum("nij,mj->nmi", R_left_board, corners) + T_left_board[:, None]
+            corners_mount = apply(T_mount_left, corners_left.reshape(-1, 3))
+            good = np.ones(n, dtype=bool)
+            for side in SIDES:
+                image = self.project(side, corners_mount).reshape(n, -1, 2)
+                good &= _inside(image, (w, h), margin)
+                centre_left = apply(self.T_cam_mount("left"), self.pose(side).t_mount_cam[None])[0]
+                centre_board = np.einsum("nji,nj->ni", R_left_board, centre_left - T_left_board)
+                # the printed side (board z < 0), under ~75 degrees off the board normal
+                good &= centre_board[:, 2] < -0.25 * np.linalg.norm(centre_board, axis=1)
+            if np.any(good):
+                k = int(np.argmax(good))
+                return T_mount_left @ rigid(R_left_board[k], T_left_board[k])
+        raise SimError(
+            f"no {self.board.cols}x{self.board.rows} board pose at 0.6-2.5 m is visible to both "
+            f"cameras at steps {self.steps} in {self.medium}"
+        )
 
-    def _faces_both(self, T_mount_board: np.ndarray) -> bool:
-        """Both optical centres on the printed side (board z < 0), under ~75 degrees off normal."""
-        for side in SIDES:
-            centre_board = apply(invert(T_mount_board), self.pose(side).t_mount_cam[None, :])[0]
-            if centre_board[2] > -0.25 * np.linalg.norm(centre_board):
-                return False
-        return True
 
-
-def _inside(pixels: np.ndarray, size: tuple[int, int], margin: float) -> bool:
+def _inside(pixels: np.ndarray, size: tuple[int, int], margin: float) -> np.ndarray:
+    """(n,) bool: all (n, m, 2) pixels of each candidate finite and ``margin`` inside the image."""
     w, h = size
-    return bool(
-        np.all(np.isfinite(pixels))
-        and np.all(pixels >= margin)
-        and np.all(pixels[:, 0] <= w - 1 - margin)
-        and np.all(pixels[:, 1] <= h - 1 - margin)
-    )
+    with np.errstate(invalid="ignore"):
+        ok = (
+            (pixels[..., 0] >= margin)
+            & (pixels[..., 1] >= margin)
+            & (pixels[..., 0] <= w - 1 - margin)
+            & (pixels[..., 1] <= h - 1 - margin)
+        )
+    return np.all(ok, axis=-1)
 
 
 def _object_truth(obj: SceneObject, T_left_mount: np.ndarray) -> dict[str, Any]:

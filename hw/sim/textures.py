@@ -52,12 +52,22 @@ def noise3(points: np.ndarray, normals: np.ndarray, *, texel_m: float, seed: int
         normals: (N, 3) object-frame unit normals; the three planar lookups are weighted by the
             squared normal components, so no surface sees a stretched projection.
     """
-    x, y, z = (np.ascontiguousarray(points[:, i]) for i in range(3))
+    coords = [np.ascontiguousarray(points[:, i]) for i in range(3)]
     weights = np.square(normals, dtype=np.float32)
     weights /= np.maximum(weights.sum(axis=1, keepdims=True), 1e-12)
-    total = weights[:, 2] * noise2(x, y, texel_m=texel_m, seed=seed)
-    total += weights[:, 0] * noise2(y + 17.3, z, texel_m=texel_m, seed=seed + 1)
-    total += weights[:, 1] * noise2(z + 31.7, x, texel_m=texel_m, seed=seed + 2)
+    total = np.zeros(len(points), dtype=np.float32)
+    # (plane normal axis, u axis, v axis, offset): lookups only where the weight matters, so a
+    # wall or a floor costs one lookup, not three
+    for axis, u, v, offset in ((2, 0, 1, 0.0), (0, 1, 2, 17.3), (1, 2, 0, 31.7)):
+        rows = np.flatnonzero(weights[:, axis] > 1e-4)
+        if len(rows) == len(points):
+            total += weights[:, axis] * noise2(
+                coords[u] + offset, coords[v], texel_m=texel_m, seed=seed + axis
+            )
+        elif len(rows):
+            total[rows] += weights[rows, axis] * noise2(
+                coords[u][rows] + offset, coords[v][rows], texel_m=texel_m, seed=seed + axis
+            )
     return np.clip((total - 0.5) * 1.3 + 0.5, 0.0, 1.0)
 
 

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from hw.sim import SimRig, capture
+from hw.sim import SimError, SimRig, capture
 from hw.sim.geometry import apply, invert, rigid
 
 FAST = {"image_scale": 0.25, "supersample": 1}
@@ -113,3 +113,11 @@ def test_bad_arguments(tmp_path: Path) -> None:
     blocker.write_text("")
     with pytest.raises(OSError):
         capture(blocker / "out", pairs=1, **FAST)
+
+
+def test_verged_board_views_or_a_clear_error(tmp_path: Path) -> None:
+    """Converged 4 steps in air the cameras still share a board; 6 steps (33.75 deg each) not."""
+    truth = capture(tmp_path / "a", target="chessboard", pairs=2, verge_steps=-4, **FAST)
+    assert truth["steps"] == [-4, -4] and truth["baseline_m"] < 0.29
+    with pytest.raises(SimError, match="visible to both cameras at steps"):
+        capture(tmp_path / "b", target="chessboard", pairs=1, verge_steps=-6, **FAST)
