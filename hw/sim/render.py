@@ -100,12 +100,9 @@ class SceneCaster:
     ) -> np.ndarray:
         """(N, 3) float32 BGR albedo of hit points, each evaluated in its object's own frame."""
         out = np.zeros((len(points_mount), 3), dtype=np.float32)
-        order = np.argsort(geometry_ids, kind="stable")
-        sorted_ids = geometry_ids[order]
         for geometry_id, k in self._object_of_id.items():
-            lo, hi = np.searchsorted(sorted_ids, [geometry_id, geometry_id + 1])
-            if hi > lo:
-                rows = order[lo:hi]
+            rows = np.flatnonzero(geometry_ids == geometry_id)
+            if len(rows):
                 R = self._T_object_mount[k][:3, :3].astype(np.float32)
                 t = self._T_object_mount[k][:3, 3].astype(np.float32)
                 points_obj = points_mount[rows] @ R.T + t

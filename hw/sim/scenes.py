@@ -75,6 +75,7 @@ class SceneObject:
         axis: (3,) object-frame unit axis (bars, pipes) or None.
         radius_m: radius of round objects, metres, or None.
         length_m: length along the axis, metres, or None.
+        width_m: side of square bars, metres, or None.
         truth: whether the object is reported in the truth (walls and seabed are not).
     """
 
@@ -87,6 +88,7 @@ class SceneObject:
     axis: np.ndarray | None = None
     radius_m: float | None = None
     length_m: float | None = None
+    width_m: float | None = None
     truth: bool = True
 
 
@@ -172,6 +174,7 @@ def _bar(name: str, x: float, z: float, *, width: float, floor_y: float, seed: i
         reference_m=np.array([0.0, height / 2 - floor_y, 0.0]),
         axis=np.array([0.0, 1.0, 0.0]),
         length_m=height,
+        width_m=width,
     )
 
 

@@ -277,7 +277,7 @@ def _inside(pixels: np.ndarray, size: tuple[int, int], margin: float) -> np.ndar
 
 
 def _object_truth(obj: SceneObject, T_left_mount: np.ndarray) -> dict[str, Any]:
-    """Name, kind, reference position (left camera frame, metres), z_m, range_m, axis, radius."""
+    """Name, kind, reference position (left camera frame, metres), z_m, range_m, axis, sizes."""
     T_left_object = T_left_mount @ obj.T_mount_object
     position = apply(T_left_object, obj.reference_m[None, :])[0]
     out: dict[str, Any] = {
@@ -294,4 +294,6 @@ def _object_truth(obj: SceneObject, T_left_mount: np.ndarray) -> dict[str, Any]:
         out["radius_m"] = obj.radius_m
     if obj.length_m is not None:
         out["length_m"] = obj.length_m
+    if obj.width_m is not None:
+        out["width_m"] = obj.width_m
     return out
