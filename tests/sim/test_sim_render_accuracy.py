@@ -31,13 +31,17 @@ def test_air_corners_match_the_true_projection(detector: Detector) -> None:
     assert np.median(np.concatenate(errors)) < 0.3
 
 
-def test_half_size_corners_match_in_water_too(detector: Detector) -> None:
-    """The exact refractive projection (``SimRig.project``) predicts the corners behind the port."""
+def test_half_size_corners_match_in_water_when_verged(detector: Detector) -> None:
+    """The exact refractive projection (``SimRig.project``) predicts the corners behind the port,
+    in both cameras of a verged, tilted, loose mount."""
     sim = SimRig(target="chessboard", medium="water", supersample=2, image_scale=0.5, seed=12)
-    corners = detector(sim.render_side("left"), (sim.board.cols, sim.board.rows))
-    assert corners is not None
-    errors = corner_errors(corners, sim.project("left", true_corners_mount(sim)))
-    assert np.median(errors) < 0.3
+    sim.set_steps(-1, -1)
+    sim.next_view()
+    for side in ("left", "right"):
+        corners = detector(sim.render_side(side), (sim.board.cols, sim.board.rows))
+        assert corners is not None
+        errors = corner_errors(corners, sim.project(side, true_corners_mount(sim)))
+        assert np.median(errors) < 0.3
 
 
 @pytest.mark.slow
