@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import open3d as o3d
@@ -48,10 +49,40 @@ class CameraRays:
     shape: tuple[int, int, int]
 
 
+_RAY_CACHE: dict[tuple[Any, ...], CameraRays] = {}
+RAY_CACHE_SIZE = 4  # camera ray sets kept per process (a full-size 2x2 set is ~130 MB)
+
+
 def camera_rays(
     camera: PinholeCamera, *, medium: str, rig: RigDescription, supersample: int
 ) -> CameraRays:
-    """Compute the rays of ``camera`` once (pixel rays, then the port in water)."""
+    """The rays of ``camera`` (pixel rays, then the port in water), read-only.
+
+    They depend only on the camera, the medium, the port and the water, so the last
+    ``RAY_CACHE_SIZE`` sets are shared by every ``SimRig`` of the process (a new session at another
+    verge position does not pay the set-up again).
+    """
+    key = (
+        camera.K.tobytes(),
+        camera.dist.tobytes(),
+        camera.image_size,
+        supersample,
+        medium,
+        (rig.port, rig.n_water) if medium == "water" else None,
+    )
+    if key not in _RAY_CACHE:
+        while len(_RAY_CACHE) >= RAY_CACHE_SIZE:
+            del _RAY_CACHE[next(iter(_RAY_CACHE))]
+        rays = _compute_rays(camera, medium=medium, rig=rig, supersample=supersample)
+        for array in (rays.origins, rays.directions, rays.valid):
+            array.flags.writeable = False
+        _RAY_CACHE[key] = rays
+    return _RAY_CACHE[key]
+
+
+def _compute_rays(
+    camera: PinholeCamera, *, medium: str, rig: RigDescription, supersample: int
+) -> CameraRays:
     rays = camera.pixel_rays(supersample=supersample)
     shape = (rays.shape[0], rays.shape[1], rays.shape[2])
     directions = rays.reshape(-1, 3)
@@ -138,7 +169,7 @@ class Renderer:
         self._rays: dict[str, CameraRays] = {}
 
     def rays(self, side: str) -> CameraRays:
-        """The cached rays of camera ``side``."""
+        """The rays of camera ``side`` (computed on first use, then cached)."""
         if side not in self._rays:
             self._rays[side] = camera_rays(
                 self._cameras[side],
