@@ -12,23 +12,19 @@ from hw.sim import SimRig
 
 @pytest.mark.slow
 def test_air_corners_match_the_true_projection(detector: Detector) -> None:
-    """OpenCV corners in full-size, 2x2-supersampled air images within 0.3 px (median)."""
+    """OpenCV corners in a full-size, 2x2-supersampled air image within 0.3 px (median) of
+    ``cv2.projectPoints`` with the true pose, K and dist (the right camera: the water test)."""
     sim = SimRig(target="chessboard", supersample=2, seed=11)
-    pattern = (sim.board.cols, sim.board.rows)
-    errors = []
-    for _ in range(1):
-        truth = sim.truth()
-        rvec, _ = cv2.Rodrigues(np.array(truth["R_left_board"]))
-        tvec = np.array(truth["T_left_board"])
-        camera = sim.cameras["left"]
-        expected, _ = cv2.projectPoints(sim.board.corners(), rvec, tvec, camera.K, camera.dist)
-        corners = detector(sim.render_side("left"), pattern)
-        assert corners is not None
-        errors.append(corner_errors(corners, expected.reshape(-1, 2)))
-        right = detector(sim.render_side("right"), pattern)
-        assert right is not None
-        errors.append(corner_errors(right, sim.project("right", true_corners_mount(sim))))
-    assert np.median(np.concatenate(errors)) < 0.3
+    truth = sim.truth()
+    rvec, _ = cv2.Rodrigues(np.array(truth["R_left_board"]))
+    tvec = np.array(truth["T_left_board"])
+    camera = sim.cameras["left"]
+    expected, _ = cv2.projectPoints(sim.board.corners(), rvec, tvec, camera.K, camera.dist)
+    corners = detector(sim.render_side("left"), (sim.board.cols, sim.board.rows))
+    assert corners is not None
+    errors = corner_errors(corners, expected.reshape(-1, 2))
+    assert np.median(errors) < 0.3
+    assert np.percentile(errors, 95) < 0.5
 
 
 def test_half_size_corners_match_in_water_when_verged(detector: Detector) -> None:
