@@ -115,6 +115,10 @@ class SimRig:
         """Move the mount to absolute steps (each moved camera draws new slop)."""
         self.mount.set_steps(left, right)
 
+    def verge(self, n: int) -> None:
+        """Add ``n`` steps to both cameras (``n < 0`` converges)."""
+        self.mount.verge(n)
+
     def pose(self, side: str) -> CameraPose:
         """True pose of camera ``side`` in the mount frame."""
         return self.mount.pose(side)

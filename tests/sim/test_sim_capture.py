@@ -121,3 +121,16 @@ def test_verged_board_views_or_a_clear_error(tmp_path: Path) -> None:
     assert truth["steps"] == [-4, -4] and truth["baseline_m"] < 0.29
     with pytest.raises(SimError, match="visible to both cameras at steps"):
         capture(tmp_path / "b", target="chessboard", pairs=1, verge_steps=-6, **FAST)
+
+
+def test_simrig_moves_and_reports_its_steps() -> None:
+    sim = SimRig(target="scene", image_scale=0.1, seed=2)
+    sim.verge(-2)
+    sim.set_steps(sim.steps[0], sim.steps[1] + 1)
+    truth = sim.truth()
+    assert sim.steps == (-2, -1) and truth["steps"] == [-2, -1]
+    assert truth["left"]["commanded_yaw_deg"] == pytest.approx(11.25)
+    assert truth["right"]["commanded_yaw_deg"] == pytest.approx(-5.625)
+    left, right = sim.render()
+    assert left.shape == right.shape == (sim.image_size[1], sim.image_size[0], 3)
+    assert left.dtype == np.uint8
