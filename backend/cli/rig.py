@@ -19,6 +19,9 @@ from backend.cli.errors import CliError
 if TYPE_CHECKING:
     from hw.serial import SerialLink, StepperController, TelemetrySample
 
+_BOOT_S = 3.0
+"""Wait this long for the controller's first line after opening its port, seconds."""
+
 _MOVES = {
     "move": "relative move of one axis",
     "goto": "absolute move of one axis",
@@ -118,6 +121,9 @@ def _open_link(args: argparse.Namespace) -> SerialLink:
         link.start()
     except (LinkDown, ValueError) as exc:
         raise CliError(str(exc)) from exc
+    if not link.wait_heard(_BOOT_S):  # a Nano resets when its port opens
+        link.close()
+        raise CliError(f"nothing from {args.port} for {_BOOT_S:g} s: is the rig controller there?")
     return link
 
 

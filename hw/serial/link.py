@@ -184,6 +184,7 @@ class SerialLink:
         self._pending: dict[int, _Pending] = {}
         self._ping_seqs: deque[int] = deque(maxlen=32)
         self._last_tx = time.monotonic()
+        self._heard = threading.Event()
         self._splitter = LineSplitter()
         self._subscribers: Callbacks[Message] = Callbacks(logger, "link subscriber")
         self._counts: Counter[str] = Counter()
@@ -258,6 +259,17 @@ class SerialLink:
                 gaps=list(self._gaps),
                 callback_errors=self._subscribers.errors,
             )
+
+    def wait_heard(self, timeout_s: float) -> bool:
+        """Wait until a good line has arrived since the port was (re)opened.
+
+        A real Nano resets when its port is opened and boots for a second or two; waiting for its
+        first line (``EVT BOOT`` or a ``TEL``) before the first command avoids a timeout.
+
+        Returns:
+            True once the controller was heard, False after ``timeout_s`` seconds.
+        """
+        return self._heard.wait(timeout_s)
 
     def subscribe(self, callback: Callable[[Message], None]) -> None:
         """Call ``callback(message)`` for every good line that is not a reply (TEL, STA, EVT).
@@ -389,6 +401,7 @@ class SerialLink:
                 self._bad[exc.reason] += 1
             return
         self._count("lines_rx")
+        self._heard.set()
         if msg.type in ("ACK", "NAK"):
             self._on_reply(msg)
         else:
@@ -418,6 +431,7 @@ class SerialLink:
             write_timeout=_WRITE_TIMEOUT_S,
         )
         self._splitter = LineSplitter()
+        self._heard.clear()
         self._port = port
         with self._state_lock:
             self._connected = True

@@ -180,3 +180,15 @@ def test_a_loop_url_talks_to_itself() -> None:
             link.command("PING")
         eventually(lambda: len(got) == 1, "the echo")
     assert got[0].type == "PING"
+
+
+def test_wait_heard_tells_a_talking_controller_from_a_silent_port() -> None:
+    with simulated_link() as (_, link):
+        assert link.wait_heard(PATIENCE_S)
+    master, slave = os.openpty()  # a port where nobody answers
+    try:
+        with SerialLink(os.ttyname(slave), ping_interval_s=None) as link:
+            assert not link.wait_heard(0.3)
+    finally:
+        os.close(master)
+        os.close(slave)
