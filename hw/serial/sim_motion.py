@@ -25,7 +25,7 @@ class MotionConfig:
     """
 
     pulses_per_step: int = 64
-    pulse_rate_hz: float = 800.0
+    pulse_rate_hz: float = 640.0
     deg_per_step: float = 5.625
     slop_deg: float = 0.3
 

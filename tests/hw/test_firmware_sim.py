@@ -79,7 +79,7 @@ def test_positions_advance_one_step_per_step_period() -> None:
 
 
 def test_stop_mid_move_stays_at_the_current_step() -> None:
-    host = Host(FirmwareSim())
+    host = Host(FirmwareSim(motion=MotionConfig(pulses_per_step=64, pulse_rate_hz=800.0)))
     host.send("GOTO", "L", 8)
     host.wait(0.25, ping_every_s=None)  # three steps of 80 ms done
     assert host.send("STOP")[0].args == (str(host.seq), "STOP")
