@@ -4,6 +4,7 @@ the heartbeat, and the port vanishing and coming back."""
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections.abc import Callable
 
@@ -192,3 +193,27 @@ def test_wait_heard_tells_a_talking_controller_from_a_silent_port() -> None:
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_a_command_in_flight_when_the_port_vanishes_gets_link_down(tmp_path) -> None:
+    with simulated_link(link_path=str(tmp_path / "rig"), ack_timeout_s=1.0) as (server, link):
+        server.drop_to_host(10, "ACK")  # the command waits for a reply that never comes
+        errors: list[BaseException] = []
+
+        def send() -> None:
+            try:
+                link.command("PING")
+            except Exception as exc:
+                errors.append(exc)
+
+        def commands_sent() -> int:
+            stats = link.stats
+            return stats.lines_tx - stats.pings
+
+        before = commands_sent()
+        sender = threading.Thread(target=send)
+        sender.start()
+        eventually(lambda: commands_sent() > before, "the command is on its way")
+        server.vanish()
+        sender.join(PATIENCE_S)
+        assert [type(e) for e in errors] == [LinkDown]
