@@ -98,14 +98,13 @@ def run_simulate(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise CliError(f"cannot serve the simulator: {exc}") from exc
     stopped = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stopped.set())
+    for signum in (signal.SIGINT, signal.SIGTERM):  # SIGINT too: it may be ignored when inherited
+        signal.signal(signum, lambda *_: stopped.set())
     try:
         print(server.device_path, flush=True)
         print("firmware simulator running (Ctrl-C stops it)", file=sys.stderr, flush=True)
         while not stopped.wait(0.2):
             pass
-    except KeyboardInterrupt:
-        pass
     finally:
         server.close()
     return 0

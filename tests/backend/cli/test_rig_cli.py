@@ -101,5 +101,10 @@ def test_simulate_serves_the_rig_until_interrupted(tmp_path) -> None:
         assert json.loads(done.stdout)["positions"] == [2, 0]
     finally:
         sim.send_signal(signal.SIGINT)
-        assert sim.wait(timeout=30) == 0
+        try:
+            code = sim.wait(timeout=30)
+        finally:
+            if sim.poll() is None:
+                sim.kill()
+    assert code == 0
     assert not link.exists()
