@@ -338,7 +338,8 @@ class SerialLink:
                 port.write(line)
             except serial.SerialTimeoutException as exc:
                 raise LinkTimeout(f"write timed out: {exc}") from exc
-            except (serial.SerialException, OSError) as exc:
+            except (serial.SerialException, OSError, TypeError) as exc:
+                # TypeError: pyserial on a port the reader thread closed during the write.
                 self._set_down(f"write failed: {exc}")
                 raise LinkDown(self._down_reason) from exc
             self._last_tx = time.monotonic()
