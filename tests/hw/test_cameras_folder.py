@@ -15,8 +15,6 @@ from hw.cameras import SourceClosed, SourceError, find_pairs, open_source, scan_
 from hw.cameras.folder import FolderSource
 from hw.cameras.images import to_frame
 
-SHARED = Path(__file__).resolve().parents[3] / "shared" / "data" / "opencv_stereo_chessboard"
-
 
 def image(value: int, size: tuple[int, int] = (32, 24), *, grey: bool = False) -> np.ndarray:
     """A (h, w, 3) or (h, w) uint8 test image with a value-dependent pattern."""
@@ -39,17 +37,17 @@ def make_folder(root: Path, names: list[str], *, layout: str = "subfolders") -> 
     return root
 
 
-def test_shared_opencv_pairs_side_by_side() -> None:
+def test_shared_opencv_pairs_side_by_side(opencv_pairs: Path) -> None:
     names = ["01", "02", "03", "04", "05", "06", "07", "08", "09", "11", "12", "13", "14"]
-    assert [name for name, _, _ in find_pairs(SHARED)] == names
-    with open_source(f"file://{SHARED}") as source:
+    assert [name for name, _, _ in find_pairs(opencv_pairs)] == names
+    with open_source(f"file://{opencv_pairs}") as source:
         assert source.image_size == (640, 480)
         pairs = list(source)
         with pytest.raises(SourceClosed):
             source.read()
     assert [p.seq for p in pairs] == list(range(13))
     assert all(p.left.shape == (480, 640) and p.left.dtype == np.uint8 for p in pairs)
-    expected = cv2.imread(str(SHARED / "right11.jpg"), cv2.IMREAD_GRAYSCALE)
+    expected = cv2.imread(str(opencv_pairs / "right11.jpg"), cv2.IMREAD_GRAYSCALE)
     assert expected is not None and np.array_equal(pairs[9].right, expected)
     assert all(p.verge_steps is None and p.skew_s == 0.0 for p in pairs)
 

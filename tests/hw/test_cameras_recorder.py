@@ -12,8 +12,6 @@ from hw.cameras import FramePair, find_pairs, open_source
 from hw.cameras.pairs import FRAMES_COLUMNS
 from hw.cameras.recorder import Recorder
 
-SHARED = Path(__file__).resolve().parents[3] / "shared" / "data" / "opencv_stereo_chessboard"
-
 
 def assert_same_pairs(written: list[FramePair], read: list[FramePair]) -> None:
     assert len(read) == len(written)
@@ -42,11 +40,11 @@ def test_round_trip_from_the_simulator(tmp_path: Path) -> None:
     assert rows[3][5:] == ["-2", "1"]
 
 
-def test_round_trip_of_grey_pairs_without_steps(tmp_path: Path) -> None:
+def test_round_trip_of_grey_pairs_without_steps(tmp_path: Path, opencv_pairs: Path) -> None:
     out = tmp_path / "rec"
-    with open_source(f"file://{SHARED}") as source, Recorder(out) as recorder:
+    with open_source(f"file://{opencv_pairs}") as source, Recorder(out) as recorder:
         assert recorder.record(source, pairs=4) == 4
-    with open_source(f"file://{SHARED}") as source:
+    with open_source(f"file://{opencv_pairs}") as source:
         originals = [source.read() for _ in range(4)]
     with open_source(f"file://{out}") as source:
         copies = list(source)
@@ -55,15 +53,15 @@ def test_round_trip_of_grey_pairs_without_steps(tmp_path: Path) -> None:
         assert b.verge_steps is None
 
 
-def test_record_until_the_source_ends(tmp_path: Path) -> None:
+def test_record_until_the_source_ends(tmp_path: Path, opencv_pairs: Path) -> None:
     out = tmp_path / "rec"
-    with open_source(f"file://{SHARED}") as source, Recorder(out) as recorder:
+    with open_source(f"file://{opencv_pairs}") as source, Recorder(out) as recorder:
         assert recorder.record(source) == 13
         assert recorder.count == 13
 
 
-def test_recorder_refuses_to_overwrite_a_recording(tmp_path: Path) -> None:
-    with open_source(f"file://{SHARED}") as source, Recorder(tmp_path) as recorder:
+def test_recorder_refuses_to_overwrite_a_recording(tmp_path: Path, opencv_pairs: Path) -> None:
+    with open_source(f"file://{opencv_pairs}") as source, Recorder(tmp_path) as recorder:
         recorder.write(source.read())
     with pytest.raises(FileExistsError):
         Recorder(tmp_path)
