@@ -5,9 +5,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from conftest import Detector, corner_errors, true_corners_mount
 
 from hw.sim import SimRig
+from tests.sim.conftest import Detector, corner_errors, true_corners_mount
 
 
 @pytest.mark.slow
