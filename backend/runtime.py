@@ -19,6 +19,7 @@ import cv2
 from backend.config import SIMULATED, Settings
 from hw.cameras import FramePair, open_source
 from hw.cameras.base import SourceClosed, SourceError, StereoSource
+from hw.serial.errors import LinkDown
 from hw.serial.firmware_sim import FirmwareSim
 from hw.serial.link import SerialLink
 from hw.serial.pty_server import PtyServer
@@ -91,17 +92,22 @@ class RigRuntime:
                 self._pty = PtyServer(FirmwareSim())
                 self._pty.start()
                 url = self._pty.device_path
-            link = SerialLink(url)
-            link.start()
-        except Exception as exc:  # a missing port must not stop the service
-            log.warning("canister controller unavailable: %s", exc)
-            self._serial_status = PartStatus(False, f"{self._settings.serial}: {exc}")
+        except OSError as exc:
+            self._serial_status = PartStatus(False, f"firmware simulator: {exc}")
             return
+        link = SerialLink(url)
+        try:
+            link.start()
+            label = "firmware simulator" if self._pty is not None else url
+            self._serial_status = PartStatus(True, f"{label} on {url}")
+        except LinkDown as exc:  # a missing port must not stop the service: keep trying
+            log.warning("canister controller unavailable: %s", exc)
+            self._serial_status = PartStatus(False, f"{url}: {exc}")
+            link = SerialLink(url)
+            link.start(require_port=False)
         self.link = link
         self.stepper = StepperController(link)
         self.telemetry = TelemetryReader(link)
-        label = "firmware simulator" if self._pty is not None else url
-        self._serial_status = PartStatus(True, f"{label} on {url}")
 
     # -- cameras ----------------------------------------------------------------------------------
 
@@ -129,6 +135,9 @@ class RigRuntime:
             except (SourceError, ValueError, OSError) as exc:
                 log.warning("cameras: %s", exc)
                 self._camera_status = PartStatus(False, f"{url}: {exc}")
+            except Exception as exc:  # a bug or a library error: report it, never die silently
+                log.exception("camera source failed")
+                self._camera_status = PartStatus(False, f"{url}: {type(exc).__name__}: {exc}")
             self._stop.wait(CAMERA_RETRY_S)
 
     # -- what routes ask --------------------------------------------------------------------------
@@ -150,8 +159,11 @@ class RigRuntime:
     def status(self) -> dict[str, PartStatus]:
         """Health of each part: ``cameras`` and ``controller``."""
         serial = self._serial_status
-        if self.link is not None and not self.link.connected:
-            serial = PartStatus(False, f"{serial.detail}: disconnected, reconnecting")
+        if self.link is not None:
+            if self.link.connected and not serial.ok:
+                serial = self._serial_status = PartStatus(True, self.link.url)
+            elif not self.link.connected and serial.ok:
+                serial = PartStatus(False, f"{serial.detail}: disconnected, reconnecting")
         camera = self._camera_status
         pair = self.latest_pair()
         age_s = time.time() - pair.t_left if pair is not None else 0.0

@@ -123,3 +123,26 @@ def test_serve_bad_arguments_exit_2_with_one_line(args: list[str], message: str)
     proc = subprocess.run([VERGECAL, "serve", *args], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_a_controller_plugged_in_after_start_is_picked_up(tmp_path: Path) -> None:
+    from hw.serial.pty_server import serve_sim
+
+    port = tmp_path / "ttyRIG"
+    with serving(tmp_path, VERGECAL_SERIAL=str(port)) as base:
+        controller = json.loads(_wait_for(base, "/api/health"))["parts"]["controller"]
+        assert not controller["ok"] and "ttyRIG" in controller["detail"]
+        with serve_sim(link_path=str(port)):
+            for _ in range(100):
+                controller = json.loads(_wait_for(base, "/api/health"))["parts"]["controller"]
+                if controller["ok"]:
+                    break
+                time.sleep(0.1)
+            assert controller["ok"], controller
+            for _ in range(100):
+                samples = json.loads(_wait_for(base, "/api/rig/telemetry?limit=1"))
+                if samples:
+                    break
+                time.sleep(0.1)
+            assert samples and samples[0]["state"] == "IDLE"

@@ -52,9 +52,10 @@ def _public(sample: TelemetrySample) -> TelemetryPublic:
 @router.get("/telemetry")
 def telemetry(runtime: RuntimeDep, limit: int = 100) -> list[TelemetryPublic]:
     """The most recent telemetry samples, oldest first (at most ``limit``)."""
-    if runtime.telemetry is None:
+    samples = runtime.telemetry.samples() if runtime.telemetry is not None else []
+    if not samples and (runtime.link is None or not runtime.link.connected):
         raise HTTPException(503, "the canister controller is not connected")
-    return [_public(s) for s in runtime.telemetry.samples()[-max(limit, 1) :]]
+    return [_public(s) for s in samples[-max(limit, 1) :]]
 
 
 @router.get(
