@@ -142,8 +142,10 @@ class LineSplitter:
     """Split a byte stream into lines, with a bound on line length.
 
     Memory stays bounded: bytes past ``MAX_LINE_BYTES`` without a ``\\n`` are discarded up to the
-    next ``\\n``, and the over-long line is still yielded (cut to ``MAX_LINE_BYTES + 1`` bytes) so
-    that ``decode`` rejects and counts it as ``too_long``.
+    next ``\\n``, and the over-long line is still yielded, cut to its first ``MAX_LINE_BYTES + 1``
+    bytes plus ``\\n``, so that ``decode`` rejects and counts it as ``too_long`` (as the firmware's
+    line buffer does): even when ``decode`` strips a ``\\r`` at the cut, ``MAX_LINE_BYTES`` bytes
+    remain, one too many.
     """
 
     def __init__(self) -> None:
@@ -160,8 +162,8 @@ class LineSplitter:
                 self._append(data[start:])
                 return lines
             self._append(data[start : end + 1])
-            if self._overflow:
-                lines.append(bytes(self._buf[:MAX_LINE_BYTES]) + b"\n")
+            if self._overflow:  # the buffer holds the first MAX_LINE_BYTES + 1 bytes, no \n
+                lines.append(bytes(self._buf) + b"\n")
             else:
                 lines.append(bytes(self._buf))
             self._buf.clear()
