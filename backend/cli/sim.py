@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from typing import Any
 
 from backend.cli.errors import CliError
+
+MAX_VERGE_DEG = 90.0  # the mount turns a camera at most a quarter turn either way
 
 
 def add_parser(commands: Any) -> None:
@@ -21,7 +24,7 @@ def add_parser(commands: Any) -> None:
     capture.add_argument("--pairs", type=int, default=10, help="number of pairs (default 10)")
     capture.add_argument("--medium", choices=["air", "water"], default="air")
     capture.add_argument("--verge-steps", type=int, default=0, help="signed steps, < 0 converges")
-    capture.add_argument("--seed", type=int, default=0)
+    capture.add_argument("--seed", type=int, default=0, help="session seed, >= 0 (default 0)")
     capture.add_argument(
         "--board", default="9x6", help="chessboard inner corners COLSxROWS (default 9x6)"
     )
@@ -46,16 +49,24 @@ def run_capture(args: argparse.Namespace) -> int:
     """Render the requested pairs with ``hw.sim.capture`` and report where they went."""
     if args.pairs < 1:
         raise CliError(f"--pairs must be at least 1, got {args.pairs}")
+    if args.seed < 0:
+        raise CliError(f"--seed must be a non-negative integer, got {args.seed}")
     if not 0.001 <= args.square <= 1.0:
         raise CliError(f"--square must be a length in metres within 0.001..1, got {args.square}")
     cols, rows = _board_size(args.board)
 
-    from hw.sim import Board, RigError, SimError, capture, load_rig
+    from hw.sim import Board, RigError, capture, load_rig
 
     try:
         rig = load_rig(args.rig)
     except RigError as exc:
         raise CliError(str(exc)) from exc
+    limit = math.floor(MAX_VERGE_DEG / rig.deg_per_step + 1e-9)
+    if abs(args.verge_steps) > limit:
+        raise CliError(
+            f"--verge-steps must be within -{limit}..{limit} ({rig.deg_per_step:g} degrees per "
+            f"step, at most {MAX_VERGE_DEG:g} degrees), got {args.verge_steps}"
+        )
     try:
         truth = capture(
             args.out,
@@ -67,8 +78,8 @@ def run_capture(args: argparse.Namespace) -> int:
             seed=args.seed,
             board=Board(cols=cols, rows=rows, square_m=args.square, margin_m=args.square),
         )
-    except SimError as exc:
-        raise CliError(str(exc)) from exc
+    except ValueError as exc:  # SimError, RigError, and anything else the simulator refuses
+        raise CliError(" ".join(str(exc).split())) from exc
     except OSError as exc:
         raise CliError(f"cannot write to {args.out}: {exc.strerror or exc}") from exc
     summary = {

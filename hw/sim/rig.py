@@ -16,7 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from hw.sim.camera import PinholeCamera
+
 SIDES = ("left", "right")
+BORDER_SAMPLES = 9  # points per image edge checked for an invertible distortion
 
 
 class RigError(ValueError):
@@ -140,7 +143,36 @@ def rig_from_dict(data: Any) -> RigDescription:
             raise RigError(
                 f"rig field 'principal_offset_px' puts the {side} principal point outside"
             )
+        _check_invertible(rig, side)
     return rig
+
+
+def _check_invertible(rig: RigDescription, side: str) -> None:
+    """Raise ``RigError`` unless the distortion of ``side`` inverts along the image border.
+
+    The border (corners included, at the outer pixel edges) holds the largest image radii, so a
+    lens model that folds over inside the image fails there first.
+    """
+    camera = PinholeCamera(K=rig.K(side), dist=rig.dist(side), image_size=rig.image_size)
+    w, h = rig.image_size
+    u = np.linspace(-0.5, w - 0.5, BORDER_SAMPLES)
+    v = np.linspace(-0.5, h - 0.5, BORDER_SAMPLES)
+    border = np.concatenate(
+        [
+            np.column_stack([u, np.full_like(u, v[0])]),
+            np.column_stack([u, np.full_like(u, v[-1])]),
+            np.column_stack([np.full_like(v, u[0]), v]),
+            np.column_stack([np.full_like(v, u[-1]), v]),
+        ]
+    )
+    try:
+        camera.undistort(border)
+    except ValueError:
+        coeffs = list(rig.distortion[SIDES.index(side)])
+        raise RigError(
+            f"rig field 'distortion' of the {side} camera {coeffs} does not invert over the "
+            "image (the lens model folds over before the image corners)"
+        ) from None
 
 
 def _lists(value: Any) -> Any:

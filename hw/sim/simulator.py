@@ -60,6 +60,8 @@ class SimRig:
             raise SimError(f"image_scale must be within 0.05..4, got {image_scale}")
         if not 1 <= supersample <= 8:
             raise SimError(f"supersample must be within 1..8, got {supersample}")
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise SimError(f"seed must be a non-negative integer, got {seed!r}")
         self.rig = rig or RigDescription()
         self.medium = medium
         self.target = target

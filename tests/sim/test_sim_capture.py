@@ -109,6 +109,8 @@ def test_bad_arguments(tmp_path: Path) -> None:
         capture(tmp_path, pairs=0)
     with pytest.raises(ValueError, match="unknown target"):
         capture(tmp_path, target="moon", **FAST)
+    with pytest.raises(SimError, match="seed must be a non-negative integer, got -1"):
+        SimRig(target="scene", seed=-1, **FAST)
     blocker = tmp_path / "file"
     blocker.write_text("")
     with pytest.raises(OSError):

@@ -28,6 +28,15 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
         (None, ["--target", "moon"], "invalid choice: 'moon'"),
         (None, ["--pairs", "0"], "--pairs must be at least 1"),
         (None, ["--board", "9by6"], "--board must be COLSxROWS"),
+        (
+            '{"distortion": [[-1.5, 0, 0, 0, 0], [-0.12, 0.05, 0, 0, 0]]}',
+            ["--rig", "{rig}"],
+            "'distortion' of the left camera [-1.5, 0.0, 0.0, 0.0, 0.0] does not invert",
+        ),
+        (None, ["--seed", "-1"], "--seed must be a non-negative integer, got -1"),
+        (None, ["--verge-steps", "17"], "--verge-steps must be within -16..16"),
+        (None, ["--verge-steps", "-17"], "--verge-steps must be within -16..16"),
+        ('{"deg_per_step": 1.8}', ["--rig", "{rig}", "--verge-steps", "51"], "within -50..50"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(
@@ -42,6 +51,22 @@ def test_bad_input_is_one_line_and_exit_2(
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
     assert "Traceback" not in result.stderr and result.stdout == ""
+
+
+def test_any_simulator_value_error_is_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A ValueError that no check above foresaw still becomes ``CliError`` (exit 2, one line)."""
+    import hw.sim
+    from backend.cli.main import main
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise ValueError("the simulator\nrefuses")
+
+    monkeypatch.setattr(hw.sim, "capture", refuse)
+    assert main(["sim", "capture", "--out", str(tmp_path), "--pairs", "1"]) == 2
+    captured = capsys.readouterr()
+    assert captured.err == "vergecal: error: the simulator refuses\n" and captured.out == ""
 
 
 def test_unwritable_output_is_one_line(tmp_path: Path) -> None:

@@ -50,6 +50,10 @@ def test_to_dict_is_complete_and_round_trips(tmp_path: Path) -> None:
         ({"seed": -1}, "'seed' must be a non-negative integer"),
         ({"principal_offset_px": [[700, 0], [0, 0]]}, "'principal_offset_px' puts the left"),
         ([1, 2], "must be a JSON object"),
+        (
+            {"distortion": [[-0.12, 0.05, 0, 0, 0], [-1.5, 0, 0, 0, 0]]},
+            "'distortion' of the right camera [-1.5, 0.0, 0.0, 0.0, 0.0] does not invert",
+        ),
     ],
 )
 def test_invalid_fields_name_the_field(data: object, message: str) -> None:
@@ -57,6 +61,18 @@ def test_invalid_fields_name_the_field(data: object, message: str) -> None:
         rig_from_dict(data)
     assert message in str(info.value)
     assert "\n" not in str(info.value)
+
+
+def test_distortion_is_accepted_up_to_the_fold_at_the_image_corners() -> None:
+    """Barrel k1 folds over at r^2 = 1 / (3 |k1|), r_d = 2 r / 3: the default image corner
+    (r_d = 0.496) still inverts at k1 = -0.59 and no longer at -0.61."""
+    for k1, ok in ((-0.59, True), (-0.61, False)):
+        data = {"distortion": [[k1, 0, 0, 0, 0], [-0.12, 0.05, 0, 0, 0]]}
+        if ok:
+            rig_from_dict(data)
+        else:
+            with pytest.raises(RigError, match="'distortion' of the left camera"):
+                rig_from_dict(data)
 
 
 def test_unreadable_files_are_rig_errors(tmp_path: Path) -> None:
