@@ -48,6 +48,18 @@ bool parse_seq(const Token& t, uint16_t* seq) {
   return true;
 }
 
+// The part of the body (its first `body` bytes) that starts at *start, up to the next space or
+// the end; *start moves past it. False when the body is used up.
+bool next_part(const char* line, size_t body, size_t* start, Token* part) {
+  if (*start > body) return false;
+  size_t end = *start;
+  while (end < body && line[end] != ' ') ++end;
+  part->text = line + *start;
+  part->length = static_cast<uint8_t>(end - *start);
+  *start = end + 1;
+  return true;
+}
+
 }  // namespace
 
 const char* frame_status_name(FrameStatus status) {
@@ -95,28 +107,23 @@ FrameStatus decode_frame(const char* line, size_t length, Frame* frame) {
   }
   if (crc != crc16(line, body)) return FrameStatus::BAD_CRC;
 
-  // Split the body at single spaces; empty parts are kept (and are invalid).
-  Token parts[MAX_ARGS + 3];
-  uint8_t count = 0;
-  size_t start = 0;
-  for (size_t i = 0; i <= body; ++i) {
-    if (i == body || line[i] == ' ') {
-      if (count == MAX_ARGS + 3) return FrameStatus::TOO_MANY_ARGS;  // checked fully below
-      parts[count].text = line + start;
-      parts[count].length = static_cast<uint8_t>(i - start);
-      ++count;
-      start = i + 1;
-    }
+  // The parts of the body, split at single spaces (empty parts are kept, and are invalid), in
+  // the protocol's order: seq, type, every argument, and only then their count.
+  size_t next = 0;
+  Token part;
+  next_part(line, body, &next, &part);  // a body always has a first part, maybe empty
+  if (!parse_seq(part, &frame->seq)) return FrameStatus::BAD_SEQ;
+  if (!next_part(line, body, &next, &frame->type) || !is_type(frame->type)) {
+    return FrameStatus::BAD_TYPE;
   }
-  if (!parse_seq(parts[0], &frame->seq)) return FrameStatus::BAD_SEQ;
-  if (count < 2 || !is_type(parts[1])) return FrameStatus::BAD_TYPE;
-  for (uint8_t i = 2; i < count; ++i) {
-    if (!is_arg(parts[i])) return FrameStatus::BAD_ARG;
+  uint8_t argc = 0;  // a line of at most 160 bytes has fewer than 80 parts
+  while (next_part(line, body, &next, &part)) {
+    if (!is_arg(part)) return FrameStatus::BAD_ARG;
+    if (argc < MAX_ARGS) frame->args[argc] = part;
+    ++argc;
   }
-  if (count - 2 > MAX_ARGS) return FrameStatus::TOO_MANY_ARGS;
-  frame->type = parts[1];
-  frame->argc = static_cast<uint8_t>(count - 2);
-  for (uint8_t i = 0; i < frame->argc; ++i) frame->args[i] = parts[i + 2];
+  if (argc > MAX_ARGS) return FrameStatus::TOO_MANY_ARGS;
+  frame->argc = argc;
   return FrameStatus::OK;
 }
 
