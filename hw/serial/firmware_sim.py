@@ -51,7 +51,7 @@ class FirmwareSim:
 
     Args:
         start_s: the clock reading at reset, seconds.
-        seed: seed of the random generator (mount error, sensor offsets and noise).
+        seed: seed of the random generator (sensor offsets and noise).
         time_scale: physics time per clock second (heating and leaks in seconds in tests).
         medium: "water" or "air" around the canister.
         ambient_c: temperature of that medium, degrees C (default 15 in water, 22 in air).
@@ -83,7 +83,7 @@ class FirmwareSim:
         self.physics = CanisterPhysics(
             self._rng, medium=medium, ambient_c=ambient_c, rh_pct=rh_pct, cold_start=cold_start
         )
-        self._axes = (StepperAxis(self.motion, self._rng), StepperAxis(self.motion, self._rng))
+        self._axes = (StepperAxis(self.motion), StepperAxis(self.motion))
         self._step_callbacks: Callbacks[tuple[int, int]] = Callbacks(logger, "on_steps")
         self._splitter = LineSplitter()
         self._boot_s = start_s
@@ -142,13 +142,6 @@ class FirmwareSim:
         """(left, right) targets, logical steps."""
         with self._lock:
             return (self._axes[0].target, self._axes[1].target)
-
-    @property
-    def true_yaw_deg(self) -> tuple[float, float]:
-        """(left, right) true camera yaw from home, degrees, outward positive: the mount's error
-        included, which the controller cannot see."""
-        with self._lock:
-            return (self._axes[0].true_yaw_deg, self._axes[1].true_yaw_deg)
 
     @property
     def bad_lines(self) -> int:

@@ -1,16 +1,17 @@
 """Stepper motion of the firmware simulator: one open-loop axis, a logical step at a time.
 
-A logical step (``deg_per_step`` of camera yaw, 5.625 degrees by default) takes ``pulses_per_step``
-driver pulses at ``pulse_rate_hz``, so the position advances by one every
-``pulses_per_step / pulse_rate_hz`` seconds toward the target. The controller only counts steps: the
-*reported* position is the commanded count, while the *true* camera angle carries the loose mount's
-error, drawn again (uniform within +-``slop_deg``) each time the axis comes to rest.
+A logical step takes ``pulses_per_step`` driver pulses at ``pulse_rate_hz``, so the position
+advances by one every ``pulses_per_step / pulse_rate_hz`` seconds toward the target. Like the
+firmware, the axis only counts steps: it has no idea of the camera's true angle. The mechanical
+truth (what a step turns the camera by, the loose mount's slop) belongs to the simulated rig
+(``hw/sim/mount.py``), which follows the reported positions (``FirmwareSim.on_steps``).
 """
 
 from __future__ import annotations
 
-import random
 from dataclasses import dataclass
+
+from hw.protocol import spec
 
 
 @dataclass(frozen=True)
@@ -20,14 +21,10 @@ class MotionConfig:
     Attributes:
         pulses_per_step: driver pulses per logical step.
         pulse_rate_hz: driver pulse rate, pulses per second.
-        deg_per_step: camera yaw per logical step, degrees.
-        slop_deg: bound of the mount's angle error after a move, degrees.
     """
 
     pulses_per_step: int = 64
     pulse_rate_hz: float = 640.0
-    deg_per_step: float = 5.625
-    slop_deg: float = 0.3
 
     @property
     def step_period_s(self) -> float:
@@ -36,21 +33,17 @@ class MotionConfig:
 
 
 class StepperAxis:
-    """One camera's stepper: position and target in logical steps, and the mount's true angle.
+    """One camera's stepper: position, target and soft limits in logical steps.
 
     Args:
         config: drive parameters.
-        rng: the simulator's seeded random generator (mount error).
     """
 
-    def __init__(self, config: MotionConfig, rng: random.Random) -> None:
+    def __init__(self, config: MotionConfig) -> None:
         self.config = config
-        self._rng = rng
         self.position = 0
         self.target = 0
-        self.lo = -8
-        self.hi = 8
-        self.error_deg = 0.0
+        self.lo, self.hi = spec.DEFAULT_LIMITS
         self.next_step_s: float | None = None
         """Time of the next step's completion, seconds on the simulator clock; None at rest."""
 
@@ -58,11 +51,6 @@ class StepperAxis:
     def moving(self) -> bool:
         """True while the position differs from the target."""
         return self.position != self.target
-
-    @property
-    def true_yaw_deg(self) -> float:
-        """The camera's true yaw from its home, degrees (outward positive, like the steps)."""
-        return self.position * self.config.deg_per_step + self.error_deg
 
     def set_target(self, target: int, now_s: float) -> None:
         """Aim at ``target``; the first step completes one step period after ``now_s``."""
@@ -74,8 +62,6 @@ class StepperAxis:
 
     def stop(self) -> None:
         """Stop at the current step (the step in progress is abandoned)."""
-        if self.moving:
-            self._arrive()
         self.target = self.position
         self.next_step_s = None
 
@@ -87,8 +73,3 @@ class StepperAxis:
             self.next_step_s += self.config.step_period_s
         else:
             self.next_step_s = None
-            self._arrive()
-
-    def _arrive(self) -> None:
-        slop = self.config.slop_deg
-        self.error_deg = self._rng.uniform(-slop, slop)

@@ -1,5 +1,5 @@
-"""The firmware simulator on its injectable clock: motion timing, mount slop, telemetry, physics,
-threshold shutdown. No sleeping: the clock is driven by the test."""
+"""The firmware simulator on its injectable clock: motion timing, telemetry, physics, threshold
+shutdown. No sleeping: the clock is driven by the test."""
 
 from __future__ import annotations
 
@@ -87,20 +87,6 @@ def test_stop_mid_move_stays_at_the_current_step() -> None:
     assert host.sim.targets == (3, 0)
     host.wait(1.0)
     assert host.sim.positions == (3, 0)
-
-
-def test_the_true_angle_carries_the_mount_slop_and_the_report_does_not() -> None:
-    sim = FirmwareSim(seed=3, motion=MotionConfig(slop_deg=0.3))
-    host = Host(sim)
-    errors = []
-    for target in (4, -4, 2, 7, 0, -6, 5, 1):
-        host.send("GOTO", "R", target)
-        host.wait(1.2)
-        assert sim.positions[1] == target
-        errors.append(sim.true_yaw_deg[1] - target * 5.625)
-    assert all(abs(e) <= 0.3 for e in errors)
-    assert len({round(e, 6) for e in errors}) == len(errors)  # a new error after every move
-    assert max(errors) - min(errors) > 0.1
 
 
 def test_the_same_seed_gives_the_same_run() -> None:
