@@ -10,6 +10,7 @@ clipping to uint8.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -49,7 +50,8 @@ class CameraRays:
     shape: tuple[int, int, int]
 
 
-_RAY_CACHE: dict[tuple[Any, ...], CameraRays] = {}
+_RAY_CACHE: dict[tuple[Any, ...], CameraRays] = {}  # least recently used first
+_RAY_CACHE_LOCK = threading.Lock()
 RAY_CACHE_SIZE = 4  # camera ray sets kept per process (a full-size 2x2 set is ~130 MB)
 
 
@@ -59,8 +61,10 @@ def camera_rays(
     """The rays of ``camera`` (pixel rays, then the port in water), read-only.
 
     They depend only on the camera, the medium, the port and the water, so the last
-    ``RAY_CACHE_SIZE`` sets are shared by every ``SimRig`` of the process (a new session at another
-    verge position does not pay the set-up again).
+    ``RAY_CACHE_SIZE`` sets used are shared by every ``SimRig`` of the process (a new session at
+    another verge position does not pay the set-up again). Thread-safe: a missing set is computed
+    outside the lock (sessions on other threads keep rendering) and inserted under it; when two
+    threads compute the same set, the first one stored is the one both get.
     """
     key = (
         camera.K.tobytes(),
@@ -70,14 +74,22 @@ def camera_rays(
         medium,
         (rig.port, rig.n_water) if medium == "water" else None,
     )
-    if key not in _RAY_CACHE:
+    with _RAY_CACHE_LOCK:
+        cached = _RAY_CACHE.pop(key, None)
+        if cached is not None:
+            _RAY_CACHE[key] = cached  # now the most recently used
+            return cached
+    rays = _compute_rays(camera, medium=medium, rig=rig, supersample=supersample)
+    for array in (rays.origins, rays.directions, rays.valid):
+        array.flags.writeable = False
+    with _RAY_CACHE_LOCK:
+        cached = _RAY_CACHE.get(key)
+        if cached is not None:
+            return cached
         while len(_RAY_CACHE) >= RAY_CACHE_SIZE:
             del _RAY_CACHE[next(iter(_RAY_CACHE))]
-        rays = _compute_rays(camera, medium=medium, rig=rig, supersample=supersample)
-        for array in (rays.origins, rays.directions, rays.valid):
-            array.flags.writeable = False
         _RAY_CACHE[key] = rays
-    return _RAY_CACHE[key]
+    return rays
 
 
 def _compute_rays(
