@@ -386,8 +386,9 @@ class FirmwareSim:
             self._axes[index].set_target(target, self._clock_s)
 
     def _stop_axes(self) -> None:
+        """``STOP``, the watchdog, ``SHUTDOWN``: finish the logical steps begun, then hold."""
         for axis in self._axes:
-            axis.stop()
+            axis.stop(self._clock_s)
 
     def _shutdown(self, why: str) -> None:
         """Stop, latch ``SHUTDOWN`` and pull the power-off line (the caller announces it)."""

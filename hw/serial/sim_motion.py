@@ -13,6 +13,9 @@ from dataclasses import dataclass
 
 from hw.protocol import spec
 
+_EPS_S = 1e-9
+"""Clock readings closer than this are the same instant (float schedules drift by far less)."""
+
 
 @dataclass(frozen=True)
 class MotionConfig:
@@ -60,10 +63,20 @@ class StepperAxis:
         elif self.next_step_s is None:
             self.next_step_s = now_s + self.config.step_period_s
 
-    def stop(self) -> None:
-        """Stop at the current step (the step in progress is abandoned)."""
-        self.target = self.position
-        self.next_step_s = None
+    def stop(self, now_s: float) -> None:
+        """Finish the logical step already begun at ``now_s`` (at most one step period), then hold.
+
+        A stepper cannot stop between logical steps without losing its count, so, as in the
+        firmware, the target becomes the end of the step in progress. A step begins as soon as
+        time passes after it is due to start: a stop at the very instant a move is accepted (or a
+        step ends) holds at the current position.
+        """
+        begun_s = None if self.next_step_s is None else self.next_step_s - self.config.step_period_s
+        if begun_s is not None and now_s > begun_s + _EPS_S:
+            self.target = self.position + (1 if self.target > self.position else -1)
+        else:
+            self.target = self.position
+            self.next_step_s = None
 
     def step(self) -> None:
         """Complete the step that is due: one logical step toward the target."""

@@ -12,6 +12,9 @@ from hw.serial.firmware_sim import FirmwareSim
 from hw.serial.sim_motion import MotionConfig
 from hw.serial.sim_physics import lm35_celsius
 
+STEP_80_MS = MotionConfig(pulses_per_step=64, pulse_rate_hz=800.0)
+"""80 ms per logical step."""
+
 
 class Host:
     """Drives a simulator like the vector runner does: framed commands, a clock in seconds."""
@@ -61,8 +64,7 @@ def test_boot_event_then_telemetry_every_200_ms() -> None:
 
 
 def test_positions_advance_one_step_per_step_period() -> None:
-    motion = MotionConfig(pulses_per_step=64, pulse_rate_hz=800.0)  # 80 ms per logical step
-    sim = FirmwareSim(motion=motion)
+    sim = FirmwareSim(motion=STEP_80_MS)
     seen: list[tuple[int, int]] = []
     sim.on_steps(seen.append)
     host = Host(sim)
@@ -78,15 +80,54 @@ def test_positions_advance_one_step_per_step_period() -> None:
     assert seen == [(-1, -1), (-2, -2), (-3, -3)]
 
 
-def test_stop_mid_move_stays_at_the_current_step() -> None:
-    host = Host(FirmwareSim(motion=MotionConfig(pulses_per_step=64, pulse_rate_hz=800.0)))
+def test_stop_mid_step_finishes_that_step_then_holds() -> None:
+    host = Host(FirmwareSim(motion=STEP_80_MS))
     host.send("GOTO", "L", 8)
-    host.wait(0.25, ping_every_s=None)  # three steps of 80 ms done
-    assert host.send("STOP")[0].args == (str(host.seq), "STOP")
+    host.wait(0.25, ping_every_s=None)  # three steps of 80 ms done, the fourth begun at 0.24 s
+    replies = host.send("STOP")
+    assert replies[0].args == (str(host.seq), "STOP")
     assert host.sim.positions == (3, 0)
-    assert host.sim.targets == (3, 0)
+    assert host.sim.targets == (4, 0)  # the step begun is finished: the count stays whole
+    assert host.sim.state == "MOVING"
+    host.wait(0.07, ping_every_s=None)  # the fourth step ends at 0.32 s
+    assert host.sim.positions == host.sim.targets == (4, 0)
+    assert host.sim.state == "IDLE"
     host.wait(1.0)
-    assert host.sim.positions == (3, 0)
+    assert host.sim.positions == (4, 0)
+
+
+def test_stop_when_the_move_is_accepted_holds_at_once() -> None:
+    host = Host(FirmwareSim(motion=STEP_80_MS))
+    host.send("GOTO", "R", -5)
+    host.send("STOP")  # no time has passed: no step begun
+    assert host.sim.targets == (0, 0) and host.sim.state == "IDLE"
+    host.send("GOTO", "R", -5)
+    host.wait(0.16, ping_every_s=None)  # two steps end exactly now; the third has not begun
+    host.send("STOP")
+    assert host.sim.positions == host.sim.targets == (0, -2)
+
+
+def test_the_watchdog_finishes_the_step_begun_then_holds() -> None:
+    host = Host(FirmwareSim(motion=MotionConfig(pulses_per_step=60, pulse_rate_hz=200.0)))
+    host.send("LIMIT", "L", -64, 64)
+    host.send("GOTO", "L", 60)  # 0.3 s per step: the watchdog (2 s) comes in the 7th step
+    out = host.wait(2.05, ping_every_s=None)
+    assert ("WDOG",) in [m.args for m in out if m.type == "EVT"]
+    assert host.sim.state == "WDOG"
+    assert host.sim.positions == (6, 0)  # the 7th step, begun at 1.8 s, ends at 2.1 s
+    assert host.sim.targets == (7, 0)
+    host.wait(1.0, ping_every_s=None)
+    assert host.sim.positions == host.sim.targets == (7, 0)
+
+
+def test_shutdown_finishes_the_step_begun_then_holds() -> None:
+    host = Host(FirmwareSim(motion=STEP_80_MS))
+    host.send("GOTO", "L", -8)
+    host.wait(0.1, ping_every_s=None)
+    host.send("SHUTDOWN")
+    assert host.sim.targets == (-2, 0) and host.sim.state == "SHUTDOWN"
+    host.wait(0.5)
+    assert host.sim.positions == host.sim.targets == (-2, 0)
 
 
 def test_the_same_seed_gives_the_same_run() -> None:
