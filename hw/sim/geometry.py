@@ -28,6 +28,17 @@ def rot_ypr(*, yaw: float, pitch: float, roll: float) -> np.ndarray:
     return rot_z(roll) @ rot_y(yaw) @ rot_x(pitch)
 
 
+def ypr_of(R: np.ndarray) -> tuple[float, float, float]:
+    """``(yaw, pitch, roll)`` radians of a (3, 3) rotation ``R = Rz(roll) @ Ry(yaw) @ Rx(pitch)``.
+
+    The inverse of ``rot_ypr`` for ``|yaw| < pi / 2`` (ARCHITECTURE.md angle order).
+    """
+    yaw = float(np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0])))
+    pitch = float(np.arctan2(R[2, 1], R[2, 2]))
+    roll = float(np.arctan2(R[1, 0], R[0, 0]))
+    return yaw, pitch, roll
+
+
 def rigid(R: np.ndarray, t: np.ndarray | tuple[float, float, float]) -> np.ndarray:
     """(4, 4) homogeneous transform from a (3, 3) rotation and a (3,) translation."""
     out = np.eye(4)

@@ -1,8 +1,13 @@
 """The verging mount: two cameras turning about vertical pivot axes, with slop and fixed tilt.
 
 Mount frame = the left camera's frame at steps (0, 0) with no slop or tilt (x right, y down,
-z forward). The left pivot axis passes through ``-pivot_offset_m``, the right one ``baseline_m``
-further along x. Steps are signed per camera, positive = outward (diverging).
+z forward). The left pivot axis is parallel to the mount's y axis and passes through
+``-pivot_offset_m``, the right one ``baseline_m`` further along x. Steps are signed per camera,
+positive = outward (diverging).
+
+Each camera is a rigid body turning about its pivot axis: its fixed mounting tilt
+``R_tilt = Rz(roll) @ Rx(pitch)`` is part of the body, so at pivot angle ``theta``
+``R_mount_cam = Ry(theta) @ R_tilt`` and the optical centre is ``pivot + Ry(theta) @ offset``.
 """
 
 from __future__ import annotations
@@ -11,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hw.sim.geometry import rot_y, rot_ypr
+from hw.sim.geometry import rot_x, rot_y, rot_z, ypr_of
 from hw.sim.rig import SIDES, RigDescription
 
 
@@ -22,16 +27,32 @@ class CameraPose:
     Attributes:
         R_mount_cam: (3, 3) rotation, maps camera-frame vectors to the mount frame.
         t_mount_cam: (3,) optical centre in the mount frame, metres.
-        yaw_rad: true yaw about the pivot's vertical axis (commanded + slop), radians.
-        pitch_rad: fixed mounting pitch error, radians.
-        roll_rad: fixed mounting roll error, radians.
+        pivot_yaw_rad: true turn about the pivot axis (commanded + slop), radians.
+        tilt_pitch_rad: fixed mounting pitch of the camera on its arm, radians.
+        tilt_roll_rad: fixed mounting roll of the camera on its arm, radians
+            (``R_mount_cam = Ry(pivot_yaw) @ Rz(tilt_roll) @ Rx(tilt_pitch)``).
     """
 
     R_mount_cam: np.ndarray
     t_mount_cam: np.ndarray
-    yaw_rad: float
-    pitch_rad: float
-    roll_rad: float
+    pivot_yaw_rad: float
+    tilt_pitch_rad: float
+    tilt_roll_rad: float
+
+    @property
+    def yaw_rad(self) -> float:
+        """Yaw of ``R_mount_cam`` in ARCHITECTURE order (``Rz(roll) @ Ry(yaw) @ Rx(pitch)``)."""
+        return ypr_of(self.R_mount_cam)[0]
+
+    @property
+    def pitch_rad(self) -> float:
+        """Pitch of ``R_mount_cam`` in ARCHITECTURE order, radians."""
+        return ypr_of(self.R_mount_cam)[1]
+
+    @property
+    def roll_rad(self) -> float:
+        """Roll of ``R_mount_cam`` in ARCHITECTURE order, radians."""
+        return ypr_of(self.R_mount_cam)[2]
 
 
 class VergeMount:
@@ -77,14 +98,14 @@ class VergeMount:
 
     def pose(self, side: str) -> CameraPose:
         """The true pose of camera ``side`` ("left" or "right") in the mount frame."""
-        yaw = self.commanded_yaw_rad(side) + self._slop[side]
-        pitch, roll = self._tilt[side]
+        theta = self.commanded_yaw_rad(side) + self._slop[side]
+        pitch, roll = (float(a) for a in self._tilt[side])
         return CameraPose(
-            R_mount_cam=rot_ypr(yaw=yaw, pitch=pitch, roll=roll),
-            t_mount_cam=self._pivot[side] + rot_y(yaw) @ self._offset,
-            yaw_rad=float(yaw),
-            pitch_rad=float(pitch),
-            roll_rad=float(roll),
+            R_mount_cam=rot_y(theta) @ rot_z(roll) @ rot_x(pitch),
+            t_mount_cam=self._pivot[side] + rot_y(theta) @ self._offset,
+            pivot_yaw_rad=float(theta),
+            tilt_pitch_rad=pitch,
+            tilt_roll_rad=roll,
         )
 
     def extrinsics(self) -> tuple[np.ndarray, np.ndarray]:

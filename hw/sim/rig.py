@@ -56,7 +56,8 @@ class RigDescription:
     Per-camera fields are ``[left, right]``. ``fx = fy = focal_mm / (pixel_size_um * 1e-3)``
     pixels, ``cx = w / 2 + offset_x``, ``cy = h / 2 + offset_y``. ``baseline_m`` is the distance
     between the two pivot axes (the baseline at steps (0, 0)); ``pivot_offset_m`` is the vector from
-    a pivot axis to the camera's optical centre in the camera frame at steps 0, metres. ``seed``
+    a pivot axis to the camera's optical centre in the mount frame at pivot angle 0 (the untilted
+    camera frame at steps 0), metres. ``seed``
     draws the rig's fixed properties (the mount tilt); the session seed of ``SimRig`` draws slop,
     views and noise.
     """

@@ -196,9 +196,12 @@ class SimRig:
                 f"R_mount_{side}": pose.R_mount_cam.tolist(),
                 f"t_mount_{side}": pose.t_mount_cam.tolist(),
                 "yaw_deg": float(np.degrees(pose.yaw_rad)),
-                "commanded_yaw_deg": float(np.degrees(self.mount.commanded_yaw_rad(side))),
                 "pitch_deg": float(np.degrees(pose.pitch_rad)),
                 "roll_deg": float(np.degrees(pose.roll_rad)),
+                "commanded_yaw_deg": float(np.degrees(self.mount.commanded_yaw_rad(side))),
+                "pivot_yaw_deg": float(np.degrees(pose.pivot_yaw_rad)),
+                "tilt_pitch_deg": float(np.degrees(pose.tilt_pitch_rad)),
+                "tilt_roll_deg": float(np.degrees(pose.tilt_roll_rad)),
             }
         out["R"] = R_right_left.tolist()
         out["T"] = T_right_left.tolist()

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hw.sim import SimError, SimRig, capture
-from hw.sim.geometry import apply, invert, rigid
+from hw.sim.geometry import apply, invert, rigid, rot_ypr
 
 FAST = {"image_scale": 0.25, "supersample": 1}
 
@@ -133,6 +133,13 @@ def test_simrig_moves_and_reports_its_steps() -> None:
     assert sim.steps == (-2, -1) and truth["steps"] == [-2, -1]
     assert truth["left"]["commanded_yaw_deg"] == pytest.approx(11.25)
     assert truth["right"]["commanded_yaw_deg"] == pytest.approx(-5.625)
+    for side in ("left", "right"):
+        angles = {k: np.radians(truth[side][f"{k}_deg"]) for k in ("yaw", "pitch", "roll")}
+        rebuilt = rot_ypr(**angles)  # ARCHITECTURE order
+        np.testing.assert_allclose(rebuilt, truth[side][f"R_mount_{side}"], atol=1e-12)
+        slop = abs(truth[side]["pivot_yaw_deg"] - truth[side]["commanded_yaw_deg"])
+        assert slop <= truth["rig"]["verge_slop_deg"]
+        assert abs(truth[side]["tilt_roll_deg"]) <= truth["rig"]["mount_tilt_deg"]["roll"]
     left, right = sim.render()
     assert left.shape == right.shape == (sim.image_size[1], sim.image_size[0], 3)
     assert left.dtype == np.uint8
