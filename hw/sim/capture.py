@@ -73,7 +73,6 @@ def capture(
     truth = sim.truth()
     for key in ("R_left_board", "T_left_board", "objects"):
         truth.pop(key, None)
-    truth["verge_steps"] = verge_steps
     views = []
     for k in range(pairs):
         if k > 0:

@@ -175,8 +175,11 @@ class SimRig:
 
         ``K`` and ``dist`` are the in-air intrinsics of the rendered images (scaled with
         ``image_scale``); in water the port (``rig.port``, ``rig.n_water``) refracts on top.
+        ``steps`` is always ``[left, right]``; ``verge_steps`` is the symmetric position ``n``
+        when both cameras stand at ``n`` (``verge(n)`` from (0, 0)), else ``None`` (JSON null).
         """
         R_right_left, T_right_left = self.mount.extrinsics()
+        left_steps, right_steps = self.steps
         out: dict[str, Any] = {
             "rig": self.rig.to_dict(),
             "medium": self.medium,
@@ -184,7 +187,8 @@ class SimRig:
             "seed": self.seed,
             "image_scale": self.image_scale,
             "supersample": self.supersample,
-            "steps": list(self.steps),
+            "verge_steps": left_steps if left_steps == right_steps else None,
+            "steps": [left_steps, right_steps],
         }
         for side in SIDES:
             pose = self.pose(side)

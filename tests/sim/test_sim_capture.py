@@ -127,10 +127,14 @@ def test_verged_board_views_or_a_clear_error(tmp_path: Path) -> None:
 
 def test_simrig_moves_and_reports_its_steps() -> None:
     sim = SimRig(target="scene", image_scale=0.1, seed=2)
+    assert (sim.truth()["verge_steps"], sim.truth()["steps"]) == (0, [0, 0])
     sim.verge(-2)
+    assert (sim.truth()["verge_steps"], sim.truth()["steps"]) == (-2, [-2, -2])
     sim.set_steps(sim.steps[0], sim.steps[1] + 1)
     truth = sim.truth()
     assert sim.steps == (-2, -1) and truth["steps"] == [-2, -1]
+    assert "verge_steps" in truth and truth["verge_steps"] is None  # not a symmetric position
+    assert '"verge_steps": null' in json.dumps(truth)
     assert truth["left"]["commanded_yaw_deg"] == pytest.approx(11.25)
     assert truth["right"]["commanded_yaw_deg"] == pytest.approx(-5.625)
     for side in ("left", "right"):
