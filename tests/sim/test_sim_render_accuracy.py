@@ -36,8 +36,10 @@ def test_half_size_corners_match_in_water_when_verged(detector: Detector) -> Non
     for side in ("left", "right"):
         corners = detector(sim.render_side(side), (sim.board.cols, sim.board.rows))
         assert corners is not None
-        errors = corner_errors(corners, sim.project(side, true_corners_mount(sim)))
-        assert np.median(errors) < 0.3
+        expected = sim.project(side, true_corners_mount(sim))
+        assert np.median(corner_errors(corners, expected)) < 0.3
+        # corners are compared in the board's exact order: the 180-degree turn is far off
+        assert np.median(corner_errors(corners, expected[::-1])) > 5.0
 
 
 @pytest.mark.slow
