@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
 
-from hw.sim import SimRig
-from tests.sim.conftest import Detector, corner_errors, true_corners_mount
+from hw.sim import SimRig, capture
+from tests.sim.conftest import Detector, board_order, corner_errors, true_corners_mount
 
 
 @pytest.mark.slow
@@ -40,6 +43,35 @@ def test_half_size_corners_match_in_water_when_verged(detector: Detector) -> Non
         assert np.median(corner_errors(corners, expected)) < 0.3
         # corners are compared in the board's exact order: the 180-degree turn is far off
         assert np.median(corner_errors(corners, expected[::-1])) > 5.0
+
+
+def test_right_image_matches_the_written_extrinsics(tmp_path: Path, detector: Detector) -> None:
+    """truth.json's ``R``, ``T`` against the right image: corners detected in the right PNG of a
+    half-size verged air capture within 0.3 px (median) of ``cv2.projectPoints`` of the board
+    corners with ``R_left_board``, ``T_left_board`` then ``R``, ``T`` and the right K, dist, in
+    the board's exact order (origin at the first inner corner, x along a row, y down the columns)."""
+    capture(tmp_path, pairs=2, verge_steps=-2, seed=21, image_scale=0.5, supersample=2)
+    truth = json.loads((tmp_path / "truth.json").read_text())
+    board = truth["board"]
+    pattern = (board["cols"], board["rows"])
+    i, j = np.meshgrid(np.arange(board["cols"]), np.arange(board["rows"]))
+    corners_board = np.stack([i.ravel(), j.ravel(), 0.0 * i.ravel()], axis=1) * board["square_m"]
+    R, T = np.array(truth["R"]), np.array(truth["T"])
+    K, dist = np.array(truth["right"]["K"]), np.array(truth["right"]["dist"])
+    for view in truth["views"]:
+        R_right_board = R @ np.array(view["R_left_board"])
+        T_right_board = R @ np.array(view["T_left_board"]) + T
+        rvec, _ = cv2.Rodrigues(R_right_board)
+        expected, _ = cv2.projectPoints(corners_board, rvec, T_right_board, K, dist)
+        expected = expected.reshape(-1, 2)
+        image = cv2.imread(str(tmp_path / view["right"]))
+        corners = detector(image, pattern)
+        assert corners is not None, view["name"]
+        assert np.median(corner_errors(corners, expected)) < 0.3
+        # the exact order matters: a board frame turned by 180 degrees would be pixels off
+        assert np.median(corner_errors(corners, expected[::-1])) > 5.0
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        np.testing.assert_array_equal(board_order(gray, corners[::-1].copy(), pattern), corners)
 
 
 @pytest.mark.slow
