@@ -25,7 +25,7 @@ from hw.protocol import spec
 from hw.protocol.framing import FrameError, LineSplitter, Message, decode, encode
 from hw.serial.callbacks import Callbacks
 from hw.serial.sim_motion import MotionConfig, StepperAxis
-from hw.serial.sim_physics import CanisterPhysics, Readings
+from hw.serial.sim_physics import NO_AIR_READING, AirReading, CanisterPhysics, Readings
 
 logger = logging.getLogger(__name__)
 
@@ -33,6 +33,8 @@ _INT = re.compile(r"[+-]?[0-9]+")
 _Follow = list[tuple[str, ...]]
 """Messages a command sends after its ACK, each as (TYPE, args...)."""
 _EPS_S = 1e-9
+_DECIMALS = {"cpu": 1, "ssd": 1, "bat": 1, "air": 0, "rh": 0, "v": 2}
+"""Decimals of each reading in ``TEL``."""
 
 
 class _NakError(Exception):
@@ -89,6 +91,8 @@ class FirmwareSim:
         self._boot_s = start_s
         self._clock_s = start_s
         self._next_tel_s = start_s + spec.TEL_PERIOD_MS / 1000.0
+        self._next_air_s = start_s + (spec.AIR_FIRST_MS + spec.AIR_START_MS) / 1000.0
+        self._air: AirReading = NO_AIR_READING
         self._last_host_s = start_s
         self._wdog_fired = False
         self._mode = "RUN"  # RUN, WDOG or SHUTDOWN; IDLE/MOVING follow from the axes
@@ -194,7 +198,7 @@ class FirmwareSim:
 
     def _advance(self, now_s: float) -> None:
         while True:
-            due = [self._next_tel_s, *self._step_times()]
+            due = [self._next_tel_s, self._next_air_s, *self._step_times()]
             deadline = self._watchdog_deadline()
             if deadline is not None:
                 due.append(deadline)
@@ -233,35 +237,49 @@ class FirmwareSim:
             self._wdog_fired = True
             self._mode = "WDOG"
             self._send("EVT", "WDOG")
+        if self._next_air_s <= t_s + _EPS_S:  # the firmware reads the DHT11 before the TEL
+            self._next_air_s += spec.AIR_PERIOD_MS / 1000.0
+            self._air = self.physics.read_air()
+            self._check_thresholds({"rh": self._air.rh_pct})
         if self._next_tel_s <= t_s + _EPS_S:
             self._next_tel_s += spec.TEL_PERIOD_MS / 1000.0
             self._telemetry()
 
+    def _check_thresholds(self, values: dict[str, float]) -> None:
+        """Count new readings toward the threshold shutdown, compared as ``TEL`` prints them."""
+        why = None
+        for name, threshold in spec.SHUTDOWN_THRESHOLDS:
+            if name not in values:
+                continue
+            # nan compares false: a sensor that does not answer never counts toward a shutdown.
+            printed = float(format_number(values[name], _DECIMALS[name]))
+            self._over[name] = self._over[name] + 1 if printed >= threshold else 0
+            if why is None and self._over[name] >= spec.SHUTDOWN_READINGS:
+                why = name
+        if why is not None and self._mode != "SHUTDOWN":
+            self._shutdown(why)
+            self._send("EVT", "SHUTDOWN", why)
+
     def _telemetry(self) -> None:
         motors = sum(axis.moving for axis in self._axes)
-        readings = self.physics.read(motors=motors)
+        readings = self.physics.read(motors=motors, air=self._air)
         self.last_readings = readings
-        values = {"cpu": readings.cpu_c, "ssd": readings.ssd_c, "bat": readings.bat_c}
-        values["rh"] = readings.rh_pct
-        for name, threshold in spec.SHUTDOWN_THRESHOLDS:
-            # nan compares false: a sensor that does not answer never counts toward a shutdown.
-            self._over[name] = self._over[name] + 1 if values[name] >= threshold else 0
-        if self._mode != "SHUTDOWN":
-            for name, _ in spec.SHUTDOWN_THRESHOLDS:
-                if self._over[name] >= spec.SHUTDOWN_READINGS:
-                    self._shutdown(name)
-                    self._send("EVT", "SHUTDOWN", name)
-                    break
+        self._check_thresholds(
+            {"cpu": readings.cpu_c, "ssd": readings.ssd_c, "bat": readings.bat_c}
+        )
         left, right = self._axes
+        values = {
+            "cpu": readings.cpu_c,
+            "ssd": readings.ssd_c,
+            "bat": readings.bat_c,
+            "air": readings.air_c,
+            "rh": readings.rh_pct,
+            "v": readings.supply_v,
+        }
         self._send(
             "TEL",
             f"t={self._millis()}",
-            f"cpu={format_number(readings.cpu_c, 1)}",
-            f"ssd={format_number(readings.ssd_c, 1)}",
-            f"bat={format_number(readings.bat_c, 1)}",
-            f"air={format_number(readings.air_c, 0)}",
-            f"rh={format_number(readings.rh_pct, 0)}",
-            f"v={format_number(readings.supply_v, 2)}",
+            *(f"{name}={format_number(value, _DECIMALS[name])}" for name, value in values.items()),
             f"l={left.position}",
             f"r={right.position}",
             f"lt={left.target}",

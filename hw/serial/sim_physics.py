@@ -94,6 +94,23 @@ class SupplyModel:
 
 
 @dataclass(frozen=True)
+class AirReading:
+    """One DHT11 reading (``nan`` for both when the sensor does not answer).
+
+    Attributes:
+        air_c: air temperature, whole degrees C.
+        rh_pct: relative humidity, whole percent.
+    """
+
+    air_c: float
+    rh_pct: float
+
+
+NO_AIR_READING = AirReading(math.nan, math.nan)
+"""What the controller reports before its first DHT11 reading."""
+
+
+@dataclass(frozen=True)
 class Readings:
     """One reading of every sensor, as the firmware reports them (``nan`` for a failed sensor).
 
@@ -191,18 +208,28 @@ class CanisterPhysics:
             self.temps_c[name] += (target - self.temps_c[name]) * alpha
         self.rh_pct = min(100.0, self.rh_pct + self.leak_pct_per_min * dt_s / 60.0)
 
-    def read(self, *, motors: int) -> Readings:
-        """One reading of every sensor, with noise and quantisation (``nan`` when failed)."""
+    def read(self, *, motors: int, air: AirReading) -> Readings:
+        """Read the LM35s and the supply now, with noise and quantisation (``nan`` when failed).
+
+        Args:
+            motors: steppers running (they load the supply).
+            air: the latest DHT11 reading (``read_air``), reported with them as the controller
+                does: it reads the DHT11 every 2 s, the rest every ``TEL``.
+        """
         cpu, ssd, bat = (self._read_lm35(name) for name in ("cpu", "ssd", "bat"))
-        air = self._read_dht(self.temps_c["air"], "air", noise=0.5)
-        rh = self._read_dht(self.rh_pct, "rh", noise=1.5)
         volts = self.supply.voltage(self.load, motors, powered=self.powered)
         volts += self._rng.gauss(0.0, 0.01)
         counts = adc_counts(volts * SUPPLY_DIVIDER)
         supply_v = counts * ADC_REF_V / ADC_COUNTS / SUPPLY_DIVIDER
         if "v" in self.failed:
             supply_v = math.nan
-        return Readings(cpu, ssd, bat, air, min(max(rh, 0.0), 100.0), supply_v)
+        return Readings(cpu, ssd, bat, air.air_c, air.rh_pct, supply_v)
+
+    def read_air(self) -> AirReading:
+        """One DHT11 reading now, whole degrees and percent with its errors (``nan`` if failed)."""
+        air = self._read_dht(self.temps_c["air"], "air", noise=0.5)
+        rh = self._read_dht(self.rh_pct, "rh", noise=1.5)
+        return AirReading(air, min(max(rh, 0.0), 100.0))
 
     def _read_lm35(self, name: str) -> float:
         if name in self.failed:

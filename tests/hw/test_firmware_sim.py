@@ -3,14 +3,17 @@ shutdown. No sleeping: the clock is driven by the test."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import random
 
 import pytest
 
+from hw.protocol import spec
 from hw.protocol.framing import Message, decode, encode
 from hw.serial.firmware_sim import FirmwareSim
 from hw.serial.sim_motion import MotionConfig
-from hw.serial.sim_physics import lm35_celsius
+from hw.serial.sim_physics import AirReading, CanisterPhysics, Readings, lm35_celsius
 
 STEP_80_MS = MotionConfig(pulses_per_step=64, pulse_rate_hz=800.0)
 """80 ms per logical step."""
@@ -158,6 +161,7 @@ def test_lm35_quantisation_is_the_10_bit_adc_on_1v1() -> None:
 def test_sensor_errors_stay_within_the_data_sheets() -> None:
     host = Host(FirmwareSim(seed=11))
     physics = host.sim.physics
+    host.wait(1.1)  # the first DHT11 reading comes 1.02 s after reset
     for _ in range(50):
         host.wait(0.2)
         f = host.tel()[-1]
@@ -229,28 +233,64 @@ def test_a_leak_raises_the_humidity_until_the_controller_shuts_down() -> None:
     sim = FirmwareSim(rh_pct=35.0, time_scale=60.0)
     host = Host(sim)
     sim.start_leak(5.0)  # % per physics minute: per clock second here
-    host.wait(4.0)
-    rh = [float(f["rh"]) for f in host.tel()]
+    host.wait(6.0)  # DHT11 readings at 1.02, 3.02, 5.02 s
+    rh = [float(f["rh"]) for f in host.tel() if int(f["t"]) > 1020]
     assert rh[-1] > rh[0] + 12
     assert sim.state != "SHUTDOWN"
-    host.wait(6.0)
+    host.wait(10.0)
     assert ("SHUTDOWN", "rh") in host.events()
     assert sim.shutdown_why == "rh"
+
+
+def dht_reading_s(k: int) -> float:
+    """When the controller takes its k-th DHT11 reading (1, 2, ...), seconds after reset."""
+    return (spec.AIR_FIRST_MS + spec.AIR_START_MS + (k - 1) * spec.AIR_PERIOD_MS) / 1000.0
+
+
+def test_the_humidity_is_read_and_counted_once_per_dht11_reading() -> None:
+    sim = FirmwareSim()
+    host = Host(sim)
+    sim.physics.rh_pct = 90.0
+    host.wait(1.0)
+    assert all(f["air"] == f["rh"] == "nan" for f in host.tel())  # no DHT11 reading yet
+    host.wait(dht_reading_s(3) - 1.0 - 0.01)  # two readings, 19 TEL lines at rh >= 75
+    assert sim.state != "SHUTDOWN"
+    between = {f["rh"] for f in host.tel() if 1020 < int(f["t"]) < 3020}
+    assert len(between) == 1 and float(between.pop()) >= 75  # the same reading until the next
+    out = host.wait(0.02)  # the third reading
+    assert ("SHUTDOWN", "rh") in [m.args for m in out if m.type == "EVT"]
 
 
 def test_two_readings_past_a_threshold_are_not_enough() -> None:
     sim = FirmwareSim()
     host = Host(sim)
-    physics = sim.physics
-    for _ in range(5):
-        physics.rh_pct = 90.0
-        host.wait(0.4, ping_every_s=0.2)  # two readings
-        physics.rh_pct = 30.0
-        host.wait(0.2)  # one reading below
+    for k, rh in enumerate((90.0, 90.0, 30.0, 90.0, 90.0), start=1):
+        sim.physics.rh_pct = rh
+        host.wait(dht_reading_s(k) + 0.01 - host.now_s)
+    host.wait(dht_reading_s(6) - 0.01 - host.now_s)
     assert sim.state != "SHUTDOWN"
-    physics.rh_pct = 90.0
-    host.wait(0.6, ping_every_s=0.2)
+    host.wait(0.02)  # the sixth reading: the third in a row
     assert sim.shutdown_why == "rh"
+
+
+class _FixedCpu(CanisterPhysics):
+    """The canister physics with the CPU's LM35 reading fixed at ``cpu_c``."""
+
+    cpu_c = 25.0
+
+    def read(self, *, motors: int, air: AirReading) -> Readings:
+        return dataclasses.replace(super().read(motors=motors, air=air), cpu_c=self.cpu_c)
+
+
+@pytest.mark.parametrize(("cpu_c", "shuts_down"), [(79.96, True), (79.94, False), (80.0, True)])
+def test_a_threshold_compares_the_reading_as_printed(cpu_c: float, shuts_down: bool) -> None:
+    sim = FirmwareSim()
+    sim.physics = _FixedCpu(random.Random(0))
+    sim.physics.cpu_c = cpu_c
+    host = Host(sim)
+    host.wait(1.0)
+    assert host.tel()[-1]["cpu"] == f"{cpu_c:.1f}"
+    assert (sim.shutdown_why == "cpu") is shuts_down  # 79.96 prints 80.0, as the firmware sees it
 
 
 def test_time_scale_speeds_the_physics_not_the_protocol() -> None:

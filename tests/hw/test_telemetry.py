@@ -108,8 +108,11 @@ def test_a_leak_shuts_the_controller_down_on_humidity() -> None:
     with simulated_link(sim) as (_, link):
         telemetry = TelemetryReader(link)
         rig = StepperController(link)
-        before = telemetry.wait_samples(1, PATIENCE_S)[0].rh_pct
-        sim.start_leak(20.0)  # % per physics minute: per second here
+        before = math.nan
+        while math.isnan(before):  # the first DHT11 reading comes 1.02 s after reset
+            before = telemetry.wait_samples(1, PATIENCE_S)[0].rh_pct
+        sim.start_leak(40.0)  # % per physics minute: per second here
+        # The controller reads the DHT11 every 2 s: three readings >= 75 % take 4 to 6 s.
         wait_for_event(telemetry, ("SHUTDOWN", "rh"))
         latest = telemetry.wait_samples(1, PATIENCE_S)[0]
         assert latest.rh_pct >= 75.0 > before

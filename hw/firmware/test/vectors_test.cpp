@@ -301,7 +301,7 @@ void test_tel_formatting() {
 
   // The DHT11: started after 1 s, read AIR_START_MS later; a failed read stays nan.
   rig.hal.air = {-3, 41};
-  rig.advance(1000 + AIR_START_MS - TEL_PERIOD_MS);
+  rig.advance(AIR_FIRST_MS + AIR_START_MS - TEL_PERIOD_MS);
   check(rig.hal.air_starts == 1, "one DHT11 start after 1 s");
   rig.advance(TEL_PERIOD_MS);
   tel = rig.last_tel();
@@ -342,7 +342,7 @@ void test_conversions() {
 // rh) and report after which reading the controller shut down (0 = never).
 int shutdown_after(const std::vector<int16_t>& readings, int which, std::string* event) {
   Rig rig;
-  rig.advance(1000 + AIR_START_MS - 1);  // just before the first DHT11 reading
+  rig.advance(AIR_FIRST_MS + AIR_START_MS - 1);  // just before the first DHT11 reading
   rig.messages();
   for (size_t i = 0; i < readings.size(); ++i) {
     if (which < TEMP_COUNT) {

@@ -24,6 +24,7 @@ static_assert(PULSE_INTERVAL_US >= 100, "pulse interval below 100 us");
 
 constexpr uint32_t WATCHDOG_MS = 2000;     // host silence that stops the motors
 constexpr uint32_t TEL_PERIOD_MS = 200;    // TEL heartbeat, and LM35 / supply sampling
+constexpr uint32_t AIR_FIRST_MS = 1000;    // first DHT11 start after reset (its power-up time)
 constexpr uint32_t AIR_PERIOD_MS = 2000;   // DHT11 sampling (the sensor allows 1 Hz at most)
 constexpr uint32_t AIR_START_MS = 20;      // DHT11 start signal: host pulls the line low >= 18 ms
 

@@ -74,7 +74,7 @@ void Controller::begin() {
   last_length_ = 0;
   host_seen_ms_ = now;  // the watchdog counts from the reset
   next_tel_ms_ = now + TEL_PERIOD_MS;
-  next_air_ms_ = now + 1000;  // the DHT11 needs a second after power-up
+  next_air_ms_ = now + AIR_FIRST_MS;  // the DHT11 needs a second after power-up
   air_started_ = false;
   hal_.set_power_off(false);
   for (uint8_t a = 0; a < AXIS_COUNT; ++a) hal_.set_enable(a, true);
