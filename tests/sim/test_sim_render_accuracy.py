@@ -49,7 +49,8 @@ def test_right_image_matches_the_written_extrinsics(tmp_path: Path, detector: De
     """truth.json's ``R``, ``T`` against the right image: corners detected in the right PNG of a
     half-size verged air capture within 0.3 px (median) of ``cv2.projectPoints`` of the board
     corners with ``R_left_board``, ``T_left_board`` then ``R``, ``T`` and the right K, dist, in
-    the board's exact order (origin at the first inner corner, x along a row, y down the columns)."""
+    the board's exact order (origin at the first inner corner, x along a row, y down the columns).
+    """
     capture(tmp_path, pairs=2, verge_steps=-2, seed=21, image_scale=0.5, supersample=2)
     truth = json.loads((tmp_path / "truth.json").read_text())
     board = truth["board"]
