@@ -54,7 +54,13 @@ class PtyServer:
         self._drop: dict[str, int] = {}
         self._running = threading.Event()
         self._thread: threading.Thread | None = None
-        self._wake_r, self._wake_w = os.pipe()
+        self._closed = False
+        wake_r, wake_w = os.pipe()
+        for fd in (wake_r, wake_w):
+            os.set_blocking(fd, False)  # a wake-up never blocks, even with nobody reading
+        self._wake_r: int | None = wake_r
+        self._wake_w: int | None = wake_w
+        """The serving thread's wake-up pipe; None once closed (never a stale, reused fd)."""
         self._t0 = 0.0
         self.bytes_from_host = 0
         self.lines_to_host = 0
@@ -65,24 +71,35 @@ class PtyServer:
 
     def start(self) -> None:
         """Open the pty (and the link) and start serving."""
-        if self._thread is not None:
-            raise RuntimeError("server already started")
+        if self._thread is not None or self._closed:
+            raise RuntimeError("server already started" if self._thread else "server closed")
         self._t0 = time.monotonic()
-        self._open_pty()
+        with self._lock:
+            self._open_pty()
         self._running.set()
         self._thread = threading.Thread(target=self._run, name="PtyServer", daemon=True)
         self._thread.start()
 
     def close(self) -> None:
-        """Stop serving, close the pty and remove the link."""
+        """Stop serving, close the pty and remove the link. Closing again does nothing."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
         self._running.clear()
-        os.write(self._wake_w, b"x")
-        if self._thread is not None:
+        self._wake()
+        if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
+            if self._thread.is_alive():
+                logger.warning("the pty server thread did not stop within 2 s")
         self._close_pty()
-        for fd in (self._wake_r, self._wake_w):
-            with contextlib.suppress(OSError):
-                os.close(fd)
+        with self._lock:
+            fds = (self._wake_r, self._wake_w)
+            self._wake_r = self._wake_w = None
+        for fd in fds:
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
 
     def __enter__(self) -> PtyServer:
         if self._thread is None:
@@ -118,16 +135,19 @@ class PtyServer:
 
         The simulator keeps running (its watchdog will notice the silence).
         """
-        os.write(self._wake_w, b"x")
+        self._wake()
         self._close_pty()
 
     def reappear(self) -> None:
-        """Open a new pty and point the link at it (a host reconnects through the link)."""
-        with self._lock:
-            if self._master is not None:
+        """Open a new pty and point the link at it (a host reconnects through the link).
+
+        Does nothing while the pty is there, or once the server is closed.
+        """
+        with self._lock:  # check and open under one lock: two callers never open two ptys
+            if self._master is not None or self._closed:
                 return
-        self._open_pty()
-        os.write(self._wake_w, b"x")
+            self._open_pty()
+        self._wake()
 
     # --- test hooks
 
@@ -138,7 +158,7 @@ class PtyServer:
         """
         with self._lock:
             self._tx += data
-        os.write(self._wake_w, b"x")
+        self._wake()
 
     def inject_lines(self, lines: Iterable[bytes]) -> None:
         """Send each line to the host (``\\n`` added where missing), between the controller's."""
@@ -151,7 +171,15 @@ class PtyServer:
 
     # --- serving
 
+    def _wake(self) -> None:
+        """Wake the serving thread (nothing once the server is closed)."""
+        with self._lock:
+            if self._wake_w is not None:
+                with contextlib.suppress(OSError):  # a full pipe is awake already
+                    os.write(self._wake_w, b"x")
+
     def _open_pty(self) -> None:
+        """Open a pty and point the link at it. Call with ``_lock`` held."""
         master, slave = os.openpty()
         tty.setraw(slave)  # no echo, no line editing, no CR/NL translation: a clean 8-bit line
         flags = fcntl.fcntl(master, fcntl.F_GETFL)
@@ -163,8 +191,7 @@ class PtyServer:
                 os.unlink(tmp)
             os.symlink(path, tmp)
             os.replace(tmp, self.link_path)
-        with self._lock:
-            self._master, self._slave, self._slave_path = master, slave, path
+        self._master, self._slave, self._slave_path = master, slave, path
         logger.info("firmware simulator on %s", self.device_path)
 
     def _close_pty(self) -> None:
@@ -184,16 +211,19 @@ class PtyServer:
     def _run(self) -> None:
         while self._running.is_set():
             with self._lock:
-                master = self._master
-            watch = [self._wake_r] if master is None else [self._wake_r, master]
+                master, wake_r = self._master, self._wake_r
+            if wake_r is None:
+                return  # closed
+            watch = [wake_r] if master is None else [wake_r, master]
             writable = [master] if master is not None and self._tx else []
             try:
                 ready, _, _ = select.select(watch, writable, [], self.tick_s)
             except (OSError, ValueError):
                 continue  # the pty was closed under select (vanish)
-            if self._wake_r in ready:
-                with contextlib.suppress(OSError):
-                    os.read(self._wake_r, 64)
+            if wake_r in ready:
+                with self._lock, contextlib.suppress(OSError):
+                    if self._wake_r == wake_r:
+                        os.read(wake_r, 64)
             data = b""
             if master is not None and master in ready:
                 with self._lock, contextlib.suppress(OSError):
