@@ -49,18 +49,18 @@ def test_closing_a_server_that_never_started_frees_its_wake_pipe_once() -> None:
     assert _open_fds() == before
 
 
+def _reappear(server: PtyServer, barrier: threading.Barrier) -> None:
+    barrier.wait()
+    server.reappear()
+
+
 def test_concurrent_reappear_opens_one_pty(tmp_path) -> None:
     with PtyServer(FirmwareSim(), link_path=str(tmp_path / "rig")) as server:
         for _ in range(20):
             server.vanish()
             fds = _open_fds()
             barrier = threading.Barrier(8)
-
-            def reappear() -> None:
-                barrier.wait()
-                server.reappear()
-
-            threads = [threading.Thread(target=reappear) for _ in range(8)]
+            threads = [threading.Thread(target=_reappear, args=(server, barrier)) for _ in range(8)]
             for thread in threads:
                 thread.start()
             for thread in threads:
