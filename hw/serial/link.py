@@ -15,6 +15,7 @@ callbacks run **on the reader thread**: keep them short; an exception in one is 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import random
@@ -36,6 +37,8 @@ logger = logging.getLogger(__name__)
 
 _READ_TIMEOUT_S = 0.05
 _WRITE_TIMEOUT_S = 1.0
+_JOIN_TIMEOUT_S = 2.0
+"""``close`` waits this long for the reader thread."""
 _COUNTERS = (
     "lines_rx",
     "lines_tx",
@@ -225,7 +228,13 @@ class SerialLink:
             except (serial.SerialException, OSError):
                 pass
         if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout=2.0)
+            self._thread.join(timeout=_JOIN_TIMEOUT_S)
+            if self._thread.is_alive():
+                # Stuck in a read or in opening the port: it stops at its next check of _closing,
+                # and a port it opens from now on is closed at once (_open).
+                logger.warning(
+                    "%s: the reader thread did not stop within %.1f s", self.url, _JOIN_TIMEOUT_S
+                )
         self._set_down("closed")
         self._close_port()
 
@@ -431,17 +440,24 @@ class SerialLink:
             timeout=_READ_TIMEOUT_S,
             write_timeout=_WRITE_TIMEOUT_S,
         )
-        self._splitter = LineSplitter()
-        self._heard.clear()
-        self._port = port
         with self._state_lock:
-            self._connected = True
-            if self._down_since is not None:
-                self._gaps.append(Gap(self._down_since, time.time()))
-                self._counts["reconnects"] += 1
-                logger.info("%s is back after %.2f s", self.url, self._gaps[-1].duration_s)
-            self._down_since = None
-            self._ever_connected = True
+            keep = not self._closing.is_set()  # close() may have run while the port was opening
+            if keep:
+                self._splitter = LineSplitter()
+                self._heard.clear()
+                self._port = port
+                self._connected = True
+                if self._down_since is not None:
+                    self._gaps.append(Gap(self._down_since, time.time()))
+                    self._counts["reconnects"] += 1
+                    logger.info("%s is back after %.2f s", self.url, self._gaps[-1].duration_s)
+                self._down_since = None
+                self._ever_connected = True
+        if not keep:
+            logger.debug("%s opened after close(): closing it again", self.url)
+            with contextlib.suppress(serial.SerialException, OSError):
+                port.close()
+            return
         self._last_tx = 0.0  # ping at once: the controller may have been silent-timed out
 
     def _set_down(self, reason: str) -> None:
@@ -459,7 +475,8 @@ class SerialLink:
                 pending.done.set()
 
     def _close_port(self) -> None:
-        port, self._port = self._port, None
+        with self._state_lock:  # against _open: a port is either kept (and closed here) or not
+            port, self._port = self._port, None
         if port is not None:
             try:
                 port.close()
