@@ -22,6 +22,7 @@ albedo in [0, 1]."""
 
 WHITE = 0.85
 BLACK = 0.04
+CYLINDER_SEGMENT_M = 0.05  # longest triangle side along a cylinder's axis
 
 
 @dataclass(frozen=True)
@@ -102,8 +103,14 @@ def rectangle(x0: float, x1: float, y0: float, y1: float) -> o3d.geometry.Triang
 
 
 def cylinder_y(radius: float, length: float) -> o3d.geometry.TriangleMesh:
-    """A closed cylinder about the y axis of its frame, centred, 256 facets (sub-0.01% of r)."""
-    mesh = o3d.geometry.TriangleMesh.create_cylinder(radius, length, resolution=256, split=1)
+    """A closed cylinder about the y axis of its frame, centred, 256 facets (sub-0.01% of r).
+
+    Each facet is cut into pieces of at most ``CYLINDER_SEGMENT_M`` along the axis: the same
+    surface, but compact triangles, so the ray caster's bounding volumes stay tight (a 2 m pipe of
+    single 2 m x 2.5 mm facets made the pipes scene cast ~3 times slower).
+    """
+    split = max(1, int(np.ceil(length / CYLINDER_SEGMENT_M)))
+    mesh = o3d.geometry.TriangleMesh.create_cylinder(radius, length, resolution=256, split=split)
     return _rotated(mesh, rot_x(np.pi / 2))
 
 
