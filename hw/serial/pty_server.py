@@ -66,6 +66,8 @@ class PtyServer:
         self.lines_to_host = 0
         self.lines_lost = 0
         """Controller lines the host did not take (not reading, or no pty): dropped, like a UART."""
+        self.lines_dropped = 0
+        """Controller lines lost on purpose (``drop_to_host``)."""
 
     # --- life cycle
 
@@ -258,6 +260,7 @@ class PtyServer:
             return False
         if self._drop.get(type_, 0) > 0:
             self._drop[type_] -= 1
+            self.lines_dropped += 1
             return True
         return False
 

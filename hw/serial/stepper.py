@@ -85,6 +85,8 @@ class StepperController:
     def __init__(self, link: SerialLink) -> None:
         self.link = link
         self._changed = threading.Condition()
+        self._status_lock = threading.Lock()
+        """One ``status()`` at a time: any ``STA`` ends the wait, so two waits could swap them."""
         self._updates = 0
         self._status: RigStatus | None = None
         self._status_updates = 0
@@ -127,21 +129,25 @@ class StepperController:
     def status(self) -> RigStatus:
         """Ask for a ``STA`` line and return it.
 
+        Calls from several threads are served one at a time, so each gets the ``STA`` that
+        followed its own ``STATUS``.
+
         Raises:
             LinkTimeout: the ``ACK`` came but no ``STA`` after it.
         """
-        with self._changed:
-            before = self._status_updates
-        self.link.command("STATUS")
-        deadline = time.monotonic() + self.link.ack_timeout_s
-        with self._changed:
-            while self._status_updates == before:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    raise LinkTimeout("STATUS acknowledged but no STA line")
-                self._changed.wait(remaining)
-            assert self._status is not None
-            return self._status
+        with self._status_lock:
+            with self._changed:
+                before = self._status_updates
+            self.link.command("STATUS")
+            deadline = time.monotonic() + self.link.ack_timeout_s
+            with self._changed:
+                while self._status_updates == before:
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0:
+                        raise LinkTimeout("STATUS acknowledged but no STA line")
+                    self._changed.wait(remaining)
+                assert self._status is not None
+                return self._status
 
     def wait_idle(self, timeout_s: float) -> bool:
         """Wait until a ``TEL``/``STA`` received after this call shows both axes at their targets.

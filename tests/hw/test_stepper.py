@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import threading
 import time
+from collections.abc import Callable
 
 import pytest
 
 from hw.serial import (
     CommandRejected,
     FirmwareSim,
+    LinkTimeout,
     MotionConfig,
+    RigStatus,
     StepperController,
     TelemetryReader,
     simulated_link,
@@ -97,6 +101,35 @@ def test_status_reports_every_field() -> None:
         assert status.state == "IDLE"
         assert status.bad_lines == 0
         assert status.as_dict()["limits"] == {"L": [-8, 8], "R": [-8, 8]}
+
+
+def eventually(condition: Callable[[], bool], what: str) -> None:
+    deadline = time.monotonic() + PATIENCE_S
+    while not condition():
+        assert time.monotonic() < deadline, f"never happened: {what}"
+        time.sleep(0.01)
+
+
+def test_concurrent_status_calls_never_take_each_others_sta() -> None:
+    with simulated_link(ack_timeout_s=0.5) as (server, link):
+        rig = StepperController(link)
+        server.drop_to_host(1, "STA")  # the first caller's STA is lost: it waits for it
+        first: list[RigStatus | Exception] = []
+
+        def ask() -> None:
+            try:
+                first.append(rig.status())
+            except LinkTimeout as exc:
+                first.append(exc)
+
+        thread = threading.Thread(target=ask)
+        thread.start()
+        eventually(lambda: server.lines_dropped == 1, "the first STA dropped")
+        rig.goto("L", 3)  # after the first STATUS: its answer must not show this
+        second = rig.status()
+        thread.join()
+        assert second.targets == (3, 0)
+        assert len(first) == 1 and isinstance(first[0], LinkTimeout)
 
 
 def test_shutdown_latches_and_moves_are_refused() -> None:
