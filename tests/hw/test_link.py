@@ -34,13 +34,14 @@ def eventually(condition: Callable[[], bool], what: str) -> None:
 
 
 def test_a_command_gets_the_ack_of_its_own_seq(tmp_path) -> None:
-    with simulated_link(link_path=str(tmp_path / "rig")) as (server, link):
+    # No heartbeat: a PING of its own between the two commands would take a seq too.
+    with simulated_link(link_path=str(tmp_path / "rig"), ping_interval_s=None) as (server, link):
         assert link.connected
         first = link.command("PING")
         second = link.command("MOVE", "L", 2)
         assert first.type == "ACK" and first.args[1] == "PING"
         assert second.args[1] == "MOVE"
-        assert (int(second.args[0]) - int(first.args[0])) % 65536 >= 1
+        assert (int(second.args[0]) - int(first.args[0])) % 65536 == 1  # +1 per line sent
         assert server.sim.targets == (2, 0)
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from hw.protocol.framing import FrameError, LineSplitter, Message, decode, encode
-from hw.protocol.vectors import Session, load_vectors
+from hw.protocol.vectors import Session, load_vectors, parse_vectors
 from hw.serial.firmware_sim import FirmwareSim
 
 VECTORS = load_vectors()
@@ -65,6 +65,9 @@ def _run_session(session: Session) -> None:
     raw_lines = LineSplitter()  # the host's own view of the raw bytes, to follow its seq
     for step in session.steps:
         where = f"{session.name!r} line {step.lineno}"
+        if step.kind in ("send", "raw"):  # what a wait produced must have been expected
+            _check(pending, (), f"{where}: messages of a wait with no expect")
+            pending = []
         if step.kind == "send":
             assert isinstance(step.data, str)
             type_, *args = step.data.split(" ")
@@ -85,8 +88,23 @@ def _run_session(session: Session) -> None:
         else:
             _check(pending, step.expected, where)
             pending = []
+    _check(pending, (), f"{session.name!r} end: messages of a wait with no expect")
 
 
 @pytest.mark.parametrize("session", VECTORS.sessions, ids=lambda s: s.name)
 def test_session(session: Session) -> None:
     _run_session(session)
+
+
+@pytest.mark.parametrize(
+    "steps",
+    [
+        ["wait\t2000", "send\tPING\tACK 1 PING"],  # the EVT WDOG is never expected
+        ["wait\t2000", "raw\t1 PING*8C6F\\n\tACK 1 PING"],
+        ["send\tPING\tACK 1 PING", "wait\t2000"],  # ... nor at the end of the session
+    ],
+)
+def test_a_wait_whose_messages_are_not_expected_fails(steps: list[str]) -> None:
+    (session,) = parse_vectors("\n".join(["session\tunchecked wait", *steps])).sessions
+    with pytest.raises(AssertionError, match="wait with no expect"):
+        _run_session(session)
