@@ -229,22 +229,29 @@ class Renderer:
         hits = caster.cast(origins, directions)
         t_hit = hits["t_hit"]
         hit = np.isfinite(t_hit) & valid
-        t_safe = np.where(hit, t_hit, 0.0).astype(np.float32)
-        points = origins + directions * t_safe[:, None]
-        normals = hits["normals"]
-        facing = np.sign(np.einsum("ij,ij->i", normals, directions))
-        normals = normals * -facing[:, None]
-        to_lamp = lamp.astype(np.float32)[None, :] - points
-        lamp_dist = np.maximum(np.linalg.norm(to_lamp, axis=1), 1e-6)
-        cos_i = np.clip(np.einsum("ij,ij->i", normals, to_lamp) / lamp_dist, 0.0, 1.0)
-        falloff = np.minimum(1.0, (FALLOFF_REF_M / lamp_dist) ** 2)
-        irradiance = AMBIENT + DIFFUSE * cos_i * falloff
-        albedo = caster.albedo(np.where(hit, hits["geometry_ids"], -1), points, normals)
-        direct = albedo * irradiance[:, None]
+        miss = ~hit
+        t_safe = np.where(hit, t_hit, np.float32(0.0))
+        points = directions * t_safe[:, None]
+        points += origins
+        normals = hits["normals"]  # a fresh array: turned toward the ray in place
+        normals *= -np.sign(np.einsum("ij,ij->i", normals, directions))[:, None]
+        to_lamp = lamp.astype(np.float32) - points
+        lamp_dist2 = np.maximum(np.einsum("ij,ij->i", to_lamp, to_lamp), np.float32(1e-12))
+        cos_i = np.einsum("ij,ij->i", normals, to_lamp)
+        cos_i /= np.sqrt(lamp_dist2)
+        np.clip(cos_i, 0.0, 1.0, out=cos_i)
+        falloff = np.minimum(np.float32(1.0), np.float32(FALLOFF_REF_M**2) / lamp_dist2)
+        irradiance = cos_i * falloff
+        irradiance *= np.float32(DIFFUSE)
+        irradiance += np.float32(AMBIENT)
+        direct = caster.albedo(np.where(hit, hits["geometry_ids"], -1), points, normals)
+        direct *= irradiance[:, None]
         if self._medium == "water":
-            transmission = np.where(hit, np.exp(-self._rig.attenuation_per_m * t_safe), 0.0)
+            transmission = np.exp(np.float32(-self._rig.attenuation_per_m) * t_safe)
+            transmission[miss] = 0.0
             veil = np.float32(self._rig.backscatter) * BACKSCATTER_BGR
-            return (
-                direct * transmission[:, None] + veil[None, :] * (1.0 - transmission)[:, None]
-            ).astype(np.float32)
-        return np.where(hit[:, None], direct, np.float32(AIR_BACKGROUND)).astype(np.float32)
+            direct *= transmission[:, None]
+            direct += veil[None, :] * (np.float32(1.0) - transmission)[:, None]
+            return direct
+        direct[miss] = np.float32(AIR_BACKGROUND)
+        return direct
