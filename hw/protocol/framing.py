@@ -14,6 +14,11 @@ from dataclasses import dataclass
 MAX_LINE_BYTES = 160
 """Longest line, ``\\n`` included (the controller's receive buffer)."""
 MAX_ARGS = 16
+"""Most arguments in a line."""
+MAX_ARG_CHARS = 16
+"""Longest argument."""
+MAX_TYPE_CHARS = 8
+"""Longest message type (the shortest has 2 letters)."""
 SEQ_MODULO = 65536
 
 REASONS = (
@@ -29,8 +34,8 @@ REASONS = (
 )
 """Every reason ``decode`` can give, in the order a line is checked."""
 
-_TYPE = re.compile(r"[A-Z]{2,8}")
-_ARG = re.compile(r"[A-Za-z0-9_.=+\-]{1,16}")
+_TYPE = re.compile(rf"[A-Z]{{2,{MAX_TYPE_CHARS}}}")
+_ARG = re.compile(rf"[A-Za-z0-9_.=+\-]{{1,{MAX_ARG_CHARS}}}")
 _SEQ = re.compile(r"[0-9]{1,5}")
 _HEX4 = re.compile(r"[0-9A-F]{4}")
 

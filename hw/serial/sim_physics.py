@@ -21,8 +21,9 @@ LM35_V_PER_C = 0.010
 ADC_REF_V = 1.1
 """The ATmega328P's internal reference (``analogReference(INTERNAL)``)."""
 ADC_COUNTS = 1024
-SUPPLY_DIVIDER = 1.0 / 15.0
-"""Supply voltage divider ratio into A3 (15 V full scale maps to 1.0 V)."""
+SUPPLY_DIVIDER = 1.0 / 16.0
+"""Supply voltage divider ratio into A3: 150 kOhm over 10 kOhm, as the firmware's
+``SUPPLY_DIVIDER_RATIO`` (12 V reads 0.75 V; full scale 17.6 V)."""
 
 SENSORS = ("cpu", "ssd", "bat", "air")
 """Thermal nodes, in ``TEL`` order: three LM35 (CPU heat sink, SSD, batteries) and the DHT11 air."""
