@@ -103,6 +103,7 @@ def test_heating_under_load_rises_toward_the_steady_state() -> None:
     assert cpu[len(cpu) // 2] <= cpu[-1] + 1.0
 
 
+@pytest.mark.slow  # the DHT11 cadence: three readings 2 s apart after the first at 1.02 s
 def test_a_leak_shuts_the_controller_down_on_humidity() -> None:
     sim = FirmwareSim(time_scale=60.0)  # physics minutes per second
     with simulated_link(sim) as (_, link):
