@@ -38,6 +38,12 @@ class MotionConfig:
 class StepperAxis:
     """One camera's stepper: position, target and soft limits in logical steps.
 
+    Like the firmware, a logical step once begun is always finished in its direction (a stepper
+    cannot stop between logical steps without losing its count): a new target or a stop takes
+    effect at the end of the step in progress. A step begins as soon as any time passes after it
+    is due to start, so at the very instant a move is accepted (or a step ends) the axis can still
+    be re-aimed or stopped without a step.
+
     Args:
         config: drive parameters.
     """
@@ -48,41 +54,47 @@ class StepperAxis:
         self.target = 0
         self.lo, self.hi = spec.DEFAULT_LIMITS
         self.next_step_s: float | None = None
-        """Time of the next step's completion, seconds on the simulator clock; None at rest."""
+        """Completion time of the step in progress, seconds on the simulator clock; None at rest."""
+        self._direction = 0
+        """+1 (outward) or -1 (inward): the direction of the step in progress."""
 
     @property
     def moving(self) -> bool:
-        """True while the position differs from the target."""
-        return self.position != self.target
+        """True while a step is in progress (the position differs from the target, or a step
+        begun before the target changed is being finished)."""
+        return self.next_step_s is not None
 
     def set_target(self, target: int, now_s: float) -> None:
-        """Aim at ``target``; the first step completes one step period after ``now_s``."""
+        """Aim at ``target``; from rest, the first step ends one step period after ``now_s``."""
         self.target = target
-        if not self.moving:
-            self.next_step_s = None
-        elif self.next_step_s is None:
-            self.next_step_s = now_s + self.config.step_period_s
+        if self.next_step_s is None:
+            if target != self.position:
+                self._direction = 1 if target > self.position else -1
+                self.next_step_s = now_s + self.config.step_period_s
+        elif not self._begun(now_s):  # scheduled at this very instant: plan it again
+            if target == self.position:
+                self.next_step_s = None
+            else:
+                self._direction = 1 if target > self.position else -1
 
     def stop(self, now_s: float) -> None:
-        """Finish the logical step already begun at ``now_s`` (at most one step period), then hold.
-
-        A stepper cannot stop between logical steps without losing its count, so, as in the
-        firmware, the target becomes the end of the step in progress. A step begins as soon as
-        time passes after it is due to start: a stop at the very instant a move is accepted (or a
-        step ends) holds at the current position.
-        """
-        begun_s = None if self.next_step_s is None else self.next_step_s - self.config.step_period_s
-        if begun_s is not None and now_s > begun_s + _EPS_S:
-            self.target = self.position + (1 if self.target > self.position else -1)
+        """Finish the logical step begun by ``now_s`` (at most one step period), then hold."""
+        if self.next_step_s is not None and self._begun(now_s):
+            self.target = self.position + self._direction
         else:
             self.target = self.position
             self.next_step_s = None
 
     def step(self) -> None:
-        """Complete the step that is due: one logical step toward the target."""
-        self.position += 1 if self.target > self.position else -1
-        if self.moving:
-            assert self.next_step_s is not None
-            self.next_step_s += self.config.step_period_s
-        else:
+        """Complete the step in progress, and begin the next one if the target is not reached."""
+        assert self.next_step_s is not None
+        self.position += self._direction
+        if self.position == self.target:
             self.next_step_s = None
+        else:
+            self._direction = 1 if self.target > self.position else -1
+            self.next_step_s += self.config.step_period_s
+
+    def _begun(self, now_s: float) -> bool:
+        assert self.next_step_s is not None
+        return now_s > self.next_step_s - self.config.step_period_s + _EPS_S

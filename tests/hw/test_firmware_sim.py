@@ -99,6 +99,26 @@ def test_stop_mid_step_finishes_that_step_then_holds() -> None:
     assert host.sim.positions == (4, 0)
 
 
+def test_a_new_target_mid_step_takes_effect_when_that_step_ends() -> None:
+    sim = FirmwareSim(motion=STEP_80_MS)
+    seen: list[tuple[int, int]] = []
+    sim.on_steps(seen.append)
+    host = Host(sim)
+    host.send("GOTO", "L", 3)
+    host.wait(0.1, ping_every_s=None)  # the first step ended at 0.08 s, the second is under way
+    host.send("GOTO", "L", -1)
+    assert sim.state == "MOVING"
+    host.wait(0.4, ping_every_s=None)
+    assert [left for left, _ in seen] == [1, 2, 1, 0, -1]  # the second step is finished first
+    host.send("GOTO", "L", 0)
+    host.wait(0.04, ping_every_s=None)
+    host.send("GOTO", "L", -1)  # back to where the step in progress started
+    assert sim.state == "MOVING"
+    host.wait(0.2, ping_every_s=None)
+    assert [left for left, _ in seen][-2:] == [0, -1]  # out and back, as the firmware does
+    assert sim.state == "IDLE"
+
+
 def test_stop_when_the_move_is_accepted_holds_at_once() -> None:
     host = Host(FirmwareSim(motion=STEP_80_MS))
     host.send("GOTO", "R", -5)
