@@ -12,9 +12,10 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from dataclasses import dataclass
-from types import TracebackType
 
 import numpy as np
+
+from hw.closing import Closing
 
 log = logging.getLogger(__name__)
 
@@ -79,7 +80,7 @@ class Pacer:
         self._next = now + self.period_s
 
 
-class StereoSource(ABC):
+class StereoSource(Closing, ABC):
     """A source of synchronised frame pairs; also a context manager and an iterable.
 
     Subclasses implement ``_read`` (one pair, as ``(t_left, t_right, left, right, verge_steps)``)
@@ -152,7 +153,7 @@ class StereoSource(ABC):
     ) -> tuple[float, float, np.ndarray, np.ndarray, tuple[int, int] | None]:
         """Capture one pair: (t_left, t_right, left, right, verge_steps)."""
 
-    def _close(self) -> None:  # noqa: B027 - optional hook, most sources hold nothing
+    def _close(self) -> None:
         """Release the backend's resources (called once)."""
 
     def _check_images(self, left: np.ndarray, right: np.ndarray) -> None:
@@ -180,17 +181,6 @@ class StereoSource(ABC):
                 )
             self.image_size = size
         self._size_checked = True
-
-    def __enter__(self) -> StereoSource:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def __iter__(self) -> Iterator[FramePair]:
         """Yield pairs until the source ends or is closed (``SourceError`` propagates)."""

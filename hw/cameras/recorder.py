@@ -13,16 +13,16 @@ import csv
 import os
 import time
 from pathlib import Path
-from types import TracebackType
 
 import cv2
 import numpy as np
 
 from hw.cameras.base import FramePair, SourceClosed, StereoSource
 from hw.cameras.pairs import FRAMES_COLUMNS, FRAMES_CSV, frames_csv_row
+from hw.closing import Closing
 
 
-class Recorder:
+class Recorder(Closing):
     """Writes pairs into a new (or empty) pairs folder; a context manager.
 
     Attributes:
@@ -103,14 +103,3 @@ class Recorder:
     def close(self) -> None:
         """Close ``frames.csv``; idempotent."""
         self._csv_file.close()
-
-    def __enter__(self) -> Recorder:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

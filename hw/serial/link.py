@@ -24,11 +24,11 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from types import TracebackType
 from urllib.parse import parse_qs, urlsplit
 
 import serial
 
+from hw.closing import Closing
 from hw.protocol.framing import SEQ_MODULO, FrameError, LineSplitter, Message, decode, encode
 from hw.serial.callbacks import Callbacks
 from hw.serial.errors import CommandRejected, LinkDown, LinkTimeout
@@ -143,7 +143,7 @@ class _Pending:
         self.error: Exception | None = None
 
 
-class SerialLink:
+class SerialLink(Closing):
     """One serial line to the canister controller (see the module docstring).
 
     Args:
@@ -242,14 +242,6 @@ class SerialLink:
         if self._thread is None:
             self.start()
         return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     # --- the API
 

@@ -20,9 +20,9 @@ import threading
 import time
 import tty
 from collections.abc import Iterable, Iterator
-from types import TracebackType
 from typing import Any
 
+from hw.closing import Closing
 from hw.protocol.framing import FrameError, decode
 from hw.serial.firmware_sim import FirmwareSim
 from hw.serial.link import SerialLink
@@ -33,7 +33,7 @@ _TX_BACKLOG_BYTES = 4096
 """Controller lines are dropped while this much is waiting for a host that does not read."""
 
 
-class PtyServer:
+class PtyServer(Closing):
     """The firmware simulator on a pty, with real timing.
 
     Args:
@@ -107,14 +107,6 @@ class PtyServer:
         if self._thread is None:
             self.start()
         return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     @property
     def slave_path(self) -> str:
