@@ -20,10 +20,26 @@ def add_parser(commands: Any) -> None:
     capture = actions.add_parser("capture", help="render a pairs folder plus truth.json")
     capture.add_argument("--out", required=True, help="output folder (created)")
     capture.add_argument("--rig", help="rig description JSON (defaults: the Mako G125C tank rig)")
-    capture.add_argument("--target", choices=["chessboard", "scene", "pipes"], default="chessboard")
+    capture.add_argument(
+        "--target",
+        choices=["chessboard", "scene", "pipes"],
+        default="chessboard",
+        help="what the cameras see: a chessboard at random poses, the tank scene, pipes on a "
+        "seabed (default chessboard)",
+    )
     capture.add_argument("--pairs", type=int, default=10, help="number of pairs (default 10)")
-    capture.add_argument("--medium", choices=["air", "water"], default="air")
-    capture.add_argument("--verge-steps", type=int, default=0, help="signed steps, < 0 converges")
+    capture.add_argument(
+        "--medium",
+        choices=["air", "water"],
+        default="air",
+        help="air, or water behind the flat ports (default air)",
+    )
+    capture.add_argument(
+        "--verge-steps",
+        type=int,
+        default=0,
+        help="signed steps of both cameras, < 0 converges (default 0)",
+    )
     capture.add_argument("--seed", type=int, default=0, help="session seed, >= 0 (default 0)")
     capture.add_argument(
         "--board", default="9x6", help="chessboard inner corners COLSxROWS (default 9x6)"
