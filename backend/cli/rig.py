@@ -48,6 +48,13 @@ def add_parser(commands: Any) -> None:
     simulate.add_argument(
         "--time-scale", type=float, default=1.0, help="physics time per second (default 1)"
     )
+    simulate.add_argument(
+        "--leak",
+        type=float,
+        default=0.0,
+        metavar="PCT_PER_MIN",
+        help="start a slow leak: humidity rises by this many %%RH per minute (default none)",
+    )
     simulate.set_defaults(run=run_simulate)
 
     def action(name: str, help_: str) -> argparse.ArgumentParser:
@@ -90,8 +97,12 @@ def run_simulate(args: argparse.Namespace) -> int:
         raise CliError(f"--load must be within 0..1, not {args.load}")
     if args.time_scale <= 0:
         raise CliError("--time-scale must be positive")
+    if args.leak < 0:
+        raise CliError(f"--leak must be >= 0 %RH per minute, not {args.leak}")
     sim = FirmwareSim(seed=args.seed, medium=args.medium, time_scale=args.time_scale)
     sim.load = args.load
+    if args.leak > 0:
+        sim.start_leak(args.leak)
     server = PtyServer(sim, link_path=args.link)
     try:
         server.start()

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -108,3 +109,40 @@ def test_simulate_serves_the_rig_until_interrupted(tmp_path) -> None:
                 sim.kill()
     assert code == 0
     assert not link.exists()
+
+
+@pytest.mark.slow
+def test_simulate_with_a_leak_shows_humidity_rising(tmp_path) -> None:
+    from hw.serial import SerialLink, TelemetryReader
+
+    link_path = tmp_path / "leaky-rig"
+    sim = subprocess.Popen(
+        vergecal("rig", "simulate", "--link", str(link_path), "--leak", "30", "--time-scale", "10"),
+        cwd=REPO,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        assert sim.stdout is not None and sim.stdout.readline().strip() == str(link_path)
+        with SerialLink(str(link_path)) as link:
+            reader = TelemetryReader(link)
+            humidity: list[float] = []
+            for _ in range(120):  # DHT11 readings every 2 s; 5 %RH per second of physics
+                sample = reader.latest()
+                if sample is not None and sample.rh_pct == sample.rh_pct:  # not nan
+                    if not humidity or sample.rh_pct != humidity[-1]:
+                        humidity.append(sample.rh_pct)
+                if len(humidity) >= 3:
+                    break
+                time.sleep(0.1)
+        assert len(humidity) >= 3 and humidity[-1] - humidity[0] >= 10.0, humidity
+    finally:
+        sim.send_signal(signal.SIGINT)
+        sim.wait(timeout=30)
+
+
+def test_simulate_refuses_a_negative_leak(capsys) -> None:
+    assert main(["rig", "simulate", "--leak", "-1"]) == 2
+    assert "--leak" in capsys.readouterr().err
