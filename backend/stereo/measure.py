@@ -1,0 +1,218 @@
+"""Range to one pixel of a raw stereo pair, with its 1-sigma uncertainty.
+
+The pixel of the raw left image is mapped into the rectified left image, the median of the valid
+SGBM disparities in a small window around it gives ``d``, and the rectified point
+``(x_r - c_x) Z / f, (y_r - c_y) Z / f, Z`` with ``Z = f B / d`` is rotated back into the left
+camera frame (``R1^T``). The uncertainty combines the window's disparity spread (1.4826 x MAD, a
+robust sigma) with a 0.25 px matching floor in quadrature and propagates it as
+``dZ = Z^2 / (f B) dd``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from backend.stereo.disparity import (
+    DisparitySearch,
+    SgbmSettings,
+    compute_disparity,
+    disparity_search,
+)
+from backend.stereo.model import StereoModel
+from backend.stereo.rectify import Rectification, rectification, rectify_pair
+
+MATCHING_FLOOR_PX = 0.25
+"""Disparity sigma that SGBM's sub-pixel matching reaches at best, pixels."""
+
+MAD_TO_SIGMA = 1.4826
+"""Median absolute deviation to standard deviation of a normal distribution."""
+
+DEFAULT_WINDOW = 5
+DEFAULT_RANGE_M = (0.5, 10.0)
+
+
+class MeasurementError(ValueError):
+    """The pixel cannot be measured (outside the image, no valid disparity, bad arguments)."""
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """The stereo range to one pixel of the raw left image.
+
+    Attributes:
+        pixel: (x, y) the pixel of the raw left image, pixels.
+        rectified_pixel: (x, y) where it lies in the rectified left image, pixels.
+        disparity_px: median of the valid disparities in the window, rectified pixels.
+        z_m: depth along the left optical axis (left camera frame), metres.
+        range_m: Euclidean distance from the left camera centre, metres.
+        point_m: (x, y, z) the point in the left camera frame, metres.
+        valid_count: valid disparities in the window.
+        window: side of the square window, pixels.
+        disparity_sigma_px: 1-sigma disparity error (window spread and matching floor), pixels.
+        z_sigma_m: 1-sigma error of ``z_m``, metres.
+        range_sigma_m: 1-sigma error of ``range_m``, metres.
+        search: the disparity interval searched.
+    """
+
+    pixel: tuple[float, float]
+    rectified_pixel: tuple[float, float]
+    disparity_px: float
+    z_m: float
+    range_m: float
+    point_m: tuple[float, float, float]
+    valid_count: int
+    window: int
+    disparity_sigma_px: float
+    z_sigma_m: float
+    range_sigma_m: float
+    search: DisparitySearch
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready fields (``measure --json``)."""
+        return {
+            "pixel": list(self.pixel),
+            "rectified_pixel": list(self.rectified_pixel),
+            "disparity_px": self.disparity_px,
+            "z_m": self.z_m,
+            "range_m": self.range_m,
+            "point_m": list(self.point_m),
+            "valid_count": self.valid_count,
+            "window": self.window,
+            "disparity_sigma_px": self.disparity_sigma_px,
+            "z_sigma_m": self.z_sigma_m,
+            "range_sigma_m": self.range_sigma_m,
+            "min_disparity": self.search.min_disparity,
+            "num_disparities": self.search.num_disparities,
+        }
+
+
+def measure_pixel(
+    model: StereoModel,
+    left: np.ndarray,
+    right: np.ndarray,
+    x: float,
+    y: float,
+    *,
+    window: int = DEFAULT_WINDOW,
+    range_m: tuple[float, float] = DEFAULT_RANGE_M,
+    settings: SgbmSettings | None = None,
+) -> Measurement:
+    """Measure the range to pixel (x, y) of the raw left image.
+
+    Args:
+        model: the stereo calibration.
+        left: (h, w) or (h, w, 3) uint8 raw left image of the model's image size.
+        right: the raw right image, same shape.
+        x: column of the raw left image, pixels (origin at the centre of the top-left pixel).
+        y: row of the raw left image, pixels.
+        window: side of the square window of disparities around the pixel, odd, >= 1.
+        range_m: (Z_min, Z_max) working depths, metres; sets the disparity search range.
+        settings: SGBM settings (default ``SgbmSettings()``).
+
+    Returns:
+        The measurement, in the left camera frame.
+
+    Raises:
+        MeasurementError: images of the wrong size, a pixel outside the image, a bad window or
+            range, or no valid disparity in the window.
+    """
+    rect, left_r, right_r = _rectified(model, left, right)
+    try:
+        search = disparity_search(rect.focal_px, rect.baseline_m, range_m)
+    except ValueError as exc:
+        raise MeasurementError(str(exc)) from None
+    disparity = compute_disparity(left_r, right_r, search=search, settings=settings)
+    return measure_in_disparity(model, disparity, x, y, window=window, search=search)
+
+
+def measure_in_disparity(
+    model: StereoModel,
+    disparity: np.ndarray,
+    x: float,
+    y: float,
+    *,
+    window: int,
+    search: DisparitySearch,
+) -> Measurement:
+    """Measure pixel (x, y) of the raw left image in an already computed rectified disparity map.
+
+    Args:
+        model: the stereo calibration.
+        disparity: (h, w) float32 rectified disparity, pixels, NaN invalid (``compute_disparity``).
+        x: column of the raw left image, pixels.
+        y: row of the raw left image, pixels.
+        window: side of the square window, odd, >= 1.
+        search: the disparity interval the map was searched with.
+
+    Returns:
+        The measurement, in the left camera frame.
+    """
+    width, height = model.image_size
+    if not (-0.5 <= x < width - 0.5 and -0.5 <= y < height - 0.5):
+        raise MeasurementError(f"pixel ({x:g}, {y:g}) is outside the {width}x{height} image")
+    if window < 1 or window % 2 == 0:
+        raise MeasurementError(f"the window must be an odd number of pixels >= 1, got {window}")
+    rect = rectification(model)
+    xr, yr = rect.rectify_left_points(np.array([[x, y]]), model)[0]
+    col, row = round(xr), round(yr)
+    half = window // 2
+    rows = slice(max(row - half, 0), max(row + half + 1, 0))
+    cols = slice(max(col - half, 0), max(col + half + 1, 0))
+    patch = disparity[rows, cols]
+    values = patch[np.isfinite(patch)]
+    if values.size == 0:
+        raise MeasurementError(
+            f"no valid disparity in the {window}x{window} window around pixel ({x:g}, {y:g}) "
+            f"(rectified ({xr:.1f}, {yr:.1f})): no texture, occluded, not seen by the right "
+            f"camera, or outside the working range"
+        )
+    d = float(np.median(values))
+    if d <= 0.0:
+        raise MeasurementError(f"disparity {d:g} px at pixel ({x:g}, {y:g}) is not positive")
+    spread = MAD_TO_SIGMA * float(np.median(np.abs(values - d)))
+    sigma_d = math.hypot(spread, MATCHING_FLOOR_PX)
+    f, fb = rect.focal_px, rect.focal_px * rect.baseline_m
+    z_rect = fb / d
+    cx, cy = float(rect.P1[0, 2]), float(rect.P1[1, 2])
+    point_rect = np.array([(xr - cx) * z_rect / f, (yr - cy) * z_rect / f, z_rect])
+    point_left = rect.R1.T @ point_rect
+    z = float(point_left[2])
+    rng = float(np.linalg.norm(point_left))
+    z_rect_sigma = z_rect**2 / fb * sigma_d  # the point moves along its ray: all scale alike
+    scale = z_rect_sigma / z_rect
+    return Measurement(
+        pixel=(float(x), float(y)),
+        rectified_pixel=(float(xr), float(yr)),
+        disparity_px=d,
+        z_m=z,
+        range_m=rng,
+        point_m=(float(point_left[0]), float(point_left[1]), z),
+        valid_count=int(values.size),
+        window=window,
+        disparity_sigma_px=sigma_d,
+        z_sigma_m=abs(z) * scale,
+        range_sigma_m=rng * scale,
+        search=search,
+    )
+
+
+def _rectified(
+    model: StereoModel, left: np.ndarray, right: np.ndarray
+) -> tuple[Rectification, np.ndarray, np.ndarray]:
+    """Check the image sizes, then the (cached) rectification and the rectified pair."""
+    width, height = model.image_size
+    for side, image in (("left", left), ("right", right)):
+        if image.shape[:2] != (height, width):
+            raise MeasurementError(
+                f"the {side} image is {image.shape[1]}x{image.shape[0]}, the calibration is "
+                f"{width}x{height}"
+            )
+    try:
+        rect = rectification(model)
+    except ValueError as exc:
+        raise MeasurementError(str(exc)) from None
+    left_r, right_r = rectify_pair(model, left, right)
+    return rect, left_r, right_r
