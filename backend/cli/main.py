@@ -13,7 +13,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from backend.cli import rig, serve, sim
+from backend.cli import measure, rig, serve, sim
 from backend.cli.errors import EXIT_BAD_INPUT, CliError, OneLineParser
 
 Runner = Callable[[argparse.Namespace], int]
@@ -30,6 +30,7 @@ def build_parser() -> OneLineParser:
     serve.add_parser(commands)
     sim.add_parser(commands)
     rig.add_parser(commands)
+    measure.add_parser(commands)
     return parser
 
 

@@ -16,6 +16,9 @@ import numpy as np
 
 from backend.stereo.model import StereoModel
 
+UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+"""Iterations of the distortion inverse (OpenCV's default 5 leave ~1e-5 px near the corners)."""
+
 CACHE_SIZE = 8
 """Rectifications kept (one per calibration / verge position in use); each is ~4 maps of w x h."""
 
@@ -55,8 +58,8 @@ class Rectification:
             (N, 2) float64 pixels of the rectified left image.
         """
         pts = np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
-        out = cv2.undistortPoints(
-            pts, model.left.K_array, model.left.dist_array, R=self.R1, P=self.P1
+        out = cv2.undistortPointsIter(
+            pts, model.left.K_array, model.left.dist_array, self.R1, self.P1, UNDISTORT_CRITERIA
         )
         return out.reshape(-1, 2)
 
