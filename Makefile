@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test setup lint typecheck pytest firmware firmware-test bench clean help
+.PHONY: run test setup lock lint typecheck pytest firmware firmware-test bench clean help
 
 help:
 	@echo "make run    start the dashboard on the simulated rig (http://127.0.0.1:8000)"
@@ -15,13 +15,20 @@ help:
 
 setup: $(STAMP)
 
-$(STAMP): pyproject.toml scripts/system-deps.sh
+$(STAMP): pyproject.toml constraints.txt scripts/system-deps.sh
 	bash scripts/system-deps.sh
-	@command -v $(PYTHON) >/dev/null || { echo "needs $(PYTHON) (Python 3.11) on PATH" >&2; exit 1; }
+	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11)' 2>/dev/null \
+	  || { echo "needs Python 3.11 as $(PYTHON) (or: make PYTHON=/path/to/python3.11)" >&2; exit 1; }
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[dev]'
+	$(BIN)/pip install -q -c constraints.txt -e '.[dev]'
 	touch $@
+
+lock:
+	rm -rf .venv-lock && $(PYTHON) -m venv .venv-lock
+	.venv-lock/bin/pip install -q -e '.[dev]'
+	{ echo "# Every Python package of .venv, pinned (written by make lock; direct pins: pyproject.toml)"; \
+	  .venv-lock/bin/pip freeze --exclude-editable | grep -v '^vergecal'; } > constraints.txt
+	rm -rf .venv-lock
 
 run: setup
 	$(BIN)/vergecal serve

@@ -7,8 +7,7 @@ services:
     image: vergecal:latest
     command: ["vergecal", "serve", "--host", "0.0.0.0", "--port", "8000"]
     ports:
-      - "127.0.0.1:8000:8000"   # dashboard and API
-      - "127.0.0.1:8080:8080"   # viser 3D viewer
+      - "127.0.0.1:8000:8000"   # dashboard and API (the viser 3D viewer's port joins with it)
     environment:
       VERGECAL_DATA_DIR: /data
       # Real hardware instead of the simulated rig (see docs/cameras.md and docs/serial.md):

@@ -6,6 +6,9 @@ from pathlib import Path
 
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+FRONTEND_DIR = Path(__file__).resolve().parent.parent / "frontend"
+"""The dashboard's files in a checkout; an installed copy sets ``VERGECAL_FRONTEND_DIR``."""
+
 SIMULATED = "sim"
 """Value of ``serial`` that starts the firmware simulator in-process on a pseudo-terminal."""
 
@@ -19,6 +22,7 @@ class Settings(BaseSettings):
         port: HTTP port of the dashboard and API.
         cameras: stereo source URL (``hw.cameras.open_source``); default: the simulated rig.
         serial: the canister controller's port URL, or ``"sim"`` for the firmware simulator.
+        frontend_dir: the folder whose ``index.html`` is served at ``/``.
     """
 
     model_config = SettingsConfigDict(env_prefix="VERGECAL_", extra="ignore")
@@ -26,8 +30,9 @@ class Settings(BaseSettings):
     data_dir: Path = Path("./var")
     host: str = "127.0.0.1"
     port: int = 8000
-    cameras: str = "sim://?target=scene&scale=0.5&fps=5"
+    cameras: str = "sim://?target=scene&medium=water&scale=0.5&fps=5"
     serial: str = SIMULATED
+    frontend_dir: Path = FRONTEND_DIR
 
 
 def load_settings(config_file: Path | None = None, **overrides: object) -> Settings:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.responses import FileResponse
@@ -12,8 +11,6 @@ from fastapi.responses import FileResponse
 from backend.api.routes import health, rig
 from backend.config import Settings
 from backend.runtime import RigRuntime
-
-FRONTEND_DIR = Path(__file__).resolve().parent.parent / "frontend"
 
 
 def create_app(settings: Settings) -> FastAPI:
@@ -35,6 +32,6 @@ def create_app(settings: Settings) -> FastAPI:
 
     @app.get("/", include_in_schema=False)
     def dashboard() -> FileResponse:
-        return FileResponse(FRONTEND_DIR / "index.html")
+        return FileResponse(settings.frontend_dir / "index.html")
 
     return app

@@ -26,3 +26,13 @@ def shared_data() -> Path:
 def opencv_pairs(shared_data: Path) -> Path:
     """OpenCV's stereo chessboard sample: 13 pairs ``leftNN.jpg`` / ``rightNN.jpg``, 9x6 corners."""
     return shared_data / "opencv_stereo_chessboard"
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Skip ``@pytest.mark.hardware`` tests (a real rig attached) unless VERGECAL_HARDWARE=1."""
+    if os.environ.get("VERGECAL_HARDWARE") == "1":
+        return
+    skip = pytest.mark.skip(reason="needs a real rig: set VERGECAL_HARDWARE=1")
+    for item in items:
+        if "hardware" in item.keywords:
+            item.add_marker(skip)

@@ -27,13 +27,37 @@ def run_serve(args: argparse.Namespace) -> int:
     if args.port is not None and not 0 < args.port < 65536:
         raise CliError(f"port {args.port} is not between 1 and 65535")
     import uvicorn
+    from pydantic import ValidationError
 
     from backend.config import load_settings
     from backend.main import create_app
 
     try:
         settings = load_settings(args.config, host=args.host, port=args.port)
-    except ValueError as exc:
-        raise CliError(f"bad settings: {exc}") from exc
+    except ValidationError as exc:
+        raise CliError(f"bad settings: {_one_line(exc)}") from exc
+    _check_free(settings.host, settings.port)
+    if not (settings.frontend_dir / "index.html").is_file():
+        raise CliError(f"no dashboard at {settings.frontend_dir} (set VERGECAL_FRONTEND_DIR)")
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
     return 0
+
+
+def _one_line(exc: Any) -> str:
+    """A pydantic ``ValidationError`` as ``VERGECAL_PORT: <why> (got 'abc')``, one line."""
+    parts = []
+    for error in exc.errors():
+        name = "VERGECAL_" + "_".join(str(p) for p in error["loc"]).upper()
+        parts.append(f"{name}: {error['msg']} (got {error.get('input')!r})")
+    return "; ".join(parts)
+
+
+def _check_free(host: str, port: int) -> None:
+    """Raise ``CliError`` if ``host:port`` cannot be bound (in use, or not an address here)."""
+    import socket
+
+    try:
+        with socket.create_server((host, port)):
+            pass
+    except OSError as exc:
+        raise CliError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from exc

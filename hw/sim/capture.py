@@ -11,7 +11,7 @@ import cv2
 
 from hw.sim.rig import RigDescription
 from hw.sim.scenes import Board
-from hw.sim.simulator import SimRig
+from hw.sim.simulator import SimError, SimRig
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +56,7 @@ def capture(
     if pairs < 1:
         raise ValueError(f"pairs must be >= 1, got {pairs}")
     out = Path(out_dir)
+    _refuse_earlier_capture(out)
     for sub in ("left", "right"):
         (out / sub).mkdir(parents=True, exist_ok=True)
     sim = SimRig(
@@ -91,3 +92,14 @@ def capture(
     truth["views"] = views
     (out / "truth.json").write_text(json.dumps(truth, indent=2) + "\n", encoding="utf-8")
     return truth
+
+
+def _refuse_earlier_capture(out: Path) -> None:
+    """Raise ``SimError`` if ``out`` already holds a capture (``truth.json``, ``left/``, ``right/``
+    with files): new views mixed with stale ones would not match the truth."""
+    stale = [out / "truth.json"] + [p for sub in ("left", "right") for p in (out / sub).glob("*")]
+    found = [p for p in stale if p.exists()]
+    if found:
+        raise SimError(
+            f"{out} already holds a capture ({found[0].relative_to(out)}): pick a new --out"
+        )

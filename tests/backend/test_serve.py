@@ -125,6 +125,32 @@ def test_serve_bad_arguments_exit_2_with_one_line(args: list[str], message: str)
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
 
 
+def test_serve_on_a_port_in_use_exits_2_with_one_line() -> None:
+    with socket.create_server(("127.0.0.1", 0)) as taken:
+        port = taken.getsockname()[1]
+        proc = subprocess.run(
+            [VERGECAL, "serve", "--port", str(port)], capture_output=True, text=True, timeout=60
+        )
+    assert proc.returncode == 2
+    assert f"cannot listen on 127.0.0.1:{port}" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("env", "message"),
+    [
+        ({"VERGECAL_PORT": "abc"}, "VERGECAL_PORT"),
+        ({"VERGECAL_FRONTEND_DIR": "/no/such/dir"}, "no dashboard at /no/such/dir"),
+    ],
+)
+def test_serve_bad_settings_exit_2_with_one_line(env: dict[str, str], message: str) -> None:
+    proc = subprocess.run(
+        [VERGECAL, "serve"], capture_output=True, text=True, timeout=60, env={**os.environ, **env}
+    )
+    assert proc.returncode == 2
+    assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
 @pytest.mark.slow
 def test_a_controller_plugged_in_after_start_is_picked_up(tmp_path: Path) -> None:
     from hw.serial.pty_server import serve_sim

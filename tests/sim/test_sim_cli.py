@@ -97,3 +97,19 @@ def test_capture_writes_the_pairs_and_prints_json(tmp_path: Path) -> None:
     assert truth["rig"]["baseline_m"] == 0.11 and truth["medium"] == "water"
     assert truth["verge_steps"] == -1
     assert (out / "left" / "0001.png").is_file() and (out / "right" / "0001.png").is_file()
+
+
+def test_capture_into_an_earlier_capture_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "cap"
+    (out / "left").mkdir(parents=True)
+    (out / "left" / "0007.png").write_bytes(b"an earlier view")
+    proc = subprocess.run(
+        [VERGECAL, "sim", "capture", "--out", str(out), "--pairs", "1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    assert "already holds a capture" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert sorted(p.name for p in out.rglob("*")) == ["0007.png", "left"]
