@@ -6,14 +6,14 @@ set -euo pipefail
 
 # libusb-1.0-0 libegl1 libgl1 libx11-6 : open3d's Python module links them (ldd of its .so files)
 # arduino-*, gcc-avr, avr-libc : compile the firmware sketch for the Nano (hw/firmware)
-# simavr, libsimavr-dev, libsimavrparts1, libelf-dev, pkg-config : run that firmware, UART on a pty
+# simavr, libsimavr-dev, libelf-dev, pkg-config : run that firmware, UART on a pty (vergecal-avr)
 # g++ : the firmware's protocol core compiled and tested on the host
 # (arduino-mk depends on Debian's Arduino IDE, so the first install also brings a Java runtime:
 #  a few hundred packages, a minute or two)
 PACKAGES=(
   libusb-1.0-0 libegl1 libgl1 libx11-6
   arduino-mk arduino-core-avr gcc-avr avr-libc
-  simavr libsimavr-dev libsimavrparts1 libelf-dev pkg-config
+  simavr libsimavr-dev libelf-dev pkg-config
   g++ make
 )
 

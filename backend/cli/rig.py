@@ -27,7 +27,7 @@ _MOVES = {
     "goto": "absolute move of one axis",
     "verge": "add N to both axes (N < 0 converges)",
     "home": "both axes to 0",
-    "stop": "stop both axes at the current step",
+    "stop": "stop both axes (the step begun is finished, then they hold)",
     "shutdown": "stop the motors and latch SHUTDOWN (pulls the power-off line)",
     "limits": "set the soft limits of one axis",
 }
