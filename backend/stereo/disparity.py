@@ -7,7 +7,8 @@ SGBM leaves the first ``min_disparity + num_disparities`` columns of the left im
 disparity (their whole search window would fall off the right image), although a pixel there whose
 true disparity is small is seen by both cameras. ``compute_disparity`` therefore pads both images
 on the left by that many columns (edge pixels replicated) and crops the pad off the result, so every
-column of the left image gets a disparity wherever the right camera sees the point.
+column of the left image gets a disparity wherever the right camera sees the point. A match that
+falls into the pad (``x - d < -0.5``: the right camera does not see the point) is removed.
 """
 
 from __future__ import annotations
@@ -122,7 +123,8 @@ def compute_disparity(
 
     Returns:
         (h, w) float32 disparity of the left image, pixels (1/16 px steps), NaN where SGBM found
-        none (occlusion, no texture, not unique, speckle).
+        none (occlusion, no texture, not unique, speckle) or where the match would lie left of the
+        right image.
     """
     if left.shape != right.shape:
         raise ValueError(f"left and right differ in shape: {left.shape} vs {right.shape}")
@@ -149,4 +151,6 @@ def compute_disparity(
     raw = matcher.compute(pad_left, pad_right)[:, pad:]
     disparity = raw.astype(np.float32) / 16.0
     disparity[raw < search.min_disparity * 16] = np.nan
+    columns = np.arange(disparity.shape[1], dtype=np.float32)
+    disparity[columns[None, :] - disparity < -0.5] = np.nan  # matched into the pad: not seen
     return disparity

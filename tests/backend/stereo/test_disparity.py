@@ -73,10 +73,13 @@ def test_middlebury_tsukuba(shared_data: Path) -> None:
 def test_middlebury_venus(shared_data: Path) -> None:
     left, right, truth = _middlebury(shared_data, "venus", "im2.png", "im6.png", "disp2.pgm", 8)
     known = truth > 0
+    # 2.6 % of the known pixels lie left of the right image (x - d < 0): refused, so counted bad
+    seen = known & (np.arange(truth.shape[1])[None, :] - truth >= 0)
     disparity = compute_disparity(left, right, search=MIDDLEBURY_SEARCH)
-    rate = bad_pixel_rate(disparity, truth, known)
-    print(f"venus bad pixels (>1 px or none): {100 * rate:.1f} %")  # measured 5.2 %
-    assert rate < 0.07
+    rate, rate_seen = (bad_pixel_rate(disparity, truth, mask) for mask in (known, seen))
+    print(f"venus bad pixels: {100 * rate:.1f} % of known, {100 * rate_seen:.1f} % of seen")
+    assert rate < 0.075  # measured 6.3 %
+    assert rate_seen < 0.05  # measured 4.0 %
 
 
 def test_left_border_columns_get_disparities(shared_data: Path) -> None:
@@ -92,6 +95,8 @@ def test_left_border_columns_get_disparities(shared_data: Path) -> None:
     p1, p2 = settings.penalties(3)
     plain = cv2.StereoSGBM.create(0, 64, settings.block_size, P1=p1, P2=p2).compute(left, right)
     assert (plain[strip] < 0).all()  # what the padding fixes
+    columns = np.arange(disparity.shape[1])
+    assert not (columns[None, :] - disparity < -0.5).any()  # no match left of the right image
 
 
 def test_settings_validate() -> None:

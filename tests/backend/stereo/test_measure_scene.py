@@ -116,6 +116,12 @@ def test_no_valid_disparity_fails_clearly(scene: Scene) -> None:
         measure_pixel(scene.model, flat, flat, 300.0, 200.0)
 
 
+def test_pixel_the_right_camera_does_not_see(scene: Scene) -> None:
+    """The top-left corner (the back wall, ~56 px of disparity) lies left of the right image."""
+    with pytest.raises(MeasurementError, match="no valid disparity"):
+        measure_pixel(scene.model, scene.left, scene.right, 5.0, 5.0)
+
+
 def test_bad_arguments(scene: Scene) -> None:
     with pytest.raises(MeasurementError, match="outside"):
         measure_pixel(scene.model, scene.left, scene.right, 646.0, 10.0)
