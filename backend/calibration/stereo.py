@@ -1,0 +1,298 @@
+"""Chessboard stereo calibration: per-camera intrinsics, stereo extrinsics, rectification, metrics.
+
+The reference procedure: each camera's intrinsics by Zhang's method (``cv2.calibrateCamera``),
+then ``cv2.stereoCalibrate`` with those intrinsics fixed, then ``cv2.stereoRectify``. Outlier views
+(a stereo per-view RMS, left and right corners together, above
+``max(factor x median, floor)``) are left out one at a
+time, worst first, and the solve repeated; every rejection is reported by name.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from backend.calibration.board import ChessBoard
+from backend.calibration.coverage import coverage
+from backend.calibration.detect import PairDetection
+from backend.calibration.result import (
+    MEDIA,
+    CameraModel,
+    Rectification,
+    Rejection,
+    StereoCalibration,
+)
+from backend.calibration.uncertainty import (
+    METHOD,
+    Uncertainty,
+    bootstrap_extrinsics,
+    intrinsic_std,
+    range_errors,
+)
+
+log = logging.getLogger(__name__)
+
+MIN_VIEWS = 3
+
+
+class CalibrationError(ValueError):
+    """The views cannot give a calibration (too few usable views, a board never found...)."""
+
+
+@dataclass(frozen=True)
+class SolveSettings:
+    """How the solve runs.
+
+    Attributes:
+        reject_outliers: leave out outlier views automatically.
+        outlier_factor: a view is an outlier above ``outlier_factor`` x the median per-view RMS...
+        outlier_floor_px: ...and above this absolute floor, pixels.
+        camera_flags: ``cv2.calibrateCamera`` flags (0: fx, fy, c, k1, k2, p1, p2, k3).
+        bootstrap_resamples: resamples of the extrinsic uncertainty (0 to skip it).
+        seed: bootstrap seed.
+        range_distances: distances of the range-error table, board unit.
+    """
+
+    reject_outliers: bool = True
+    outlier_factor: float = 3.0
+    outlier_floor_px: float = 0.5
+    camera_flags: int = 0
+    bootstrap_resamples: int = 500
+    seed: int = 0
+    range_distances: tuple[float, ...] = field(default=(0.5, 1.0, 2.0, 3.0, 5.0))
+
+
+_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-7)
+
+
+@dataclass(frozen=True, eq=False)
+class _Solve:
+    names: list[str]
+    left: CameraModel
+    right: CameraModel
+    left_std: np.ndarray
+    right_std: np.ndarray
+    R: np.ndarray
+    T: np.ndarray
+    rms_px: float
+    per_view_left: np.ndarray
+    per_view_right: np.ndarray
+    per_view_stereo: np.ndarray
+
+
+def _calibrate_camera(
+    obj: list[np.ndarray], img: list[np.ndarray], size: tuple[int, int], flags: int
+) -> tuple[CameraModel, np.ndarray, np.ndarray]:
+    rms, K, dist, _, _, std, _, per_view = cv2.calibrateCameraExtended(
+        obj, img, size, np.eye(3), np.zeros(5), flags=flags, criteria=_CRITERIA
+    )
+    return CameraModel(K, dist.ravel(), float(rms)), std.ravel(), per_view.ravel()
+
+
+def _solve(
+    views: Sequence[PairDetection], board: ChessBoard, size: tuple[int, int], flags: int
+) -> _Solve:
+    obj = [board.object_points()] * len(views)
+    img_l = [v.left.corners.astype(np.float32) for v in views]  # type: ignore[union-attr]
+    img_r = [v.right.corners.astype(np.float32) for v in views]  # type: ignore[union-attr]
+    left, left_std, pv_l = _calibrate_camera(obj, img_l, size, flags)
+    right, right_std, pv_r = _calibrate_camera(obj, img_r, size, flags)
+    result = cv2.stereoCalibrateExtended(
+        obj,
+        img_l,
+        img_r,
+        left.K.copy(),
+        left.dist.copy(),
+        right.K.copy(),
+        right.dist.copy(),
+        size,
+        np.eye(3),
+        np.zeros((3, 1)),
+        flags=cv2.CALIB_FIX_INTRINSIC,
+        criteria=_CRITERIA,
+    )
+    rms, R, T, per_view = float(result[0]), result[5], result[6].ravel(), result[-1]
+    stereo = np.sqrt((per_view[:, 0] ** 2 + per_view[:, 1] ** 2) / 2.0)
+    return _Solve(
+        [v.name for v in views], left, right, left_std, right_std, R, T, rms, pv_l, pv_r, stereo
+    )
+
+
+def _worst_outlier(solve: _Solve, settings: SolveSettings) -> Rejection | None:
+    """The view with the largest per-view RMS above its threshold, or None."""
+    values = solve.per_view_stereo
+    threshold = max(settings.outlier_factor * float(np.median(values)), settings.outlier_floor_px)
+    k = int(np.argmax(values))
+    return Rejection(solve.names[k], float(values[k]), threshold) if values[k] > threshold else None
+
+
+def _epipolar(
+    views: Sequence[PairDetection], solve: _Solve, rect: Rectification
+) -> tuple[float, float]:
+    """(RMS, mean |dy|) of the vertical offset of matched corners after rectification, pixels."""
+    dy = []
+    for v in views:
+        pl = cv2.undistortPoints(
+            v.left.corners.reshape(-1, 1, 2),  # type: ignore[union-attr]
+            solve.left.K,
+            solve.left.dist,
+            R=rect.R1,
+            P=rect.P1,
+        )
+        pr = cv2.undistortPoints(
+            v.right.corners.reshape(-1, 1, 2),  # type: ignore[union-attr]
+            solve.right.K,
+            solve.right.dist,
+            R=rect.R2,
+            P=rect.P2,
+        )
+        dy.append(pl[:, 0, 1] - pr[:, 0, 1])
+    d = np.concatenate(dy)
+    return float(np.sqrt(np.mean(d**2))), float(np.mean(np.abs(d)))
+
+
+def calibrate_stereo(
+    pairs: Sequence[PairDetection],
+    board: ChessBoard,
+    *,
+    medium: str = "air",
+    settings: SolveSettings = SolveSettings(),
+    provenance: dict[str, Any] | None = None,
+) -> StereoCalibration:
+    """Calibrate a stereo pair from chessboard detections.
+
+    Args:
+        pairs: detections of every pair (pairs where a camera missed the board are reported in
+            ``views_without_board`` and left out).
+        board: the chessboard; every length of the result is in the unit of ``board.square``.
+        medium: "air" or "water", recorded with the result.
+        settings: outlier rejection, flags and uncertainty settings.
+        provenance: free-form record of the inputs, stored with the result.
+
+    Returns:
+        The calibration, with ``X_right = R_right_left @ X_left + T_right_left``.
+
+    Raises:
+        CalibrationError: no board found, or fewer than 3 usable views (after rejection).
+        ValueError: an unknown medium.
+    """
+    if medium not in MEDIA:
+        raise ValueError(f"medium must be one of {', '.join(MEDIA)}, got {medium!r}")
+    usable = [p for p in pairs if p.usable]
+    missing = tuple(p.name for p in pairs if not p.usable)
+    if not usable:
+        raise CalibrationError(f"the {board.cols}x{board.rows} board was found in no pair")
+    if len(usable) < MIN_VIEWS:
+        raise CalibrationError(
+            f"only {len(usable)} pair(s) show the whole board in both cameras, need {MIN_VIEWS}"
+        )
+    size = usable[0].left.image_size
+    solve = _solve(usable, board, size, settings.camera_flags)
+    rejections: list[Rejection] = []
+    while settings.reject_outliers:
+        worst = _worst_outlier(solve, settings)
+        if worst is None:
+            break
+        if len(usable) - 1 < MIN_VIEWS:
+            raise CalibrationError(
+                f"too few usable views: rejecting outlier {worst.name} "
+                f"({worst.rms_px:.3f} px) would leave {len(usable) - 1}, need {MIN_VIEWS}"
+            )
+        log.info("rejecting %s: %.3f px > %.3f px", worst.name, worst.rms_px, worst.threshold_px)
+        rejections.append(worst)
+        usable = [p for p in usable if p.name != worst.name]
+        solve = _solve(usable, board, size, settings.camera_flags)
+    R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
+        solve.left.K,
+        solve.left.dist,
+        solve.right.K,
+        solve.right.dist,
+        size,
+        solve.R,
+        solve.T,
+        flags=cv2.CALIB_ZERO_DISPARITY,
+        alpha=-1,
+    )
+    rect = Rectification(R1, R2, P1, P2, Q)
+    epi_rms, epi_mean = _epipolar(usable, solve, rect)
+    uncertainty = _uncertainty(usable, board, size, solve, settings)
+    names = solve.names
+    return StereoCalibration(
+        image_size=(int(size[0]), int(size[1])),
+        medium=medium,
+        board=board,
+        left=solve.left,
+        right=solve.right,
+        R_right_left=solve.R,
+        T_right_left=solve.T,
+        rms_px=solve.rms_px,
+        epipolar_rms_px=epi_rms,
+        epipolar_mean_abs_px=epi_mean,
+        per_view_rms_px=_named(names, solve.per_view_stereo),
+        per_view_rms_left_px=_named(names, solve.per_view_left),
+        per_view_rms_right_px=_named(names, solve.per_view_right),
+        rejections=tuple(rejections),
+        views_without_board=missing,
+        coverage={
+            "left": coverage([p.left.corners for p in usable], board, size),  # type: ignore[misc]
+            "right": coverage([p.right.corners for p in usable], board, size),  # type: ignore[misc]
+        },
+        rectification=rect,
+        uncertainty=uncertainty,
+        provenance=dict(provenance or {}),
+    )
+
+
+def _named(names: list[str], values: np.ndarray) -> dict[str, float]:
+    return {n: float(v) for n, v in zip(names, values, strict=True)}
+
+
+def _uncertainty(
+    views: Sequence[PairDetection],
+    board: ChessBoard,
+    size: tuple[int, int],
+    solve: _Solve,
+    settings: SolveSettings,
+) -> Uncertainty:
+    left_std, right_std = intrinsic_std(solve.left_std), intrinsic_std(solve.right_std)
+    resamples = settings.bootstrap_resamples
+    t_std, b_std, a_std = (0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0)
+    if resamples >= 2:
+        scatter = bootstrap_extrinsics(
+            board.object_points(),
+            [v.left.corners.astype(np.float32) for v in views],  # type: ignore[union-attr]
+            [v.right.corners.astype(np.float32) for v in views],  # type: ignore[union-attr]
+            (solve.left.K, solve.left.dist),
+            (solve.right.K, solve.right.dist),
+            resamples=resamples,
+            seed=settings.seed,
+        )
+        t_std, b_std, a_std = scatter.T_std, scatter.baseline_std, scatter.angle_std
+    else:
+        resamples = 0
+    focal = float(solve.left.K[0, 0])
+    return Uncertainty(
+        left_std=left_std,
+        right_std=right_std,
+        T_std=t_std,
+        baseline_std=b_std,
+        yaw_std=a_std[0],
+        pitch_std=a_std[1],
+        roll_std=a_std[2],
+        method=METHOD if resamples else "intrinsics: calibrateCameraExtended stdDeviations only",
+        resamples=resamples,
+        seed=settings.seed,
+        range_error=range_errors(
+            float(np.linalg.norm(solve.T)),
+            b_std,
+            focal,
+            left_std.get("fx", 0.0),
+            a_std[0],
+            distances=settings.range_distances,
+        ),
+    )
