@@ -101,5 +101,6 @@ def run_measure(args: argparse.Namespace) -> int:
             f"pixel ({x:g}, {y:g}): range {result.range_m:.4f} m +- {result.range_sigma_m:.4f} m, "
             f"z {result.z_m:.4f} m, disparity {result.disparity_px:.2f} px "
             f"({result.valid_count} valid in {result.window}x{result.window})"
+            + (", low support: doubtful" if result.low_support else "")
         )
     return 0

@@ -30,6 +30,9 @@ MATCHING_FLOOR_PX = 0.25
 MAD_TO_SIGMA = 1.4826
 """Median absolute deviation to standard deviation of a normal distribution."""
 
+LOW_SUPPORT_FRACTION = 0.5
+"""Below this share of valid disparities in the window a measurement is flagged ``low_support``."""
+
 DEFAULT_WINDOW = 5
 DEFAULT_RANGE_M = (0.5, 10.0)
 
@@ -50,6 +53,7 @@ class Measurement:
         range_m: Euclidean distance from the left camera centre, metres.
         point_m: (x, y, z) the point in the left camera frame, metres.
         valid_count: valid disparities in the window.
+        window_count: pixels of the window inside the image.
         window: side of the square window, pixels.
         disparity_sigma_px: 1-sigma disparity error (window spread and matching floor), pixels.
         z_sigma_m: 1-sigma error of ``z_m``, metres.
@@ -64,11 +68,26 @@ class Measurement:
     range_m: float
     point_m: tuple[float, float, float]
     valid_count: int
+    window_count: int
     window: int
     disparity_sigma_px: float
     z_sigma_m: float
     range_sigma_m: float
     search: DisparitySearch
+
+    @property
+    def valid_fraction(self) -> float:
+        """Share of the window's pixels with a valid disparity."""
+        return self.valid_count / self.window_count
+
+    @property
+    def low_support(self) -> bool:
+        """Fewer than half the window's pixels agree on a disparity: treat the range with doubt.
+
+        Typical of an edge, an occlusion, or a surface outside the working range that SGBM matched
+        to something else.
+        """
+        return self.valid_fraction < LOW_SUPPORT_FRACTION
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready fields (``measure --json``)."""
@@ -80,6 +99,8 @@ class Measurement:
             "range_m": self.range_m,
             "point_m": list(self.point_m),
             "valid_count": self.valid_count,
+            "valid_fraction": self.valid_fraction,
+            "low_support": self.low_support,
             "window": self.window,
             "disparity_sigma_px": self.disparity_sigma_px,
             "z_sigma_m": self.z_sigma_m,
@@ -191,6 +212,7 @@ def measure_in_disparity(
         range_m=rng,
         point_m=(float(point_left[0]), float(point_left[1]), z),
         valid_count=int(values.size),
+        window_count=int(patch.size),
         window=window,
         disparity_sigma_px=sigma_d,
         z_sigma_m=abs(z) * scale,

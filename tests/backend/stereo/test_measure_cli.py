@@ -45,6 +45,7 @@ def test_json_on_a_simulated_pair(scene: Scene) -> None:
     assert out["range_m"] == pytest.approx(expected, rel=0.02)
     assert len(out["point_m"]) == 3 and out["point_m"][2] == out["z_m"]
     assert out["range_sigma_m"] > 0
+    assert out["valid_fraction"] == 1.0 and out["low_support"] is False
 
 
 def test_text_output(scene: Scene) -> None:

@@ -137,15 +137,16 @@ def test_bad_arguments(scene: Scene) -> None:
 
 
 def test_working_range_limits_the_search(scene: Scene) -> None:
-    """Limited to 2-4 m, the near bars (1.125 m) are outside the search and are not measured."""
+    """Limited to 2-4 m, the near bar (1.125 m) is not searched: no range, or a doubtful one."""
     bar = next(o for o in scene.objects if o["name"] == "bar_left")
     ((x, y),) = project(scene, "left", np.array(bar["position_m"])[None])
     near = measure_pixel(scene.model, scene.left, scene.right, x, y, range_m=(0.5, 10.0))
-    far_only = rectification(scene.model)
-    fb = far_only.focal_px * far_only.baseline_m
-    assert near.search.max_disparity >= fb / 0.5
+    rect = rectification(scene.model)
+    assert near.search.max_disparity >= rect.focal_px * rect.baseline_m / 0.5
+    assert not near.low_support and near.valid_fraction == 1.0
     try:
         limited = measure_pixel(scene.model, scene.left, scene.right, x, y, range_m=(2.0, 4.0))
     except MeasurementError:
         return
-    assert limited.range_m > 1.9  # whatever it found, it is inside the searched range
+    assert limited.low_support  # measured: 3 of 25 valid, a false match at 3.78 m
+    assert limited.range_m > 1.9  # whatever it found lies inside the searched range
