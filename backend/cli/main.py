@@ -13,7 +13,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from backend.cli import measure, rig, serve, sim
+from backend.cli import calibrate, measure, rig, serve, sim
 from backend.cli.errors import EXIT_BAD_INPUT, CliError, OneLineParser
 
 Runner = Callable[[argparse.Namespace], int]
@@ -31,6 +31,7 @@ def build_parser() -> OneLineParser:
     sim.add_parser(commands)
     rig.add_parser(commands)
     measure.add_parser(commands)
+    calibrate.add_parser(commands)
     return parser
 
 

@@ -1,0 +1,110 @@
+"""The real console script: ``vergecal calibrate stereo`` on real data and on bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+VERGECAL = Path(sys.executable).with_name("vergecal")
+CONTRACT = {
+    "image_size",
+    "left",
+    "right",
+    "R",
+    "T",
+    "baseline_m",
+    "rms_px",
+    "epipolar_rms_px",
+    "views_used",
+    "views_rejected",
+    "per_view_rms_px",
+}
+
+
+def _run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [str(VERGECAL), "calibrate", "stereo", *args],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+
+
+def _copy(source: Path, folder: Path, names: list[str] | None = None) -> Path:
+    folder.mkdir()
+    for path in sorted(source.glob("*.jpg")):
+        if names is None or path.stem[-2:] in names:
+            shutil.copy(path, folder / path.name)
+    return folder
+
+
+def test_json_on_the_opencv_pairs(opencv_pairs: Path, tmp_path: Path) -> None:
+    out, cache = tmp_path / "calib.json", tmp_path / "cache"
+    args = [str(opencv_pairs), "--board", "9x6", "--square", "1.0", "--json"]
+    result = _run(*args, "--out", str(out), "--cache", str(cache))
+    assert result.returncode == 0, result.stderr
+    data = json.loads(result.stdout)
+    assert CONTRACT <= data.keys()
+    assert data["image_size"] == [640, 480] and data["views_used"] == 13
+    assert data["rms_px"] <= 0.217 and abs(data["baseline_m"] - 3.328) < 0.005 * 3.328
+    assert len(data["left"]["K"]) == 3 and len(data["right"]["dist"]) == 5
+    assert data["views_rejected"] == [] and len(data["per_view_rms_px"]) == 13
+    assert data["kind"] == "stereo" and data["medium"] == "air"
+    assert data["provenance"]["argv"][:3] == ["vergecal", "calibrate", "stereo"]
+    assert len(data["provenance"]["image_sha256"]) == 13
+    assert json.loads(out.read_text())["R"] == data["R"]
+    again = _run(*args, "--cache", str(cache))  # from the corner cache
+    assert again.returncode == 0 and json.loads(again.stdout)["T"] == data["T"]
+
+
+def _bad(tmp_path: Path, opencv_pairs: Path, case: str) -> list[str]:
+    board = ["--board", "9x6", "--square", "1.0"]
+    if case == "missing folder":
+        return [str(tmp_path / "nowhere"), *board]
+    if case == "corrupt image":
+        folder = _copy(opencv_pairs, tmp_path / "pairs")
+        (folder / "right04.jpg").write_bytes(b"\xff\xd8 truncated")
+        return [str(folder), *board]
+    if case == "mismatched names":
+        folder = _copy(opencv_pairs, tmp_path / "pairs")
+        (folder / "right04.jpg").rename(folder / "right15.jpg")
+        return [str(folder), *board]
+    if case == "board never found":
+        return [str(opencv_pairs), "--board", "7x7", "--square", "1.0"]
+    if case == "too few views":
+        return [str(_copy(opencv_pairs, tmp_path / "pairs", ["01", "02"])), *board]
+    if case == "empty folder":
+        (tmp_path / "empty").mkdir()
+        return [str(tmp_path / "empty"), *board]
+    if case == "bad board":
+        return [str(opencv_pairs), "--board", "nine", "--square", "1.0"]
+    raise AssertionError(case)
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "missing folder",
+        "corrupt image",
+        "mismatched names",
+        "board never found",
+        "too few views",
+        "empty folder",
+        "bad board",
+    ],
+)
+def test_bad_input_is_one_line_and_writes_nothing(
+    case: str, opencv_pairs: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "calib.json"
+    result = _run(*_bad(tmp_path, opencv_pairs, case), "--out", str(out))
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("vergecal"), result.stderr
+    assert "Traceback" not in result.stderr and result.stdout == ""
+    assert not out.exists() and not list(tmp_path.glob(".calib.json*"))
