@@ -94,6 +94,16 @@ def _find(gray: np.ndarray, board: ChessBoard, flags: int) -> np.ndarray | None:
     return corners.reshape(-1, 2).astype(np.float32) if found else None
 
 
+def find_half_size(gray: np.ndarray, board: ChessBoard, flags: int) -> np.ndarray | None:
+    """Search the half-size image; (N, 2) float32 full-size pixels (unrefined) or None.
+
+    Pixel centres: a half-size pixel x covers full-size pixels 2x and 2x + 1, so x_full = 2 x + 0.5.
+    """
+    small = cv2.resize(gray, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
+    found = _find(small, board, flags)
+    return None if found is None else (found * 2.0 + 0.5).astype(np.float32)
+
+
 def find_corners(
     gray: np.ndarray, board: ChessBoard, *, settings: DetectionSettings = DetectionSettings()
 ) -> np.ndarray | None:
@@ -110,10 +120,7 @@ def find_corners(
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
     corners = _find(gray, board, flags | cv2.CALIB_CB_FAST_CHECK)
     if corners is None and max(gray.shape) > settings.downscale_above:
-        small = cv2.resize(gray, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
-        found = _find(small, board, flags | cv2.CALIB_CB_FAST_CHECK)
-        if found is not None:  # pixel centres: x_full = 2 x_half + 0.5
-            corners = (found * 2.0 + 0.5).astype(np.float32)
+        corners = find_half_size(gray, board, flags | cv2.CALIB_CB_FAST_CHECK)
     if corners is None:
         corners = _find(gray, board, flags)  # the fast check can refuse a hard view
     if corners is None:

@@ -20,6 +20,7 @@ from backend.calibration import (
     detect_pairs,
     find_corners,
 )
+from backend.calibration.detect import find_half_size
 from hw.cameras import find_pairs
 from tests.backend.calibration.conftest import OPENCV_BOARD
 
@@ -41,14 +42,13 @@ def test_corners_found_and_refined(opencv_pairs: Path) -> None:
     assert find_corners(np.full((480, 640), 128, np.uint8), OPENCV_BOARD) is None
 
 
-def test_large_image_found_through_the_downscaled_retry(opencv_pairs: Path) -> None:
+def test_half_size_search_maps_back_to_full_size_pixels(opencv_pairs: Path) -> None:
     gray = cv2.imread(str(opencv_pairs / "left01.jpg"), cv2.IMREAD_GRAYSCALE)
-    small = find_corners(gray, OPENCV_BOARD)
     big = cv2.resize(gray, None, fx=2.0, fy=2.0, interpolation=cv2.INTER_CUBIC)
-    corners = find_corners(big, OPENCV_BOARD, settings=DetectionSettings(subpix_window=10))
-    assert small is not None and corners is not None
-    # pixel centres: x_big = 2 x_small + 0.5
-    assert np.median(np.abs(corners - (2 * small + 0.5))) < 0.3
+    refined = find_corners(big, OPENCV_BOARD, settings=DetectionSettings(subpix_window=10))
+    coarse = find_half_size(big, OPENCV_BOARD, cv2.CALIB_CB_ADAPTIVE_THRESH)
+    assert refined is not None and coarse is not None
+    assert np.median(np.linalg.norm(coarse - refined, axis=1)) < 1.0  # pixels of the big image
 
 
 def test_second_solve_reads_no_image(pairs_copy: Path, tmp_path: Path) -> None:
