@@ -62,6 +62,16 @@ def test_json_on_the_opencv_pairs(opencv_pairs: Path, tmp_path: Path) -> None:
     assert again.returncode == 0 and json.loads(again.stdout)["T"] == data["T"]
 
 
+def test_air_reference_fills_the_water_air_ratio(opencv_pairs: Path, tmp_path: Path) -> None:
+    board = [str(opencv_pairs), "--board", "9x6", "--square", "1.0"]
+    air = tmp_path / "air.json"
+    assert _run(*board, "--out", str(air)).returncode == 0
+    result = _run(*board, "--medium", "water", "--air", str(air), "--json")
+    assert result.returncode == 0, result.stderr
+    data = json.loads(result.stdout)
+    assert data["medium"] == "water" and data["water_air_focal_ratio"] == 1.0  # same images
+
+
 def _bad(tmp_path: Path, opencv_pairs: Path, case: str) -> list[str]:
     board = ["--board", "9x6", "--square", "1.0"]
     if case == "missing folder":
@@ -81,6 +91,9 @@ def _bad(tmp_path: Path, opencv_pairs: Path, case: str) -> list[str]:
     if case == "empty folder":
         (tmp_path / "empty").mkdir()
         return [str(tmp_path / "empty"), *board]
+    if case == "air file of another kind":
+        (tmp_path / "air.json").write_text('{"kind": "verged"}')
+        return [str(opencv_pairs), *board, "--medium", "water", "--air", str(tmp_path / "air.json")]
     if case == "bad board":
         return [str(opencv_pairs), "--board", "nine", "--square", "1.0"]
     raise AssertionError(case)
@@ -95,6 +108,7 @@ def _bad(tmp_path: Path, opencv_pairs: Path, case: str) -> list[str]:
         "board never found",
         "too few views",
         "empty folder",
+        "air file of another kind",
         "bad board",
     ],
 )
