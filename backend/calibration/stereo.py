@@ -220,7 +220,7 @@ def calibrate_stereo(
     )
     rect = Rectification(R1, R2, P1, P2, Q)
     epi_rms, epi_mean = _epipolar(usable, solve, rect)
-    uncertainty = _uncertainty(usable, board, size, solve, settings)
+    uncertainty = _uncertainty(usable, board, solve, settings)
     names = solve.names
     return StereoCalibration(
         image_size=(int(size[0]), int(size[1])),
@@ -255,7 +255,6 @@ def _named(names: list[str], values: np.ndarray) -> dict[str, float]:
 def _uncertainty(
     views: Sequence[PairDetection],
     board: ChessBoard,
-    size: tuple[int, int],
     solve: _Solve,
     settings: SolveSettings,
 ) -> Uncertainty:
