@@ -15,8 +15,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from backend.cli.errors import CliError
-from backend.cli.sim import _board_size
+from backend.cli.errors import CliError, board_size
 
 
 def add_parser(commands: Any) -> None:
@@ -100,7 +99,7 @@ def _read_calibration(path: str) -> Any:
 
 def run_stereo(args: argparse.Namespace) -> int:
     """Detect, solve, report and (with ``--out``) write a stereo calibration."""
-    cols, rows = _board_size(args.board)
+    cols, rows = board_size(args.board)
     if not args.square > 0:
         raise CliError(f"--square must be a positive length in metres, got {args.square}")
     if args.window < 1:

@@ -17,3 +17,18 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def board_size(text: str) -> tuple[int, int]:
+    """``--board COLSxROWS`` (inner corners, as OpenCV counts them) as (cols, rows).
+
+    Raises:
+        CliError: not of that form, or fewer than 2x2 corners.
+    """
+    try:
+        cols, rows = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise CliError(f"--board must be COLSxROWS inner corners, e.g. 9x6, got {text!r}") from None
+    if cols < 2 or rows < 2:
+        raise CliError(f"--board needs at least 2x2 inner corners, got {text!r}")
+    return cols, rows

@@ -7,7 +7,7 @@ import json
 import math
 from typing import Any
 
-from backend.cli.errors import CliError
+from backend.cli.errors import CliError, board_size
 
 MAX_VERGE_DEG = 90.0  # the mount turns a camera at most a quarter turn either way
 
@@ -51,16 +51,6 @@ def add_parser(commands: Any) -> None:
     capture.set_defaults(run=run_capture)
 
 
-def _board_size(text: str) -> tuple[int, int]:
-    try:
-        cols, rows = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise CliError(f"--board must be COLSxROWS inner corners, e.g. 9x6, got {text!r}") from None
-    if cols < 2 or rows < 2:
-        raise CliError(f"--board needs at least 2x2 inner corners, got {text!r}")
-    return cols, rows
-
-
 def run_capture(args: argparse.Namespace) -> int:
     """Render the requested pairs with ``hw.sim.capture`` and report where they went."""
     if args.pairs < 1:
@@ -69,7 +59,7 @@ def run_capture(args: argparse.Namespace) -> int:
         raise CliError(f"--seed must be a non-negative integer, got {args.seed}")
     if not 0.001 <= args.square <= 1.0:
         raise CliError(f"--square must be a length in metres within 0.001..1, got {args.square}")
-    cols, rows = _board_size(args.board)
+    cols, rows = board_size(args.board)
 
     from hw.sim import Board, RigError, capture, load_rig
 
