@@ -94,14 +94,36 @@ def _calibrate_camera(
     return CameraModel(K, dist.ravel(), float(rms)), std.ravel(), per_view.ravel()
 
 
+def _fixed_camera(
+    obj: list[np.ndarray], img: list[np.ndarray], model: CameraModel
+) -> tuple[CameraModel, np.ndarray, np.ndarray]:
+    """Given intrinsics: per-view RMS of each view's own pose (``solvePnP``), no std."""
+    per_view = []
+    for o, i in zip(obj, img, strict=True):
+        _, rvec, tvec = cv2.solvePnP(o, i, model.K, model.dist)
+        projected = cv2.projectPoints(o, rvec, tvec, model.K, model.dist)[0].reshape(-1, 2)
+        per_view.append(np.sqrt(np.mean(np.sum((projected - i.reshape(-1, 2)) ** 2, axis=1))))
+    values = np.array(per_view)
+    rms = float(np.sqrt(np.mean(values**2)))
+    return CameraModel(model.K, model.dist, rms), np.zeros(9), values
+
+
 def _solve(
-    views: Sequence[PairDetection], board: ChessBoard, size: tuple[int, int], flags: int
+    views: Sequence[PairDetection],
+    board: ChessBoard,
+    size: tuple[int, int],
+    flags: int,
+    intrinsics: tuple[CameraModel, CameraModel] | None = None,
 ) -> _Solve:
     obj = [board.object_points()] * len(views)
     img_l = [v.left.corners.astype(np.float32) for v in views]  # type: ignore[union-attr]
     img_r = [v.right.corners.astype(np.float32) for v in views]  # type: ignore[union-attr]
-    left, left_std, pv_l = _calibrate_camera(obj, img_l, size, flags)
-    right, right_std, pv_r = _calibrate_camera(obj, img_r, size, flags)
+    if intrinsics is None:
+        left, left_std, pv_l = _calibrate_camera(obj, img_l, size, flags)
+        right, right_std, pv_r = _calibrate_camera(obj, img_r, size, flags)
+    else:
+        left, left_std, pv_l = _fixed_camera(obj, img_l, intrinsics[0])
+        right, right_std, pv_r = _fixed_camera(obj, img_r, intrinsics[1])
     result = cv2.stereoCalibrateExtended(
         obj,
         img_l,
@@ -163,6 +185,7 @@ def calibrate_stereo(
     medium: str = "air",
     settings: SolveSettings = SolveSettings(),
     provenance: dict[str, Any] | None = None,
+    intrinsics: tuple[CameraModel, CameraModel] | None = None,
 ) -> StereoCalibration:
     """Calibrate a stereo pair from chessboard detections.
 
@@ -173,6 +196,8 @@ def calibrate_stereo(
         medium: "air" or "water", recorded with the result.
         settings: outlier rejection, flags and uncertainty settings.
         provenance: free-form record of the inputs, stored with the result.
+        intrinsics: (left, right) intrinsics to keep fixed (e.g. from another calibration), so
+            only the extrinsics are solved; None calibrates each camera from these views.
 
     Returns:
         The calibration, with ``X_right = R_right_left @ X_left + T_right_left``.
@@ -192,7 +217,7 @@ def calibrate_stereo(
             f"only {len(usable)} pair(s) show the whole board in both cameras, need {MIN_VIEWS}"
         )
     size = usable[0].left.image_size
-    solve = _solve(usable, board, size, settings.camera_flags)
+    solve = _solve(usable, board, size, settings.camera_flags, intrinsics)
     rejections: list[Rejection] = []
     while settings.reject_outliers:
         worst = _worst_outlier(solve, settings)
@@ -206,7 +231,7 @@ def calibrate_stereo(
         log.info("rejecting %s: %.3f px > %.3f px", worst.name, worst.rms_px, worst.threshold_px)
         rejections.append(worst)
         usable = [p for p in usable if p.name != worst.name]
-        solve = _solve(usable, board, size, settings.camera_flags)
+        solve = _solve(usable, board, size, settings.camera_flags, intrinsics)
     R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
         solve.left.K,
         solve.left.dist,
