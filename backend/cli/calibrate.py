@@ -7,7 +7,9 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import math
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -49,6 +51,42 @@ def add_parser(commands: Any) -> None:
         "--no-reject", action="store_true", help="keep every view (no automatic outlier rejection)"
     )
     stereo.set_defaults(run=run_stereo)
+    _add_verged(actions)
+
+
+def _add_verged(actions: Any) -> None:
+    verged = actions.add_parser(
+        "verged",
+        help="fit the quadratic verged-extrinsics model, or predict a calibration from it",
+        description="Fit: --intrinsics CALIB.json --position STEPS=DIR (3 or more) --board "
+        "--square. Predict: --model MODEL.json --predict STEPS.",
+    )
+    # "-3=DIR" is a value, not an option (argparse only takes "-3" for a negative number)
+    verged._negative_number_matcher = re.compile(r"^-\d+(=.*)?$|^-\d*\.\d+$")
+    verged.add_argument(
+        "--intrinsics", metavar="CALIB.json", help="stereo calibration whose intrinsics are kept"
+    )
+    verged.add_argument(
+        "--position",
+        action="append",
+        default=[],
+        metavar="STEPS=DIR",
+        help="verge position (steps) and its chessboard pairs folder; repeat, 3 or more",
+    )
+    verged.add_argument("--board", help="inner corners COLSxROWS, e.g. 9x6")
+    verged.add_argument("--square", type=float, help="square size, metres")
+    verged.add_argument("--window", type=int, default=5, help="cornerSubPix window (default 5)")
+    verged.add_argument("--cache", help="corner cache folder")
+    verged.add_argument("--model", metavar="MODEL.json", help="a verged model to predict from")
+    verged.add_argument("--predict", type=float, metavar="STEPS", help="verge position to predict")
+    verged.add_argument(
+        "--allow-extrapolation",
+        action="store_true",
+        help="predict outside the calibrated positions (the result says it was extrapolated)",
+    )
+    verged.add_argument("--out", help="write the model (or predicted calibration) JSON here")
+    verged.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    verged.set_defaults(run=run_verged)
 
 
 def _code_version() -> str:
@@ -69,6 +107,15 @@ def _code_version() -> str:
     except (OSError, subprocess.SubprocessError):
         return version
     return f"{version}+g{commit}"
+
+
+def _run_record() -> dict[str, Any]:
+    """Provenance shared by every result: code version, argv, time (UTC ISO 8601)."""
+    return {
+        "code_version": _code_version(),
+        "argv": ["vergecal", *sys.argv[1:]],
+        "created_at": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    }
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -97,6 +144,38 @@ def _read_calibration(path: str) -> Any:
         raise CliError(f"{path}: {exc}") from exc
 
 
+def _pair_listing(folder: str) -> Any:
+    """The matched pairs of a pairs folder (``hw.cameras.pairs.scan_pairs``), or a CliError."""
+    from hw.cameras.pairs import scan_pairs
+
+    try:
+        listing = scan_pairs(folder)
+    except (FileNotFoundError, NotADirectoryError) as exc:
+        raise CliError(str(exc)) from exc
+    if listing.unmatched:
+        names = ", ".join(str(p.relative_to(folder)) for p in listing.unmatched[:5])
+        more = f" and {len(listing.unmatched) - 5} more" if len(listing.unmatched) > 5 else ""
+        raise CliError(f"{folder}: images without a partner of the same name: {names}{more}")
+    if not listing.pairs:
+        raise CliError(f"{folder}: no image pairs (left/NAME + right/NAME, or leftNN + rightNN)")
+    return listing.pairs
+
+
+def _detect(folder: str, pairs: Any, board: Any, *, window: int, cache_dir: str | None) -> Any:
+    """Chessboard detections of ``pairs`` (``detect_folder``), or a CliError."""
+    from backend.calibration import CornerCache, DetectionError, DetectionSettings, detect_folder
+
+    cache = CornerCache(cache_dir) if cache_dir else None
+    try:
+        return detect_folder(
+            folder, pairs, board, settings=DetectionSettings(subpix_window=window), cache=cache
+        )
+    except DetectionError as exc:
+        raise CliError(str(exc)) from exc
+    except OSError as exc:
+        raise CliError(f"corner cache {cache_dir}: {exc.strerror or exc}") from exc
+
+
 def run_stereo(args: argparse.Namespace) -> int:
     """Detect, solve, report and (with ``--out``) write a stereo calibration."""
     cols, rows = board_size(args.board)
@@ -107,53 +186,24 @@ def run_stereo(args: argparse.Namespace) -> int:
     if args.out and not Path(args.out).resolve().parent.is_dir():
         raise CliError(f"--out: no such folder {Path(args.out).resolve().parent}")
 
-    from hw.cameras.pairs import scan_pairs
-
-    try:
-        listing = scan_pairs(args.dir)
-    except (FileNotFoundError, NotADirectoryError) as exc:
-        raise CliError(str(exc)) from exc
-    if listing.unmatched:
-        names = ", ".join(str(p.relative_to(args.dir)) for p in listing.unmatched[:5])
-        more = f" and {len(listing.unmatched) - 5} more" if len(listing.unmatched) > 5 else ""
-        raise CliError(f"{args.dir}: images without a partner of the same name: {names}{more}")
-    if not listing.pairs:
-        raise CliError(f"{args.dir}: no image pairs (left/NAME + right/NAME, or leftNN + rightNN)")
+    pairs = _pair_listing(args.dir)
     air = _read_calibration(args.air) if args.air else None
 
     from backend.calibration import (
         CalibrationError,
         ChessBoard,
-        CornerCache,
-        DetectionError,
-        DetectionSettings,
         SolveSettings,
         calibrate_stereo,
-        detect_folder,
         water_air_focal_ratio,
     )
 
     board = ChessBoard(cols, rows, args.square)
-    cache = CornerCache(args.cache) if args.cache else None
-    try:
-        run = detect_folder(
-            args.dir,
-            listing.pairs,
-            board,
-            settings=DetectionSettings(subpix_window=args.window),
-            cache=cache,
-        )
-    except DetectionError as exc:
-        raise CliError(str(exc)) from exc
-    except OSError as exc:
-        raise CliError(f"corner cache {args.cache}: {exc.strerror or exc}") from exc
+    run = _detect(args.dir, pairs, board, window=args.window, cache_dir=args.cache)
     provenance = {
         "input_folder": str(Path(args.dir).resolve()),
         "image_sha256": {p.name: [p.left.image_sha256, p.right.image_sha256] for p in run.pairs},
         "detection": {"subpix_window": args.window, "cache": args.cache},
-        "code_version": _code_version(),
-        "argv": ["vergecal", *sys.argv[1:]],
-        "created_at": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        **_run_record(),
     }
     try:
         result = calibrate_stereo(
@@ -205,3 +255,162 @@ def _print_summary(result: Any, out: str | None) -> None:
         print(f"water/air focal ratio {result.water_air_focal_ratio:.4f}")
     if out:
         print(f"wrote {out}")
+
+
+def _positions(values: list[str]) -> list[tuple[int, str]]:
+    """``STEPS=DIR`` arguments -> (steps, folder), at least 3 distinct positions."""
+    from backend.calibration.verged import MIN_POSITIONS
+
+    out: list[tuple[int, str]] = []
+    for value in values:
+        steps, sep, folder = value.partition("=")
+        try:
+            n = int(steps)
+        except ValueError:
+            n = None
+        if not sep or not folder or n is None:
+            raise CliError(f"--position must be STEPS=DIR with integer STEPS, got {value!r}")
+        if any(n == s for s, _ in out):
+            raise CliError(f"--position: verge position {n} given more than once")
+        out.append((n, folder))
+    if len(out) < MIN_POSITIONS:
+        raise CliError(
+            f"need --position at {MIN_POSITIONS} or more verge positions, got {len(out)}"
+        )
+    return out
+
+
+def run_verged(args: argparse.Namespace) -> int:
+    """Fit the verged model (``--position``...) or predict a calibration (``--model``)."""
+    if args.out and not Path(args.out).resolve().parent.is_dir():
+        raise CliError(f"--out: no such folder {Path(args.out).resolve().parent}")
+    if args.model is not None:
+        if args.position or args.intrinsics:
+            raise CliError("--model predicts; it does not take --position or --intrinsics")
+        if args.predict is None:
+            raise CliError("--model needs --predict STEPS")
+        return _predict_verged(args)
+    if args.predict is not None:
+        raise CliError("--predict needs --model MODEL.json")
+    if args.intrinsics is None:
+        raise CliError("fitting needs --intrinsics CALIB.json (or --model to predict)")
+    if args.board is None or args.square is None:
+        raise CliError("fitting needs --board COLSxROWS and --square M")
+    return _fit_verged(args)
+
+
+def _fit_verged(args: argparse.Namespace) -> int:
+    positions = _positions(args.position)
+    cols, rows = board_size(args.board)
+    if not args.square > 0:
+        raise CliError(f"--square must be a positive length in metres, got {args.square}")
+    if args.window < 1:
+        raise CliError(f"--window must be at least 1, got {args.window}")
+    listings = [(steps, folder, _pair_listing(folder)) for steps, folder in positions]
+    intrinsics = _read_calibration(args.intrinsics)
+
+    from backend.calibration import CalibrationError, ChessBoard, calibrate_stereo
+    from backend.calibration.verged import VergedError, fit_verged
+
+    board = ChessBoard(cols, rows, args.square)
+    calibrations = []
+    for steps, folder, pairs in listings:
+        run = _detect(folder, pairs, board, window=args.window, cache_dir=args.cache)
+        sizes = {p.left.image_size for p in run.pairs if p.usable}
+        if sizes and sizes != {intrinsics.image_size}:
+            raise CliError(
+                f"{folder}: images of {sorted(sizes)[0]} but --intrinsics is for "
+                f"{tuple(intrinsics.image_size)}"
+            )
+        try:
+            calib = calibrate_stereo(
+                run.pairs,
+                board,
+                medium=intrinsics.medium,
+                intrinsics=(intrinsics.left, intrinsics.right),
+            )
+        except CalibrationError as exc:
+            raise CliError(f"position {steps} ({folder}): {exc}") from exc
+        calibrations.append((steps, calib))
+    provenance = {
+        "intrinsics": str(Path(args.intrinsics).resolve()),
+        "positions": [
+            {
+                "verge_steps": steps,
+                "input_folder": str(Path(folder).resolve()),
+                "views_used": len(c.views_used),
+                "views_rejected": list(c.views_rejected),
+                "rms_px": c.rms_px,
+            }
+            for (steps, folder), (_, c) in zip(positions, calibrations, strict=True)
+        ],
+        "detection": {"subpix_window": args.window, "cache": args.cache},
+        **_run_record(),
+    }
+    try:
+        model = fit_verged(calibrations, provenance=provenance)
+    except VergedError as exc:
+        raise CliError(str(exc)) from exc
+    if args.out:
+        _write_atomic(Path(args.out), model.to_json() + "\n")
+    if args.json:
+        print(json.dumps(model.to_dict(), allow_nan=False))
+        return 0
+    _print_model(model, args.out)
+    return 0
+
+
+def _print_model(model: Any, out: str | None) -> None:
+    data = model.to_dict()
+    rms = data["fit_residual_rms"]
+    print(
+        f"verged model over positions {list(model.positions)}: fit residual RMS "
+        + ", ".join(f"{k} {v:.3f}" for k, v in rms.items())
+    )
+    for fold in data["cross_validation"]:
+        ranges = ", ".join(
+            f"{r['distance_m']:g} m {r['percent']:.1f}%" for r in fold["range_error"]
+        )
+        flag = " (extrapolated)" if fold["extrapolated"] else ""
+        print(
+            f"left out {fold['verge_steps']}{flag}: yaw {fold['yaw_deg']:+.3f} deg, pitch "
+            f"{fold['pitch_deg']:+.3f}, roll {fold['roll_deg']:+.3f}, baseline "
+            f"{fold['baseline_mm']:+.2f} mm; range error {ranges}"
+        )
+    if out:
+        print(f"wrote {out}")
+
+
+def _predict_verged(args: argparse.Namespace) -> int:
+    from backend.calibration.verged import VergedError, VergedModel, predicted_calibration
+
+    try:
+        model = VergedModel.from_json(Path(args.model).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise CliError(f"cannot read {args.model}: {exc.strerror or exc}") from exc
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise CliError(f"{args.model}: {exc}") from exc
+    if not math.isfinite(args.predict):
+        raise CliError(f"--predict must be a finite number of steps, got {args.predict}")
+    try:
+        data = predicted_calibration(
+            model,
+            args.predict,
+            allow_extrapolation=args.allow_extrapolation,
+            provenance={"verged_model": str(Path(args.model).resolve()), **_run_record()},
+        )
+    except VergedError as exc:
+        raise CliError(f"{exc}; pass --allow-extrapolation to predict there anyway") from exc
+    text = json.dumps(data, indent=2, allow_nan=False)
+    if args.out:
+        _write_atomic(Path(args.out), text + "\n")
+    if args.json:
+        print(json.dumps(data, allow_nan=False))
+        return 0
+    print(
+        f"{data['provenance']['method']}: baseline {data['baseline_m']:.4f}, "
+        f"T {[round(v, 5) for v in data['T']]}"
+    )
+    if args.out:
+        print(f"wrote {args.out}")
+    return 0
