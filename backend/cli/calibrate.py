@@ -306,8 +306,8 @@ def _fit_verged(args: argparse.Namespace) -> int:
         raise CliError(f"--square must be a positive length in metres, got {args.square}")
     if args.window < 1:
         raise CliError(f"--window must be at least 1, got {args.window}")
-    listings = [(steps, folder, _pair_listing(folder)) for steps, folder in positions]
     intrinsics = _read_calibration(args.intrinsics)
+    listings = [(steps, folder, _pair_listing(folder)) for steps, folder in positions]
 
     from backend.calibration import CalibrationError, ChessBoard, calibrate_stereo
     from backend.calibration.verged import VergedError, fit_verged
