@@ -73,8 +73,10 @@ def _add_verged(actions: Any) -> None:
         metavar="STEPS=DIR",
         help="verge position (steps) and its chessboard pairs folder; repeat, 3 or more",
     )
-    verged.add_argument("--board", help="inner corners COLSxROWS, e.g. 9x6")
-    verged.add_argument("--square", type=float, help="square size, metres")
+    verged.add_argument(
+        "--board", help="inner corners COLSxROWS, e.g. 9x6 (default: the intrinsics' board)"
+    )
+    verged.add_argument("--square", type=float, help="square size, metres (with --board)")
     verged.add_argument("--window", type=int, default=5, help="cornerSubPix window (default 5)")
     verged.add_argument("--cache", help="corner cache folder")
     verged.add_argument("--model", metavar="MODEL.json", help="a verged model to predict from")
@@ -294,16 +296,17 @@ def run_verged(args: argparse.Namespace) -> int:
         raise CliError("--predict needs --model MODEL.json")
     if args.intrinsics is None:
         raise CliError("fitting needs --intrinsics CALIB.json (or --model to predict)")
-    if args.board is None or args.square is None:
-        raise CliError("fitting needs --board COLSxROWS and --square M")
+    if (args.board is None) != (args.square is None):
+        raise CliError("give --board and --square together (or neither: the intrinsics' board)")
     return _fit_verged(args)
 
 
 def _fit_verged(args: argparse.Namespace) -> int:
     positions = _positions(args.position)
-    cols, rows = board_size(args.board)
-    if not args.square > 0:
-        raise CliError(f"--square must be a positive length in metres, got {args.square}")
+    if args.board is not None:
+        cols, rows = board_size(args.board)
+        if not args.square > 0:
+            raise CliError(f"--square must be a positive length in metres, got {args.square}")
     if args.window < 1:
         raise CliError(f"--window must be at least 1, got {args.window}")
     intrinsics = _read_calibration(args.intrinsics)
@@ -312,7 +315,7 @@ def _fit_verged(args: argparse.Namespace) -> int:
     from backend.calibration import CalibrationError, ChessBoard, calibrate_stereo
     from backend.calibration.verged import VergedError, fit_verged
 
-    board = ChessBoard(cols, rows, args.square)
+    board = intrinsics.board if args.board is None else ChessBoard(cols, rows, args.square)
     calibrations = []
     for steps, folder, pairs in listings:
         run = _detect(folder, pairs, board, window=args.window, cache_dir=args.cache)

@@ -152,6 +152,12 @@ def test_fit_on_real_pairs_and_bad_folders(
     _one_line_error(bad, "no image pairs")
     missing = _run("--intrinsics", str(calib), *positions, "--position", "1=/no/such", *board)
     _one_line_error(missing, "no such pairs folder")
+    default_board = _run("--intrinsics", str(calib), *positions, "--position",
+                         f"1={opencv_pairs}", "--json")  # fmt: skip
+    assert default_board.returncode == 0, default_board.stderr
+    assert json.loads(default_board.stdout)["board"] == {"cols": 9, "rows": 6, "square_m": 1.0}
+    half = _run("--intrinsics", str(calib), *positions, "--board", "9x6")
+    _one_line_error(half, "give --board and --square together")
     wrong_board = _run("--intrinsics", str(calib), *positions, "--position",
                        f"1={opencv_pairs}", "--board", "7x5", "--square", "1.0")  # fmt: skip
     _one_line_error(wrong_board, "position -1")
