@@ -174,3 +174,52 @@ def test_cli_fit_and_predict(
     assert json.loads(predicted.read_text())["R"] == stereo["R"]
     text = _cli("--model", str(out), "--predict", "-1.5")
     assert text.returncode == 0 and "predicted by the verged model at S=-1.5" in text.stdout
+
+
+def test_measure_with_the_predicted_calibration(
+    model: VergedModel,
+    per_position: dict[int, StereoCalibration],
+    verged_captures: Captures,
+    tmp_path: Path,
+) -> None:
+    """``vergecal measure`` on the tank scene at S = -2, same session seed as that position's
+    chessboard capture (so the same slop): model prediction vs the chessboard calibration."""
+    import cv2
+
+    from backend.calibration.verged import predicted_calibration
+
+    steps = -2
+    seed = 10 + POSITIONS.index(steps)
+    scene = tmp_path / "scene"
+    capture(scene, target="scene", pairs=1, medium="air", verge_steps=steps, seed=seed,
+            image_scale=SIM_SCALE)  # fmt: skip
+    truth = json.loads((scene / "truth.json").read_text())
+    assert truth["T"] == verged_captures[steps][1]["T"]  # the same mount slop
+    files = {"chessboard": tmp_path / "cb.json", "model": tmp_path / "model.json"}
+    files["chessboard"].write_text(per_position[steps].to_json())
+    files["model"].write_text(json.dumps(predicted_calibration(model, steps)))
+    K, dist = np.asarray(truth["left"]["K"]), np.asarray(truth["left"]["dist"])
+    errors: dict[str, list[float]] = {"chessboard": [], "model": []}
+    for obj in truth["views"][0]["objects"]:
+        if obj["name"] not in ("bar_left", "pvc_pipe", "bar_far"):
+            continue
+        centre = np.asarray(obj["position_m"])
+        half = obj.get("width_m", 2.0 * obj.get("radius_m", 0.0)) / 2.0
+        surface = centre - half * centre / np.linalg.norm(centre)  # the side facing the cameras
+        pixel = cv2.projectPoints(surface.reshape(1, 3), np.zeros(3), np.zeros(3), K, dist)[0]
+        x, y = pixel.ravel()
+        for name, path in files.items():
+            run = subprocess.run(
+                [str(VERGECAL), "measure", "--calib", str(path), "--left",
+                 str(scene / "left/0001.png"), "--right", str(scene / "right/0001.png"),
+                 "--pixel", f"{x:.1f},{y:.1f}", "--json"],
+                capture_output=True, text=True, check=False,
+            )  # fmt: skip
+            assert run.returncode == 0, run.stderr
+            true_range = float(np.linalg.norm(surface))
+            errors[name].append(100.0 * (json.loads(run.stdout)["range_m"] / true_range - 1.0))
+    print("range error % (bar 1.1 m, pipe 2.7 m, bar 3.1 m):", errors)
+    # measured: chessboard +0.1 / +0.3 / +0.3 %, model +1.4 / +2.9 / +3.6 %
+    assert max(map(abs, errors["chessboard"])) < 1.0
+    assert all(abs(m) > abs(c) for m, c in zip(errors["model"], errors["chessboard"], strict=True))
+    assert max(map(abs, errors["model"])) < 5.0
