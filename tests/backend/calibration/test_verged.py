@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from backend.calibration import ChessBoard
+from backend.calibration import ChessBoard, PairDetection, calibrate_stereo
 from backend.calibration.result import CameraModel
 from backend.calibration.uncertainty import rotation_angles
 from backend.calibration.verged import (
@@ -21,6 +21,7 @@ from backend.calibration.verged import (
     rotation_from_angles,
 )
 from backend.stereo.calib_file import stereo_model_from_dict
+from tests.backend.calibration.conftest import OPENCV_BOARD
 
 K = np.array([[812.5, 0.0, 322.75], [0.0, 812.5, 240.75], [0.0, 0.0, 1.0]])
 CAMERA = CameraModel(K, np.array([-0.12, 0.05, 0.0, 0.0, 0.0]), 0.1)
@@ -151,3 +152,16 @@ def test_predicted_calibration_is_read_by_measure() -> None:
     stereo = stereo_model_from_dict(data)
     assert np.asarray(stereo.T_right_left) == pytest.approx(data["T"])
     assert data["baseline_m"] == pytest.approx(np.linalg.norm(data["T"]))
+
+
+def test_fixed_intrinsics_solve(opencv_detections: list[PairDetection]) -> None:
+    """``calibrate_stereo(intrinsics=...)`` keeps them and finds the same extrinsics."""
+    free = calibrate_stereo(opencv_detections, OPENCV_BOARD)
+    fixed = calibrate_stereo(opencv_detections, OPENCV_BOARD, intrinsics=(free.left, free.right))
+    assert np.array_equal(fixed.left.K, free.left.K) and np.array_equal(
+        fixed.right.dist, free.right.dist
+    )
+    assert fixed.T_right_left == pytest.approx(free.T_right_left, abs=1e-6)
+    assert fixed.R_right_left == pytest.approx(free.R_right_left, abs=1e-8)
+    assert fixed.views_used == free.views_used and fixed.uncertainty.left_std["fx"] == 0.0
+    assert fixed.per_view_rms_left_px.keys() == free.per_view_rms_left_px.keys()
