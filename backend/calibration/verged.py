@@ -431,8 +431,8 @@ def fit_verged(
 ) -> VergedModel:
     """Fit the model to stereo calibrations at several verge positions.
 
-    The calibrations should share their intrinsics (solve each position with
-    ``calibrate_stereo(..., intrinsics=...)``); the first one's are kept in the model.
+    The calibrations must share their intrinsics (solve each position with
+    ``calibrate_stereo(..., intrinsics=...)``); they are kept in the model.
 
     Args:
         calibrations: (verge steps, calibration) per position, 3 or more distinct positions.
@@ -440,7 +440,7 @@ def fit_verged(
 
     Raises:
         VergedError: fewer than 3 positions, a repeated position, or calibrations of different
-            image sizes or media.
+            image sizes, media or intrinsics.
     """
     if not calibrations:
         raise VergedError(f"need calibrations at {MIN_POSITIONS} or more verge positions, got 0")
@@ -450,6 +450,16 @@ def fit_verged(
             raise VergedError(
                 f"position {steps}: {calib.medium} {calib.image_size} differs from "
                 f"{first.medium} {first.image_size}"
+            )
+        same = all(
+            np.array_equal(getattr(calib, side).K, getattr(first, side).K)
+            and np.array_equal(getattr(calib, side).dist, getattr(first, side).dist)
+            for side in ("left", "right")
+        )
+        if not same:
+            raise VergedError(
+                f"position {steps}: other intrinsics than position {calibrations[0][0]} "
+                "(solve every position with the same fixed intrinsics)"
             )
     return fit_verged_parameters(
         [s for s, _ in calibrations],

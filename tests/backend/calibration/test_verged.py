@@ -16,6 +16,7 @@ from backend.calibration.verged import (
     VergedError,
     VergedModel,
     compare,
+    fit_verged,
     fit_verged_parameters,
     predicted_calibration,
     rotation_from_angles,
@@ -165,3 +166,12 @@ def test_fixed_intrinsics_solve(opencv_detections: list[PairDetection]) -> None:
     assert fixed.R_right_left == pytest.approx(free.R_right_left, abs=1e-8)
     assert fixed.views_used == free.views_used and fixed.uncertainty.left_std["fx"] == 0.0
     assert fixed.per_view_rms_left_px.keys() == free.per_view_rms_left_px.keys()
+
+
+def test_fit_verged_needs_shared_intrinsics(opencv_detections: list[PairDetection]) -> None:
+    free = calibrate_stereo(opencv_detections, OPENCV_BOARD)
+    other = calibrate_stereo(opencv_detections[:8], OPENCV_BOARD)
+    with pytest.raises(VergedError, match="other intrinsics than position -1"):
+        fit_verged([(-1, free), (0, free), (1, other)])
+    model = fit_verged([(-1, free), (0, free), (1, free)])
+    assert model.positions == (-1, 0, 1) and np.abs(model.coefficients[:, 1:]).max() < 1e-12
