@@ -224,13 +224,19 @@ def run_stereo(args: argparse.Namespace) -> int:
         raise CliError(f"{args.dir}: {exc}") from exc
     except ValueError as exc:
         raise CliError(str(exc)) from exc
-    if args.out:
-        _write_atomic(Path(args.out), result.to_json() + "\n")
-    if args.json:
-        print(json.dumps(result.to_dict(), allow_nan=False))
-        return 0
-    _print_summary(result, args.out)
+    if _emit(args, result.to_json(), result.to_dict()):
+        _print_summary(result, args.out)
     return 0
+
+
+def _emit(args: argparse.Namespace, text: str, data: dict[str, Any]) -> bool:
+    """Write ``text`` to ``--out`` atomically; print ``data`` with ``--json``, else return True."""
+    if args.out:
+        _write_atomic(Path(args.out), text + "\n")
+    if args.json:
+        print(json.dumps(data, allow_nan=False))
+        return False
+    return True
 
 
 def _print_summary(result: Any, out: str | None) -> None:
@@ -354,12 +360,8 @@ def _fit_verged(args: argparse.Namespace) -> int:
         model = fit_verged(calibrations, provenance=provenance)
     except VergedError as exc:
         raise CliError(str(exc)) from exc
-    if args.out:
-        _write_atomic(Path(args.out), model.to_json() + "\n")
-    if args.json:
-        print(json.dumps(model.to_dict(), allow_nan=False))
-        return 0
-    _print_model(model, args.out)
+    if _emit(args, model.to_json(), model.to_dict()):
+        _print_model(model, args.out)
     return 0
 
 
@@ -405,10 +407,7 @@ def _predict_verged(args: argparse.Namespace) -> int:
     except VergedError as exc:
         raise CliError(f"{exc}; pass --allow-extrapolation to predict there anyway") from exc
     text = json.dumps(data, indent=2, allow_nan=False)
-    if args.out:
-        _write_atomic(Path(args.out), text + "\n")
-    if args.json:
-        print(json.dumps(data, allow_nan=False))
+    if not _emit(args, text, data):
         return 0
     print(
         f"{data['provenance']['method']}: baseline {data['baseline_m']:.4f}, "
