@@ -22,6 +22,14 @@ FORMAT_VERSION = 1
 MEDIA = ("air", "water")
 
 
+def parse_json(text: str) -> Any:
+    """``json.loads`` whose error is a ``ValueError`` saying "malformed JSON: ..." (one line)."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"malformed JSON: {exc}") from None
+
+
 @dataclass(frozen=True, eq=False)
 class CameraModel:
     """Pinhole intrinsics of one camera.
@@ -223,11 +231,7 @@ class StereoCalibration:
     @classmethod
     def from_json(cls, text: str) -> StereoCalibration:
         """Read the calibration JSON file's text (see ``from_dict``)."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"malformed JSON: {exc}") from None
-        return cls.from_dict(data)
+        return cls.from_dict(parse_json(text))
 
 
 def _floats(data: dict[str, Any]) -> dict[str, float]:

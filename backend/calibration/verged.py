@@ -22,7 +22,12 @@ import cv2
 import numpy as np
 
 from backend.calibration.board import ChessBoard
-from backend.calibration.result import FORMAT_VERSION, CameraModel, StereoCalibration
+from backend.calibration.result import (
+    FORMAT_VERSION,
+    CameraModel,
+    StereoCalibration,
+    parse_json,
+)
 from backend.calibration.uncertainty import rotation_angles
 
 KIND = "verged_model"
@@ -338,11 +343,7 @@ class VergedModel:
     @classmethod
     def from_json(cls, text: str) -> VergedModel:
         """Read the model JSON file's text (see ``from_dict``)."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"malformed JSON: {exc}") from None
-        return cls.from_dict(data)
+        return cls.from_dict(parse_json(text))
 
 
 _DISPLAY_NAMES = ("yaw_deg", "pitch_deg", "roll_deg", "Tx_mm", "Ty_mm", "Tz_mm")
