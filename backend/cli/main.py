@@ -13,7 +13,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from backend.cli import calibrate, measure, rig, serve, sim
+from backend.cli import calibrate, measure, rig, sensitivity, serve, sim
 from backend.cli.errors import EXIT_BAD_INPUT, CliError, OneLineParser
 
 Runner = Callable[[argparse.Namespace], int]
@@ -32,6 +32,7 @@ def build_parser() -> OneLineParser:
     rig.add_parser(commands)
     measure.add_parser(commands)
     calibrate.add_parser(commands)
+    sensitivity.add_parser(commands)
     return parser
 
 
