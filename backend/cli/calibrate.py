@@ -17,6 +17,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from backend.cli import calibrate_curve
 from backend.cli.errors import CliError, board_size
 
 
@@ -52,6 +53,7 @@ def add_parser(commands: Any) -> None:
     )
     stereo.set_defaults(run=run_stereo)
     _add_verged(actions)
+    calibrate_curve.add_parser(actions)
 
 
 def _add_verged(actions: Any) -> None:

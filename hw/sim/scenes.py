@@ -185,6 +185,10 @@ def _bar(name: str, x: float, z: float, *, width: float, floor_y: float, seed: i
     )
 
 
+TANK_FLOOR_Y_M = 0.45
+TANK_BACK_WALL_M = 4.0
+
+
 def tank_scene(*, seed: int) -> list[SceneObject]:
     """The tank of the convergent-camera study: bars at 1.125 m, cone 2.125, pipe 2.675, bar 3.125.
 
@@ -193,7 +197,7 @@ def tank_scene(*, seed: int) -> list[SceneObject]:
     them in water too (where the field of view narrows by ~n_water). Reference points lie on each
     object's axis at camera height (the cone: its centroid).
     """
-    floor_y = 0.45
+    floor_y = TANK_FLOOR_Y_M
     cone_height, cone_radius = 0.4, 0.15
     pipe_radius, pipe_length = 0.055, 1.1
     cone = o3d.geometry.TriangleMesh.create_cone(cone_radius, cone_height, resolution=128)
@@ -227,18 +231,62 @@ def tank_scene(*, seed: int) -> list[SceneObject]:
         ),
         _bar("bar_far", -0.1, 3.125, width=0.04, floor_y=floor_y, seed=seed + 14),
     ]
+    return objects + tank_walls(seed=seed)
+
+
+def tank_walls(*, seed: int) -> list[SceneObject]:
+    """The empty tank: textured back wall (z = 4 m), floor (y = 0.45 m) and side walls."""
+    floor_y = TANK_FLOOR_Y_M
     wall_albedo = textured((0.18, 0.22, 0.20), (0.62, 0.66, 0.60), texel_m=0.006, seed=seed + 20)
     floor_albedo = textured((0.25, 0.32, 0.36), (0.55, 0.68, 0.75), texel_m=0.004, seed=seed + 21)
     surroundings = [
-        ("back_wall", rigid(np.eye(3), (0.0, 0.0, 4.0)), rectangle(-3, 3, -2, 1)),
+        ("back_wall", rigid(np.eye(3), (0.0, 0.0, TANK_BACK_WALL_M)), rectangle(-3, 3, -2, 1)),
         ("floor", rigid(rot_x(np.pi / 2), (0.0, floor_y, 0.0)), rectangle(-3, 3, -0.5, 5)),
         ("wall_left", rigid(rot_y(np.pi / 2), (-1.6, 0.0, 0.0)), rectangle(-5, 0.5, -2, 1)),
         ("wall_right", rigid(rot_y(np.pi / 2), (1.9, 0.0, 0.0)), rectangle(-5, 0.5, -2, 1)),
     ]
+    objects = []
     for name, pose, mesh in surroundings:
         albedo = floor_albedo if name == "floor" else wall_albedo
         objects.append(SceneObject(name, "wall", mesh, pose, albedo, truth=False))
     return objects
+
+
+SPOT_RADIUS_M = 0.05
+SPOT_ALBEDO = 0.9
+
+
+def spot_scene(
+    position_mount: np.ndarray | None, *, seed: int, radius_m: float = SPOT_RADIUS_M
+) -> list[SceneObject]:
+    """A single bright target (a white ball, like a buoy) hanging in the empty tank.
+
+    The target of the FPGA rig's distance curve: found by background subtraction, so the rest of
+    the scene is the same in every view (``tank_walls``, no other objects).
+
+    Args:
+        position_mount: (3,) centre of the ball in the mount frame, metres; None: the empty tank
+            (the background view).
+        seed: texture seed of the walls.
+        radius_m: ball radius, metres.
+    """
+    objects = tank_walls(seed=seed)
+    if position_mount is None:
+        return objects
+    ball = o3d.geometry.TriangleMesh.create_sphere(radius_m, resolution=64)
+
+    def albedo(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        return np.full((len(points), 3), SPOT_ALBEDO, dtype=np.float32)
+
+    spot = SceneObject(
+        name="spot",
+        kind="ball",
+        mesh=ball,
+        T_mount_object=rigid(np.eye(3), np.asarray(position_mount, np.float64)),
+        albedo=albedo,
+        radius_m=radius_m,
+    )
+    return [spot, *objects]
 
 
 SEABED_DEPTH_M = 1.0
