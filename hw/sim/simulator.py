@@ -12,16 +12,26 @@ from hw.sim.mount import CameraPose, VergeMount
 from hw.sim.port import air_ray_of
 from hw.sim.render import Renderer, SceneCaster
 from hw.sim.rig import SIDES, RigDescription
-from hw.sim.scenes import Board, SceneObject, chessboard_scene, pipes_scene, tank_scene
+from hw.sim.scenes import (
+    SPOT_RADIUS_M,
+    TANK_FLOOR_Y_M,
+    Board,
+    SceneObject,
+    chessboard_scene,
+    pipes_scene,
+    spot_scene,
+    tank_scene,
+)
 
 MEDIA = ("air", "water")
-TARGETS = ("chessboard", "scene", "pipes")
+TARGETS = ("chessboard", "scene", "pipes", "spot")
 BOARD_DISTANCE_M = (0.6, 2.5)
 BOARD_TILT_RAD = np.radians(35.0)
 BOARD_ROLL_RAD = np.radians(15.0)
 BOARD_MARGIN_PX = 24.0  # at full size; scaled with the image
 BOARD_POSE_BATCH = 256
 BOARD_POSE_BATCHES = 40
+SPOT_DISTANCE_M = (0.8, 3.5)  # depth along the left optical axis
 
 
 class SimError(ValueError):
@@ -34,7 +44,9 @@ class SimRig:
     Args:
         rig: the rig description (default: the Mako G125C tank rig).
         medium: "air" or "water" (water adds the flat port, attenuation and backscatter).
-        target: "chessboard", "scene" (the tank objects) or "pipes" (pipes on a seabed).
+        target: "chessboard", "scene" (the tank objects), "pipes" (pipes on a seabed) or "spot"
+            (one white ball in the empty tank, for the distance curve; the first view is the
+            empty tank, the background, and every ``next_view`` places the ball anew).
         seed: session seed (slop of every move, board poses / pipe layouts, sensor noise).
         image_scale: render scale; K and the image size scale together (e.g. 0.5).
         supersample: ``s``, ``s * s`` samples per pixel (2 or more anti-aliases calibration images).
@@ -88,8 +100,11 @@ class SimRig:
         self._T_mount_board: np.ndarray | None = None
         self._objects: list[SceneObject] = []
         self._caster: SceneCaster | None = None
+        self._spot_left: np.ndarray | None = None
         if target == "scene":
             self._set_objects(tank_scene(seed=seed))
+        elif target == "spot":
+            self.show_spot(None)
         else:
             self.next_view()
 
@@ -150,12 +165,30 @@ class SimRig:
         return out
 
     def next_view(self) -> None:
-        """Chessboard: a new random board pose; pipes: a new pipe layout; scene: unchanged."""
+        """Chessboard: a new random board pose; pipes: a new pipe layout; spot: a new random ball
+        position (0.8-3.5 m, seen whole by both cameras); scene: unchanged."""
         if self.target == "chessboard":
             self._T_mount_board = self._sample_board_pose()
             self._set_objects(chessboard_scene(self.board, self._T_mount_board, seed=self.seed))
         elif self.target == "pipes":
             self._set_objects(pipes_scene(self._view_rng, seed=self.seed))
+        elif self.target == "spot":
+            self.show_spot(self._sample_spot_position())
+
+    def show_spot(self, position_left_m: np.ndarray | None) -> None:
+        """Spot target: put the ball's centre at a (3,) left-camera-frame point, metres, or take
+        it away (None: the background view). The mount must not move between the background and
+        the views that use it."""
+        if self.target != "spot":
+            raise SimError(f"show_spot needs target 'spot', not {self.target!r}")
+        if position_left_m is None:
+            self._spot_left = None
+            self._set_objects(spot_scene(None, seed=self.seed))
+            return
+        self._spot_left = np.asarray(position_left_m, np.float64).reshape(3).copy()
+        T_mount_left = invert(self.T_cam_mount("left"))
+        centre = apply(T_mount_left, self._spot_left[None])[0]
+        self._set_objects(spot_scene(centre, seed=self.seed))
 
     def render(self) -> tuple[np.ndarray, np.ndarray]:
         """Render both cameras: (H, W, 3) uint8 BGR left and right images."""
@@ -225,7 +258,56 @@ class SimRig:
                 "R_left_board": T_left_board[:3, :3].tolist(),
                 "T_left_board": T_left_board[:3, 3].tolist(),
             }
-        return {"objects": [_object_truth(obj, T_left_mount) for obj in self._objects if obj.truth]}
+        out: dict[str, Any] = {
+            "objects": [_object_truth(obj, T_left_mount) for obj in self._objects if obj.truth]
+        }
+        if self.target == "spot":
+            out["spot"] = self._spot_truth()
+        return out
+
+    def _spot_truth(self) -> dict[str, Any] | None:
+        """The ball: distance_m (its centre's depth along the left optical axis), position_m
+        (left camera frame), radius_m and the true image positions of its centre in both images
+        (``pixel_left``, ``pixel_right``, pixels; NaN -> null when it is behind a camera)."""
+        if self._spot_left is None:
+            return None
+        centre = apply(invert(self.T_cam_mount("left")), self._spot_left[None])
+        pixels = {side: self.project(side, centre)[0] for side in SIDES}
+        return {
+            "distance_m": float(self._spot_left[2]),
+            "position_m": self._spot_left.tolist(),
+            "radius_m": SPOT_RADIUS_M,
+            **{
+                f"pixel_{side}": [float(v) if np.isfinite(v) else None for v in xy]
+                for side, xy in pixels.items()
+            },
+        }
+
+    def _sample_spot_position(self) -> np.ndarray:
+        """A random left-frame ball centre at 0.8-3.5 m depth that both cameras see whole (a
+        margin of one ball radius in pixels) and that hangs above the tank floor."""
+        rng = self._view_rng
+        camera = self.cameras["left"]
+        w, h = camera.image_size
+        T_mount_left = invert(self.T_cam_mount("left"))
+        n = BOARD_POSE_BATCH
+        for _ in range(BOARD_POSE_BATCHES):
+            depth = rng.uniform(*SPOT_DISTANCE_M, n)
+            rays = np.column_stack(
+                [camera.undistort(rng.uniform((0, 0), (w, h), (n, 2))), np.ones(n)]
+            )
+            centres = rays * depth[:, None]
+            mount = apply(T_mount_left, centres)
+            good = mount[:, 1] < TANK_FLOOR_Y_M - 2 * SPOT_RADIUS_M
+            margin = (2.0 * camera.K[0, 0] * SPOT_RADIUS_M / depth)[:, None]  # > the ball's radius
+            high = np.array([w - 1.0, h - 1.0]) - margin
+            for side in SIDES:
+                image = self.project(side, mount)
+                with np.errstate(invalid="ignore"):
+                    good &= np.all((image >= margin) & (image <= high), axis=1)
+            if np.any(good):
+                return centres[int(np.argmax(good))]
+        raise SimError(f"no spot position at 0.8-3.5 m is visible to both cameras at {self.steps}")
 
     def _set_objects(self, objects: list[SceneObject]) -> None:
         self._objects = objects
