@@ -1,4 +1,7 @@
-"""Render a pairs folder (``left/NNNN.png``, ``right/NNNN.png``) plus ``truth.json``."""
+"""Render a pairs folder (``left/NNNN.png``, ``right/NNNN.png``) plus ``truth.json``.
+
+With the pipes target, ``masks/NNNN.png`` labels the pipes of each left image (``pipe_mask``).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import numpy as np
 
 from hw.sim.rig import RigDescription
 from hw.sim.scenes import Board
@@ -37,7 +41,8 @@ def capture(
         out_dir: output folder (created; existing files of the same names are replaced).
         rig: rig description (default tank rig).
         target: "chessboard" (a new random board pose per pair), "scene" or "pipes" (a new layout
-            per pair).
+            per pair; each view also gets ``masks/NNNN.png``, see ``pipe_mask``, named in the
+            truth as ``view["mask"]``).
         pairs: number of pairs, >= 1.
         medium: "air" or "water".
         verge_steps: both cameras at this signed step position (< 0 converges).
@@ -57,7 +62,7 @@ def capture(
         raise ValueError(f"pairs must be >= 1, got {pairs}")
     out = Path(out_dir)
     _refuse_earlier_capture(out)
-    for sub in ("left", "right"):
+    for sub in ("left", "right", "masks") if target == "pipes" else ("left", "right"):
         (out / sub).mkdir(parents=True, exist_ok=True)
     sim = SimRig(
         rig,
@@ -86,6 +91,13 @@ def capture(
             if not cv2.imwrite(str(path), image):
                 raise OSError(f"cannot write {path}")
             view[side] = f"{side}/{name}.png"
+        if target == "pipes":
+            mask, names = pipe_mask(sim)
+            path = out / "masks" / f"{name}.png"
+            if not cv2.imwrite(str(path), mask):
+                raise OSError(f"cannot write {path}")
+            view["mask"] = f"masks/{name}.png"
+            view["mask_labels"] = names
         view.update({k: v for k, v in sim.view_truth().items() if k != "board"})
         views.append(view)
         log.info("rendered pair %s of %d", name, pairs)
@@ -94,10 +106,36 @@ def capture(
     return truth
 
 
+def pipe_mask(sim: SimRig, side: str = "left") -> tuple[np.ndarray, dict[str, str]]:
+    """The pipe labels of camera ``side``'s current image, from the ray caster's hits.
+
+    The same rays as the render: a pixel is pipe ``k`` when a strict majority of its
+    ``supersample**2`` samples hit the curved surface of the ``k``-th pipe (``pipe_k`` of the
+    truth); pixels split between surfaces, the pipes' end caps, the seabed and misses are 0. So a
+    mask stays inside the pipe's outline (anti-aliased edge pixels only when mostly pipe).
+
+    Returns:
+        (h, w) uint8 labels (0 = not a pipe, k = pipe k) and {"k": object name} of the labels.
+    """
+    index, end = sim.surface_hits(side)
+    samples = index.shape[2]
+    mask = np.zeros(index.shape[:2], dtype=np.uint8)
+    names: dict[str, str] = {}
+    pipes = [(k, obj) for k, obj in enumerate(sim.objects) if obj.kind == "pipe"]
+    if len(pipes) > 255:
+        raise SimError(f"{len(pipes)} pipes do not fit an 8-bit mask")
+    for label, (k, obj) in enumerate(pipes, start=1):
+        votes = np.count_nonzero((index == k) & ~end, axis=2)
+        mask[2 * votes > samples] = label
+        names[str(label)] = obj.name
+    return mask, names
+
+
 def _refuse_earlier_capture(out: Path) -> None:
-    """Raise ``SimError`` if ``out`` already holds a capture (``truth.json``, ``left/``, ``right/``
-    with files): new views mixed with stale ones would not match the truth."""
-    stale = [out / "truth.json"] + [p for sub in ("left", "right") for p in (out / sub).glob("*")]
+    """Raise ``SimError`` if ``out`` already holds a capture (``truth.json``, ``left/``, ``right/``,
+    ``masks/`` with files): new views mixed with stale ones would not match the truth."""
+    subs = ("left", "right", "masks")
+    stale = [out / "truth.json"] + [p for sub in subs for p in (out / sub).glob("*")]
     found = [p for p in stale if p.exists()]
     if found:
         raise SimError(

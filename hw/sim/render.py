@@ -11,7 +11,7 @@ clipping to uint8.
 from __future__ import annotations
 
 import threading
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -138,6 +138,25 @@ class SceneCaster:
             "normals": result["primitive_normals"].numpy(),
         }
 
+    def surfaces(self, hits: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Object index (N,) int32 (-1: no hit) and end-face flag (N,) bool of ``cast`` hits.
+
+        An end face is a face whose normal lies within 45 degrees of its object's axis (a pipe's
+        cap); objects without an axis have none.
+        """
+        ids = hits["geometry_ids"]
+        index = np.full(len(ids), -1, dtype=np.int32)
+        end = np.zeros(len(ids), dtype=bool)
+        for geometry_id, k in self._object_of_id.items():
+            rows = ids == geometry_id
+            index[rows] = k
+            obj = self.objects[k]
+            if obj.axis is not None and np.any(rows):
+                axis_mount = (obj.T_mount_object[:3, :3] @ obj.axis).astype(np.float32)
+                end[rows] = np.abs(hits["normals"][rows] @ axis_mount) > np.float32(np.sqrt(0.5))
+        index[~np.isfinite(hits["t_hit"])] = -1
+        return index, end
+
     def albedo(
         self, geometry_ids: np.ndarray, points_mount: np.ndarray, normals_mount: np.ndarray
     ) -> np.ndarray:
@@ -196,15 +215,39 @@ class Renderer:
     ) -> np.ndarray:
         """Noise-free (h, w, samples, 3) float32 BGR radiance in [0, 1] of every sample."""
         rays = self.rays(side)
-        R = pose.R_mount_cam.astype(np.float32)
-        t = pose.t_mount_cam.astype(np.float32)
         out = np.empty((len(rays.directions), 3), dtype=np.float32)
-        for start in range(0, len(out), CHUNK_RAYS):
-            part = slice(start, start + CHUNK_RAYS)
-            origins = rays.origins[part] @ R.T + t
-            directions = rays.directions[part] @ R.T
+        for part, origins, directions in self._mount_rays(pose, side):
             out[part] = self._shade(caster, origins, directions, lamp_mount, rays.valid[part])
         return out.reshape(*rays.shape, 3)
+
+    def surface_hits(
+        self, caster: SceneCaster, pose: CameraPose, side: str
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """What every sample of camera ``side`` hits: the same rays as ``radiance``.
+
+        Returns:
+            (h, w, samples) int32 index into ``caster.objects`` (-1: nothing, or a grazing ray)
+            and (h, w, samples) bool "end face": the hit face's normal lies within 45 degrees of
+            the object's axis (the caps of a pipe; False for objects without an axis).
+        """
+        rays = self.rays(side)
+        index = np.empty(len(rays.directions), dtype=np.int32)
+        end = np.empty(len(rays.directions), dtype=bool)
+        for part, origins, directions in self._mount_rays(pose, side):
+            index[part], end[part] = caster.surfaces(caster.cast(origins, directions))
+            index[part][~rays.valid[part]] = -1
+        return index.reshape(rays.shape), end.reshape(rays.shape)
+
+    def _mount_rays(
+        self, pose: CameraPose, side: str
+    ) -> Iterator[tuple[slice, np.ndarray, np.ndarray]]:
+        """Chunks of camera ``side``'s rays in the mount frame: (slice, origins, directions)."""
+        rays = self.rays(side)
+        R = pose.R_mount_cam.astype(np.float32)
+        t = pose.t_mount_cam.astype(np.float32)
+        for start in range(0, len(rays.directions), CHUNK_RAYS):
+            part = slice(start, start + CHUNK_RAYS)
+            yield part, rays.origins[part] @ R.T + t, rays.directions[part] @ R.T
 
     def expose(self, radiance: np.ndarray) -> np.ndarray:
         """Box-filter supersamples, add sensor noise, clip: (h, w, 3) uint8 BGR."""

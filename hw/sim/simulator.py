@@ -203,6 +203,16 @@ class SimRig:
         radiance = self._renderer.radiance(self._caster, self.pose(side), side, lamp_mount=lamp)
         return self._renderer.expose(radiance)
 
+    def surface_hits(self, side: str) -> tuple[np.ndarray, np.ndarray]:
+        """What every sample of camera ``side`` sees (the rays of ``render_side``).
+
+        Returns:
+            (h, w, samples) int32 index into ``objects`` (-1: nothing) and (h, w, samples) bool,
+            True on an end face (a pipe's cap); see ``Renderer.surface_hits``.
+        """
+        assert self._caster is not None
+        return self._renderer.surface_hits(self._caster, self.pose(side), side)
+
     def truth(self) -> dict[str, Any]:
         """Ground truth of the current state (JSON-ready): poses, K, dist, extrinsics, objects.
 
