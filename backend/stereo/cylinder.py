@@ -13,7 +13,9 @@ Pipes are found in stereo point clouds this way (ARCHITECTURE.md). The fit:
    ``| |(p - c) x a| - r |``, is under ``threshold_m`` and (optionally) its normal lies within
    ``normal_angle_deg`` of the radial direction; the cost is ``sum(min(e^2, t^2))`` with outliers
    at ``t^2``. Hypotheses are drawn in batches until the usual adaptive bound for the best inlier
-   share is met (``confidence``), within ``max_iterations``.
+   share is met (``confidence``), but no fewer than ``min_iterations`` (stereo normals are noisy,
+   so an all-inlier sample is not always a good one; stopping at the bound once let a 0.27 m
+   cylinder win with a 20 mm threshold) and no more than ``max_iterations``.
 4. **Refinement**: Levenberg-Marquardt in numpy on the inliers' surface distances, over the 5
    degrees of freedom of the 7 parameters (two angles of the direction, the axis point's two
    coordinates across the axis, the radius), alternated with re-selecting the inliers until the
@@ -60,6 +62,8 @@ class CylinderSettings:
         normal_neighbours: neighbours of the local PCA that estimates each normal.
         normal_angle_deg: largest angle between an inlier's normal and the radial direction,
             degrees, or None to judge inliers by distance only (very noisy normals).
+        min_iterations: fewest hypotheses drawn (the adaptive bound trusts every all-inlier
+            sample, which noisy stereo normals do not deserve).
         max_iterations: most hypotheses drawn.
         confidence: probability of having drawn one all-inlier sample that ends the search early.
         max_points: points scored per hypothesis (a random subset of a larger cloud; the
@@ -74,7 +78,8 @@ class CylinderSettings:
     radius_min_m: float = 0.01
     radius_max_m: float = 0.5
     normal_neighbours: int = 30
-    normal_angle_deg: float | None = 30.0
+    normal_angle_deg: float | None = 60.0
+    min_iterations: int = 256
     max_iterations: int = 2000
     confidence: float = 0.999
     max_points: int = 20000
@@ -97,8 +102,13 @@ class CylinderSettings:
             raise ValueError(f"normal_angle_deg must be in (0, 90], got {self.normal_angle_deg}")
         if not 0.0 < self.confidence < 1.0:
             raise ValueError(f"confidence must be in (0, 1), got {self.confidence}")
-        if self.max_iterations < 1 or self.max_points < 2 or self.min_points < 5:
-            raise ValueError("max_iterations >= 1, max_points >= 2 and min_points >= 5 needed")
+        if not 1 <= self.min_iterations <= self.max_iterations:
+            raise ValueError(
+                f"iterations must satisfy 1 <= min <= max, got "
+                f"{self.min_iterations}, {self.max_iterations}"
+            )
+        if self.max_points < 2 or self.min_points < 5:
+            raise ValueError("max_points >= 2 and min_points >= 5 needed")
 
 
 @dataclass(frozen=True)
@@ -115,6 +125,7 @@ class CylinderFit:
         extent_m: (min, max) positions of the inliers along the axis from ``axis_point_m``,
             metres (the visible part of the cylinder).
         inlier_count: points within the threshold (and normal angle) of the refined cylinder.
+        threshold_m: the inlier threshold used, metres.
         point_count: finite points given.
         rms_residual_m: RMS distance of the inliers from the refined surface, metres.
         iterations: hypotheses drawn.
@@ -128,6 +139,7 @@ class CylinderFit:
     axis_distance_sigma_m: float
     extent_m: tuple[float, float]
     inlier_count: int
+    threshold_m: float
     point_count: int
     rms_residual_m: float
     iterations: int
@@ -154,6 +166,7 @@ class CylinderFit:
             "extent_m": list(self.extent_m),
             "visible_length_m": self.visible_length_m,
             "inlier_count": self.inlier_count,
+            "threshold_m": self.threshold_m,
             "point_count": self.point_count,
             "inlier_ratio": self.inlier_ratio,
             "rms_residual_m": self.rms_residual_m,
@@ -253,7 +266,7 @@ def fit_cylinder(
             f"no cylinder found: the refined radius {cylinder.r:.4f} m is outside the bounds "
             f"{settings.radius_min_m:g}-{settings.radius_max_m:g} m"
         )
-    return _report(P[inliers], cylinder, cov, len(P), iterations)
+    return _report(P[inliers], cylinder, cov, len(P), iterations, settings.threshold_m)
 
 
 def _ransac(
@@ -271,7 +284,7 @@ def _ransac(
     needed = settings.max_iterations
     drawn = 0
     log_miss = math.log(1.0 - settings.confidence)
-    while drawn < min(needed, settings.max_iterations):
+    while drawn < min(max(needed, settings.min_iterations), settings.max_iterations):
         i = rng.integers(0, len(P), size=BATCH)
         j = rng.integers(0, len(P), size=BATCH)
         drawn += BATCH
@@ -280,15 +293,15 @@ def _ransac(
         if not ok.any():
             continue
         c, a, r = c[ok], a[ok], r[ok]
-        residual, agree = _residuals(Ps[None], Ns[None], c[:, None], a[:, None], r[:, None])
+        residual, agree = _batch_residuals(Ps, Ns, c, a, r)
         inlier = _inlier_mask(residual, agree, settings)
         t2 = settings.threshold_m**2
-        cost = np.where(inlier, residual**2, t2).sum(axis=1)
+        cost = np.where(inlier, residual**2, t2).sum(axis=0)
         k = int(np.argmin(cost))
         if cost[k] < best_cost:
             best_cost = float(cost[k])
             best = _Cylinder(c[k], a[k], float(r[k]))
-            share = float(inlier[k].mean())
+            share = float(inlier[:, k].mean())
             miss = 1.0 - share * share
             needed = math.ceil(log_miss / math.log(miss)) if 0.0 < miss < 1.0 else drawn
     return best, drawn
@@ -320,18 +333,33 @@ def _from_two_points(
     return c, a, r
 
 
-def _residuals(
-    P: np.ndarray, N: np.ndarray, c: np.ndarray, a: np.ndarray, r: np.ndarray | float
+def _batch_residuals(
+    P: np.ndarray, N: np.ndarray, c: np.ndarray, a: np.ndarray, r: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Surface distances ``| |(p - c) x a| - r |`` and ``|cos|`` of normal vs radial direction.
+    """(M, B) surface distances and ``|cos|`` normal vs radial for M points and B cylinders.
 
-    Broadcasts: ``P``, ``N`` (..., M, 3), ``c``, ``a`` (..., 1, 3), ``r`` (..., 1) or a float.
+    With ``v = p - c``: ``|w|^2 = |v|^2 - (v . a)^2`` and ``w . n = v . n - (v . a)(a . n)``,
+    expanded into matrix products (no (B, M, 3) temporaries).
     """
-    v = P - c
-    w = v - np.sum(v * a, axis=-1, keepdims=True) * a
-    rho = np.linalg.norm(w, axis=-1)
+    along = P @ a.T - np.einsum("ij,ij->i", c, a)  # (M, B) v . a
+    vv = np.einsum("ij,ij->i", P, P)[:, None] - 2.0 * (P @ c.T) + np.einsum("ij,ij->i", c, c)
+    rho = np.sqrt(np.maximum(vv - along * along, 0.0))
+    vn = np.einsum("ij,ij->i", P, N)[:, None] - N @ c.T
+    wn = vn - along * (N @ a.T)
     with np.errstate(invalid="ignore", divide="ignore"):
-        agree = np.abs(np.sum(w * N, axis=-1)) / rho
+        agree = np.abs(wn) / rho
+    return np.abs(rho - r), np.nan_to_num(agree)
+
+
+def _residuals(
+    P: np.ndarray, N: np.ndarray, c: np.ndarray, a: np.ndarray, r: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) surface distances ``| |(p - c) x a| - r |`` and ``|cos|`` of normal vs radial."""
+    v = P - c
+    w = v - (v @ a)[:, None] * a
+    rho = np.linalg.norm(w, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        agree = np.abs(np.einsum("ij,ij->i", w, N)) / rho
     return np.abs(rho - r), np.nan_to_num(agree)
 
 
@@ -439,7 +467,12 @@ def _levenberg_marquardt(
 
 
 def _report(
-    inliers: np.ndarray, cyl: _Cylinder, cov: np.ndarray, point_count: int, iterations: int
+    inliers: np.ndarray,
+    cyl: _Cylinder,
+    cov: np.ndarray,
+    point_count: int,
+    iterations: int,
+    threshold_m: float,
 ) -> CylinderFit:
     a = cyl.a if cyl.a[int(np.argmax(np.abs(cyl.a)))] > 0 else -cyl.a
     q = _closest_to_origin(cyl.c, a)
@@ -459,6 +492,7 @@ def _report(
         axis_distance_sigma_m=float(math.sqrt(max(grad @ cov @ grad, 0.0))),
         extent_m=(float(along.min()), float(along.max())),
         inlier_count=len(inliers),
+        threshold_m=threshold_m,
         point_count=point_count,
         rms_residual_m=float(np.sqrt(np.mean(residual**2))),
         iterations=iterations,
