@@ -200,6 +200,34 @@ def test_refuses_to_extrapolate() -> None:
         recommend_verge((*TABLE, ErrorRow(0, 2.0, 1.0)), 1.0)
 
 
+VERGED_MODEL_TABLE = """verge_steps,distance_m,range_error_percent
+-3,1,0.21
+-3,2,0.48
+-3,3,0.74
+-2,1,1.31
+-2,2,2.56
+-2,3,3.81
+-1,1,1.11
+-1,2,2.22
+-1,3,3.32
+0,1,0.45
+0,2,0.81
+0,3,1.17
+"""
+"""The verged model's range errors vs truth on the simulated loose mount (docs/calibration.md)."""
+
+
+def test_worked_example_from_the_verged_model(tmp_path: Path) -> None:
+    rows = load_error_table(write(tmp_path, VERGED_MODEL_TABLE))
+    rec = recommend_verge(rows, 2.5)
+    assert rec.verge_steps == -3 and rec.best.error_percent == pytest.approx(0.61)
+    assert rec.runner_up is not None and rec.runner_up.verge_steps == 0
+    assert rec.runner_up.error_percent == pytest.approx(0.99)
+    assert rec.refused == ()
+    with pytest.raises(RecommendationError, match="refusing to extrapolate"):
+        recommend_verge(rows, 3.2)
+
+
 def write(tmp_path: Path, text: str, name: str = "errors.csv") -> Path:
     path = tmp_path / name
     path.write_text(text, encoding="utf-8")
