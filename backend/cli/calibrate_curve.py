@@ -49,8 +49,11 @@ def run_curve(args: argparse.Namespace) -> int:
     if args.out and not Path(args.out).resolve().parent.is_dir():
         raise CliError(f"--out: no such folder {Path(args.out).resolve().parent}")
 
+    import dataclasses
+
     from backend.calibration.curve import (
         CurveError,
+        SpotSettings,
         fit_curve,
         measure_manifest,
         read_image,
@@ -66,13 +69,17 @@ def run_curve(args: argparse.Namespace) -> int:
                 backgrounds[side] = read_image(path)
             except CurveError as exc:
                 raise CurveError(f"--background-{side}: {exc}") from None
-        points, hashes = measure_manifest(rows, backgrounds["left"][0], backgrounds["right"][0])
+        spot_settings = SpotSettings()
+        points, hashes = measure_manifest(
+            rows, backgrounds["left"][0], backgrounds["right"][0], settings=spot_settings
+        )
     except CurveError as exc:
         raise CliError(str(exc)) from None
     provenance = {
         "manifest": str(Path(args.manifest).resolve()),
         "background_sha256": {side: bg[1] for side, bg in backgrounds.items()},
         "image_sha256": hashes,
+        "spot_settings": dataclasses.asdict(spot_settings),
         **_run_record(),
     }
     try:

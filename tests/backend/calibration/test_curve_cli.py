@@ -82,6 +82,7 @@ def test_fit_json_out_and_warning(drawn: Path, tmp_path: Path) -> None:
     assert edge["outside_reasons"] == ["cut off by the right image border"]
     assert data["provenance"]["argv"][:3] == ["vergecal", "calibrate", "curve"]
     assert set(data["provenance"]["image_sha256"]) == {p["label"] for p in data["points"]}
+    assert data["provenance"]["spot_settings"]["threshold_sigma"] == 6.0
     warning = result.stderr.strip().splitlines()
     assert len(warning) == 1 and warning[0].startswith("vergecal: warning: row 7 (left/edge.png)")
     assert "outside the common field of view" in warning[0] and "left out of the fit" in warning[0]
