@@ -15,10 +15,12 @@ lattice), so each pipe counts once, and ``J / clouds`` reads as a bend in metres
 Speed without changing the answer: the correction moves rays, not correspondences, so the pairs
 are matched once (rectified with the input model, SGBM with the calibrated search range, matched
 rectified pixels mapped back to raw pixels in both images, kept inside the labels, thinned to a
-regular lattice of at most ``max_points_per_pair``); each candidate only undistorts those raw
-pixels with its own distortion (vectorised fixed-point iteration) and triangulates them (midpoint
-of the two rays). The fast search then walks the same grid coarse to fine; the exhaustive search
-evaluates every cell of the same objective (``bench/maris.py`` compares them).
+regular lattice of at most ``max_points_per_pair``, gross mismatches dropped); each candidate only
+undistorts those raw pixels with its own distortion (vectorised Newton iteration) and
+triangulates them (midpoint of the two rays). The fast search then follows J's valley over the
+same grid (a 1-D minimum over dK1 in each dK2 column, started from the previous column's: about
+300 of the 2,601 cells); the exhaustive search evaluates every cell of the same objective
+(``bench/maris.py`` compares them).
 """
 
 from __future__ import annotations
@@ -45,6 +47,10 @@ SEARCHES = ("fast", "exhaustive")
 REFINEMENTS = ("paraboloid", "not_convex", "worse_than_cell")
 DISTORTION_TERMS = 12
 """k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4: the OpenCV terms the undistortion handles."""
+
+OUTLIER_TRIALS = 200
+OUTLIER_SIGMAS = 4.0
+OUTLIER_FLOOR_PX = 2.0
 
 Pair = tuple[np.ndarray, np.ndarray, "np.ndarray | None"]
 """(left, right, labels): raw uint8 images and an (h, w) label image (or None: one cloud)."""
@@ -89,14 +95,15 @@ class MarisSettings:
         dk1_range: (min, max) of the dK1 grid, a whole number of steps apart.
         dk2_range: (min, max) of the dK2 grid.
         step: grid step of both (0.006: 51 x 51 = 2,601 cells over [0, 0.3]).
-        search: "fast" (coarse to fine over the grid) or "exhaustive" (every cell).
-        coarse_stride: cells between the samples of the fast search's first level (then halved
-            down to 1, each level a window of +-2 of its strides around the best cell so far,
-            moved while the best lies on a window edge inside the grid).
+        search: "fast" (along J's valley: a 1-D minimum over dK1 per dK2 column, each started
+            from the previous column's; ``_valley_search``) or "exhaustive" (every cell).
+        coarse_stride: cells between the fast search's first samples of the first column.
         paraboloid_cells: side of the neighbourhood the paraboloid is fitted on (3 or 5).
         max_points_per_pair: cap on the correspondences of a pair (a regular lattice of the
             rectified pixels thins them).
         min_cloud_points: clouds with fewer correspondences are left out.
+        reject_outliers: drop gross mismatches once, before the search (``_planar_inliers``:
+            disparities far from a robust plane through each cloud's).
         erode_px: labels are eroded by this many pixels first (SGBM's disparities are least
             reliable on an object's outline).
         range_m: (Z_min, Z_max) depths of the pipes, metres: the SGBM search range (a narrower
@@ -114,6 +121,7 @@ class MarisSettings:
     paraboloid_cells: int = 3
     max_points_per_pair: int = 10_000
     min_cloud_points: int = 50
+    reject_outliers: bool = True
     erode_px: int = 2
     range_m: tuple[float, float] = (1.0, 6.0)
     sgbm: SgbmSettings = dataclasses.field(default_factory=SgbmSettings)
@@ -306,7 +314,7 @@ def refine_maris(
             for j in range(len(dk2_axis)):
                 cell(i, j)
     else:
-        _coarse_to_fine(cell, grid, settings.coarse_stride)
+        _valley_search(cell, grid, settings.coarse_stride)
     best = np.unravel_index(np.nanargmin(grid), grid.shape)
     bi, bj = int(best[0]), int(best[1])
     seconds["search"] = time.perf_counter() - start
@@ -405,6 +413,8 @@ def match_pairs(
         label = np.zeros(len(u), dtype=np.int64)
         label[inside] = label_image[v[inside], u[inside]]
         keep = _lattice(xs, ys, label > 0, settings.max_points_per_pair)
+        if settings.reject_outliers:
+            keep &= _planar_inliers(x, y, d, label, keep, seed=index)
         ids, counts = np.unique(label[keep], return_counts=True)
         good = ids[counts >= settings.min_cloud_points]
         keep &= np.isin(label, good)
@@ -605,34 +615,45 @@ class _Objective:
         return value if math.isfinite(value) else math.inf
 
 
-def _coarse_to_fine(cell: Callable[[int, int], float], grid: np.ndarray, stride: int) -> None:
-    """Evaluate the grid coarse to fine; ``grid`` holds every value evaluated (NaN elsewhere).
+def _valley_search(cell: Callable[[int, int], float], grid: np.ndarray, stride: int) -> None:
+    """Evaluate the grid along J's valley; ``grid`` holds every value evaluated (NaN elsewhere).
 
-    Level 0 samples every ``stride``-th cell plus the last one of each axis. Each further level
-    halves the stride and evaluates a window of +-2 of its strides around the best cell so far;
-    while the best then lies on an edge of the window that is not the grid's edge, the window is
-    moved to it and evaluated again.
+    k2 acts on r^4 and k1 on r^2, so J is steep across dK1 and nearly flat along a valley that
+    runs across the dK2 columns (and, on a grid, its column minima form a saw-tooth with many
+    local minima: no 2-D descent finds the grid's best cell reliably). So every dK2 column gets
+    its own 1-D minimum over dK1: the first column from every ``stride``-th cell and a window of
+    +-``stride`` around the best of them; each next column from a window of +-2 cells around the
+    previous column's minimum, extended while its minimum lies on a window edge inside the grid.
+    The grid's best cell is then the exhaustive search's whenever J is unimodal in dK1 along
+    each column (it is, steeply, for real pipes).
     """
     n1, n2 = grid.shape
-    rows = sorted(set(range(0, n1, stride)) | {n1 - 1})
-    cols = sorted(set(range(0, n2, stride)) | {n2 - 1})
-    for i in rows:
-        for j in cols:
+    coarse = sorted(set(range(0, n1, stride)) | {n1 - 1})
+    for i in coarse:
+        cell(i, 0)
+    start = int(coarse[int(np.nanargmin(grid[coarse, 0]))])
+    best = _column_minimum(cell, grid, 0, start, stride)
+    for j in range(1, n2):
+        best = _column_minimum(cell, grid, j, best, 2)
+
+
+def _column_minimum(
+    cell: Callable[[int, int], float], grid: np.ndarray, j: int, start: int, radius: int
+) -> int:
+    """The row of column ``j``'s minimum: a window of +-``radius`` rows around ``start``, extended
+    (by ``radius`` rows at a time) while its minimum lies on an edge that is not the grid's."""
+    n1 = grid.shape[0]
+    lo, hi = max(start - radius, 0), min(start + radius, n1 - 1)
+    while True:
+        for i in range(lo, hi + 1):
             cell(i, j)
-    while stride > 1:
-        stride = max(1, stride // 2)
-        while True:
-            bi, bj = np.unravel_index(np.nanargmin(grid), grid.shape)
-            window_i = [int(bi) + stride * k for k in range(-2, 3) if 0 <= bi + stride * k < n1]
-            window_j = [int(bj) + stride * k for k in range(-2, 3) if 0 <= bj + stride * k < n2]
-            for i in window_i:
-                for j in window_j:
-                    cell(i, j)
-            ni, nj = np.unravel_index(np.nanargmin(grid), grid.shape)
-            edge_i = ni in (window_i[0], window_i[-1]) and ni not in (0, n1 - 1)
-            edge_j = nj in (window_j[0], window_j[-1]) and nj not in (0, n2 - 1)
-            if (ni, nj) == (bi, bj) or not (edge_i or edge_j):
-                break
+        best = lo + int(np.argmin(grid[lo : hi + 1, j]))
+        if best == lo and lo > 0:
+            lo = max(lo - radius, 0)
+        elif best == hi and hi < n1 - 1:
+            hi = min(hi + radius, n1 - 1)
+        else:
+            return best
 
 
 def _refine_cell(
@@ -757,6 +778,60 @@ def _lattice(xs: np.ndarray, ys: np.ndarray, keep: np.ndarray, cap: int) -> np.n
         if np.count_nonzero(thinned) <= cap:
             return thinned
         stride += 1
+
+
+def _planar_inliers(
+    x: np.ndarray,
+    y: np.ndarray,
+    d: np.ndarray,
+    label: np.ndarray,
+    keep: np.ndarray,
+    *,
+    seed: int,
+) -> np.ndarray:
+    """Drop gross mismatches: per cloud, disparities far from a robust plane ``d = a x + b y + c``.
+
+    In a rectified pinhole pair a plane in space has an affine disparity, so the near-planar
+    surface of a pipe does too, up to its bulge (a few pixels); SGBM's gross errors (e.g. where
+    the right camera does not see the point, next to the image border) lie tens of pixels off.
+    The plane is the least-median-of-squares one of ``OUTLIER_TRIALS`` random triplets, refitted
+    on its inliers; a point is kept within ``max(OUTLIER_SIGMAS * 1.4826 * MAD, OUTLIER_FLOOR_PX)``
+    of it. Done once, with the input model's matching, so every candidate sees the same points.
+
+    Returns:
+        (N,) bool: ``keep`` without the outliers.
+    """
+    rng = np.random.default_rng(seed)
+    out = keep.copy()
+    for value in np.unique(label[keep]):
+        rows = np.flatnonzero(keep & (label == value))
+        if len(rows) < 3:
+            continue
+        design = np.column_stack([x[rows], y[rows], np.ones(len(rows))])
+        target = d[rows]
+        best, best_median = None, np.inf
+        for _ in range(OUTLIER_TRIALS):
+            pick = rng.choice(len(rows), 3, replace=False)
+            try:
+                coeffs = np.linalg.solve(design[pick], target[pick])
+            except np.linalg.LinAlgError:
+                continue
+            median = float(np.median(np.abs(design @ coeffs - target)))
+            if median < best_median:
+                best, best_median = coeffs, median
+        if best is None:
+            continue
+        for _ in range(2):  # refit on the inliers, then the final threshold from their spread
+            residual = design @ best - target
+            limit = max(
+                OUTLIER_SIGMAS * 1.4826 * float(np.median(np.abs(residual))), OUTLIER_FLOOR_PX
+            )
+            inliers = np.abs(residual) <= limit
+            best, *_ = np.linalg.lstsq(design[inliers], target[inliers], rcond=None)
+        residual = design @ best - target
+        median = float(np.median(np.abs(residual)))
+        out[rows] = np.abs(residual) <= max(OUTLIER_SIGMAS * 1.4826 * median, OUTLIER_FLOOR_PX)
+    return out
 
 
 def _padded_distortion(dist: Sequence[float] | np.ndarray) -> tuple[float, ...]:

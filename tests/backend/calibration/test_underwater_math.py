@@ -11,9 +11,9 @@ import pytest
 from backend.calibration.underwater import (
     MarisSettings,
     UnderwaterError,
-    _coarse_to_fine,
     _lattice,
     _refine_cell,
+    _valley_search,
     corrected_model,
     model_to_dict,
     plane_distances,
@@ -164,23 +164,23 @@ def _bowl(center: tuple[float, float], settings: MarisSettings):  # type: ignore
 @pytest.mark.parametrize(
     "center", [(0.1234, 0.0567), (0.2871, 0.2999), (0.01, 0.2), (0.31, -0.02), (0.29, 0.11)]
 )
-def test_coarse_to_fine_finds_the_exhaustive_best_cell(center: tuple[float, float]) -> None:
+def test_valley_search_finds_the_exhaustive_best_cell(center: tuple[float, float]) -> None:
     settings = MarisSettings()
     _, cell, grid, calls = _bowl(center, settings)
-    _coarse_to_fine(cell, grid, settings.coarse_stride)
+    _valley_search(cell, grid, settings.coarse_stride)
     best = np.unravel_index(np.nanargmin(grid), grid.shape)
     _, full_cell, full, _ = _bowl(center, settings)
     for i in range(full.shape[0]):
         for j in range(full.shape[1]):
             full_cell(i, j)
     assert best == np.unravel_index(np.argmin(full), full.shape)
-    assert len(calls) < 200  # of 2,601
+    assert len(calls) < 400  # of 2,601
 
 
 def _refined(center: tuple[float, float]) -> tuple[float, float, str, float, np.ndarray]:
     settings = MarisSettings()
     objective, cell, grid, _ = _bowl(center, settings)
-    _coarse_to_fine(cell, grid, settings.coarse_stride)
+    _valley_search(cell, grid, settings.coarse_stride)
     bi, bj = np.unravel_index(np.nanargmin(grid), grid.shape)
     return (*_refine_cell(cell, objective, grid, (int(bi), int(bj)), settings), grid)
 
