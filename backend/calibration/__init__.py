@@ -1,7 +1,8 @@
 """Chessboard calibration: pure functions over numpy arrays that return frozen dataclasses.
 
 ``detect`` finds and caches corners, ``stereo`` solves, ``uncertainty`` says how sure the result
-is, ``result`` holds ``StereoCalibration`` and its JSON file (``docs/calibration.md``).
+is, ``result`` holds ``StereoCalibration`` and its JSON file (``docs/calibration.md``);
+``underwater`` turns an in-air calibration into an underwater one (``scale``, ``maris``).
 """
 
 from backend.calibration.board import ChessBoard
@@ -22,6 +23,13 @@ from backend.calibration.result import (
     water_air_focal_ratio,
 )
 from backend.calibration.stereo import CalibrationError, SolveSettings, calibrate_stereo
+from backend.calibration.underwater import (
+    MarisResult,
+    MarisSettings,
+    UnderwaterError,
+    refine_maris,
+    scale_to_water,
+)
 
 __all__ = [
     "CalibrationError",
@@ -31,13 +39,18 @@ __all__ = [
     "DetectionError",
     "DetectionSettings",
     "FocalRatio",
+    "MarisResult",
+    "MarisSettings",
     "PairDetection",
     "SolveSettings",
     "StereoCalibration",
+    "UnderwaterError",
     "cached_folder",
     "calibrate_stereo",
     "detect_folder",
     "detect_pairs",
     "find_corners",
+    "refine_maris",
+    "scale_to_water",
     "water_air_focal_ratio",
 ]
