@@ -4,7 +4,12 @@ Pure functions over numpy arrays that return frozen dataclasses; no service, ser
 database imports, so a job, a test, the CLI or a notebook call them the same way.
 """
 
-from backend.stereo.calib_file import CalibrationFileError, load_stereo_calibration
+from backend.stereo.calib_file import (
+    CalibrationFileError,
+    load_stereo_calibration,
+    stereo_model_from_dict,
+    stereo_model_to_dict,
+)
 from backend.stereo.disparity import (
     DisparitySearch,
     SgbmSettings,
@@ -12,13 +17,16 @@ from backend.stereo.disparity import (
     disparity_search,
 )
 from backend.stereo.measure import Measurement, MeasurementError, measure_pixel
-from backend.stereo.model import CameraIntrinsics, StereoModel
+from backend.stereo.model import CameraIntrinsics, FlatPort, StereoModel
 from backend.stereo.rectify import Rectification, rectification, rectify_pair
+from backend.stereo.triangulate import CloudPoints, points_from_disparity, triangulate_rectified
 
 __all__ = [
     "CalibrationFileError",
     "CameraIntrinsics",
+    "CloudPoints",
     "DisparitySearch",
+    "FlatPort",
     "Measurement",
     "MeasurementError",
     "Rectification",
@@ -28,6 +36,10 @@ __all__ = [
     "disparity_search",
     "load_stereo_calibration",
     "measure_pixel",
+    "points_from_disparity",
     "rectification",
     "rectify_pair",
+    "stereo_model_from_dict",
+    "stereo_model_to_dict",
+    "triangulate_rectified",
 ]

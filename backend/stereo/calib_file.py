@@ -1,9 +1,11 @@
-"""Load a pinhole stereo calibration JSON file (``vergecal calibrate stereo --out``) into a model.
+"""Read and write stereo calibration JSON files (``calibrate stereo|underwater --out``).
 
-The file holds at least ``kind: "stereo"``, ``model: "pinhole"``, ``medium``, ``image_size``
-[w, h], ``left`` and ``right`` (each ``K`` 3x3, ``dist`` 5+ in OpenCV order, ``rms_px``), ``R``
-(3x3) and ``T`` (3) with ``X_right = R X_left + T``; lengths in metres. Every field is validated and
-a bad one is named in one ``CalibrationFileError`` message.
+The file holds at least ``kind: "stereo"``, ``model: "pinhole"`` or ``"refractive"``, ``medium``,
+``image_size`` [w, h], ``left`` and ``right`` (each ``K`` 3x3, ``dist`` 5+ in OpenCV order,
+``rms_px``), ``R`` (3x3) and ``T`` (3) with ``X_right = R X_left + T``; lengths in metres. A
+refractive model (medium "water") adds to each camera ``port``: ``distance_m``, ``thickness_m``,
+``n_glass``, ``n_water``, and its ``K`` and ``dist`` are the in-air intrinsics. Every field is
+validated and a bad one is named in one ``CalibrationFileError`` message.
 """
 
 from __future__ import annotations
@@ -15,9 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from backend.stereo.model import CameraIntrinsics, Matrix, StereoModel
+from backend.stereo.model import CameraIntrinsics, FlatPort, Matrix, StereoModel
 
 MEDIA = ("air", "water")
+MODELS = ("pinhole", "refractive")
 
 
 class CalibrationFileError(ValueError):
@@ -65,14 +68,18 @@ def stereo_model_from_dict(data: Any) -> StereoModel:
             f"field 'kind' is {kind!r}: measure needs a 'stereo' calibration"
         )
     model = _field(data, "model")
-    if model != "pinhole":
+    if model not in MODELS:
         raise CalibrationFileError(
-            f"field 'model' is {model!r}: only 'pinhole' stereo calibrations can be measured with"
+            f"field 'model' is {model!r}: stereo calibrations are {' or '.join(MODELS)}"
         )
     medium = _field(data, "medium")
     if medium not in MEDIA:
         raise CalibrationFileError(
             f"field 'medium' must be one of {', '.join(MEDIA)}, got {medium!r}"
+        )
+    if model == "refractive" and medium != "water":
+        raise CalibrationFileError(
+            "a 'refractive' calibration is for water: 'medium' must be water"
         )
     size = _numbers(_field(data, "image_size"), "image_size", (2,))
     if any(v < 1 or v != int(v) for v in size):
@@ -86,8 +93,8 @@ def stereo_model_from_dict(data: Any) -> StereoModel:
         raise CalibrationFileError("field 'T' must be a non-zero translation (the baseline)")
     return StereoModel(
         image_size=(width, height),
-        left=_camera(_field(data, "left"), "left"),
-        right=_camera(_field(data, "right"), "right"),
+        left=_camera(_field(data, "left"), "left", refractive=model == "refractive"),
+        right=_camera(_field(data, "right"), "right", refractive=model == "refractive"),
         R_right_left=R,
         T_right_left=(T[0], T[1], T[2]),
         medium=medium,
@@ -100,7 +107,36 @@ def _field(data: dict[str, Any], name: str, prefix: str = "") -> Any:
     return data[name]
 
 
-def _camera(data: Any, side: str) -> CameraIntrinsics:
+def stereo_model_to_dict(model: StereoModel) -> dict[str, Any]:
+    """The JSON object of a stereo model, in the layout ``stereo_model_from_dict`` reads."""
+    cameras = {}
+    for side, camera in (("left", model.left), ("right", model.right)):
+        entry: dict[str, Any] = {
+            "K": [list(row) for row in camera.K],
+            "dist": list(camera.dist),
+            "rms_px": camera.rms_px,
+        }
+        if camera.port is not None:
+            entry["port"] = {
+                "distance_m": camera.port.distance_m,
+                "thickness_m": camera.port.thickness_m,
+                "n_glass": camera.port.n_glass,
+                "n_water": camera.port.n_water,
+            }
+        cameras[side] = entry
+    return {
+        "kind": "stereo",
+        "model": "refractive" if model.refractive else "pinhole",
+        "medium": model.medium,
+        "image_size": list(model.image_size),
+        **cameras,
+        "R": [list(row) for row in model.R_right_left],
+        "T": list(model.T_right_left),
+        "baseline_m": model.baseline_m,
+    }
+
+
+def _camera(data: Any, side: str, *, refractive: bool = False) -> CameraIntrinsics:
     if not isinstance(data, dict):
         raise CalibrationFileError(f"field '{side}' must be an object with K, dist, rms_px")
     K = _matrix(_field(data, "K", f"{side}."), f"{side}.K")
@@ -117,7 +153,31 @@ def _camera(data: Any, side: str) -> CameraIntrinsics:
     rms = _numbers([_field(data, "rms_px", f"{side}.")], f"{side}.rms_px", (1,))[0]
     if rms < 0:
         raise CalibrationFileError(f"field '{side}.rms_px' must be >= 0, got {rms}")
-    return CameraIntrinsics(K=K, dist=dist, rms_px=rms)
+    port = _port(_field(data, "port", f"{side}."), f"{side}.port") if refractive else None
+    return CameraIntrinsics(K=K, dist=dist, rms_px=rms, port=port)
+
+
+PORT_LIMITS = {
+    "distance_m": (0.0, 1.0),
+    "thickness_m": (0.0, 0.2),
+    "n_glass": (1.0, 4.0),
+    "n_water": (1.0, 2.0),
+}
+"""Accepted (inclusive lower, exclusive upper) bounds of the port fields, to catch unit mistakes."""
+
+
+def _port(data: Any, name: str) -> FlatPort:
+    if not isinstance(data, dict):
+        raise CalibrationFileError(
+            f"field '{name}' must be an object with {', '.join(PORT_LIMITS)}"
+        )
+    values = {}
+    for key, (lo, hi) in PORT_LIMITS.items():
+        value = _numbers([_field(data, key, f"{name}.")], f"{name}.{key}", (1,))[0]
+        if not lo <= value < hi:
+            raise CalibrationFileError(f"field '{name}.{key}' must be in [{lo}, {hi}), got {value}")
+        values[key] = value
+    return FlatPort(**values)
 
 
 def _matrix(value: Any, name: str) -> Matrix:

@@ -1,11 +1,11 @@
 """Range to one pixel of a raw stereo pair, with its 1-sigma uncertainty.
 
 The pixel of the raw left image is mapped into the rectified left image, the median of the valid
-SGBM disparities in a small window around it gives ``d``, and the rectified point
-``(x_r - c_x) Z / f, (y_r - c_y) Z / f, Z`` with ``Z = f B / d`` is rotated back into the left
-camera frame (``R1^T``). The uncertainty combines the window's disparity spread (1.4826 x MAD, a
-robust sigma) with a 0.25 px matching floor in quadrature and propagates it as
-``dZ = Z^2 / (f B) dd``.
+SGBM disparities in a small window around it gives ``d``, and the matched pair of rectified pixels
+is triangulated (``backend.stereo.triangulate``: ``Z = f B / d`` for a pinhole model, the exact
+refracted rays for a model with flat ports). The uncertainty combines the window's disparity
+spread (1.4826 x MAD, a robust sigma) with a 0.25 px matching floor in quadrature and propagates it
+as ``dZ = Z^2 / (f B) dd``.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from backend.stereo.disparity import (
 )
 from backend.stereo.model import StereoModel
 from backend.stereo.rectify import Rectification, rectification, rectify_pair
+from backend.stereo.triangulate import triangulate_rectified
 
 MATCHING_FLOOR_PX = 0.25
 """Disparity sigma that SGBM's sub-pixel matching reaches at best, pixels."""
@@ -195,15 +196,13 @@ def measure_in_disparity(
         raise MeasurementError(f"disparity {d:g} px at pixel ({x:g}, {y:g}) is not positive")
     spread = MAD_TO_SIGMA * float(np.median(np.abs(values - d)))
     sigma_d = math.hypot(spread, MATCHING_FLOOR_PX)
-    f, fb = rect.focal_px, rect.focal_px * rect.baseline_m
-    z_rect = fb / d
-    cx, cy = float(rect.P1[0, 2]), float(rect.P1[1, 2])
-    point_rect = np.array([(xr - cx) * z_rect / f, (yr - cy) * z_rect / f, z_rect])
-    point_left = rect.R1.T @ point_rect
+    point_left = triangulate_rectified(model, np.array([xr]), np.array([yr]), np.array([d]))[0]
+    if not np.all(np.isfinite(point_left)):
+        raise MeasurementError(f"the rays of pixel ({x:g}, {y:g}) do not meet (d = {d:g} px)")
     z = float(point_left[2])
     rng = float(np.linalg.norm(point_left))
-    z_rect_sigma = z_rect**2 / fb * sigma_d  # the point moves along its ray: all scale alike
-    scale = z_rect_sigma / z_rect
+    # Z ~ f B / d: a disparity error moves the point along its ray, every length scales alike
+    scale = sigma_d / d
     return Measurement(
         pixel=(float(x), float(y)),
         rectified_pixel=(float(xr), float(yr)),

@@ -4,6 +4,12 @@
 so a pixel near the border of the raw image still has a rectified position and can be measured.
 ``CALIB_ZERO_DISPARITY`` gives both rectified cameras the same principal point, so a rectified
 disparity ``d`` means depth ``Z = f B / d``.
+
+A refractive model (cameras behind flat ports) is rectified in the space of water directions: the
+rectified image of a camera shows, at each pixel, what arrives along one direction in water, so
+rows line up as for a pinhole pair whose centres are the optical centres. The rays themselves are
+offset by the port (a few millimetres), so matched pixels are triangulated with their exact rays
+(``backend.stereo.triangulate``), not with ``Z = f B / d``.
 """
 
 from __future__ import annotations
@@ -14,10 +20,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from backend.stereo.model import StereoModel
+from backend.stereo.model import CameraIntrinsics, StereoModel
+from backend.stereo.refraction import UNDISTORT_CRITERIA, air_directions, pixel_rays
 
-UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
-"""Iterations of the distortion inverse (OpenCV's default 5 leave ~1e-5 px near the corners)."""
+BORDER_SAMPLES = 256
+"""Samples along each side of a raw image that fix a refractive rectification's field of view."""
 
 CACHE_SIZE = 8
 """Rectifications kept (one per calibration / verge position in use); each is ~4 maps of w x h."""
@@ -58,6 +65,9 @@ class Rectification:
             (N, 2) float64 pixels of the rectified left image.
         """
         pts = np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
+        if model.refractive:
+            _, directions = pixel_rays(model.left, pts.reshape(-1, 2))
+            return _project(self.R1 @ directions.T, self.P1)
         out = cv2.undistortPointsIter(
             pts, model.left.K_array, model.left.dist_array, self.R1, self.P1, UNDISTORT_CRITERIA
         )
@@ -77,20 +87,38 @@ def rectification(model: StereoModel) -> Rectification:
 
 @functools.lru_cache(maxsize=CACHE_SIZE)
 def _cached_rectification(model: StereoModel) -> Rectification:
-    K1, d1 = model.left.K_array, model.left.dist_array
-    K2, d2 = model.right.K_array, model.right.dist_array
     R = np.array(model.R_right_left, dtype=np.float64)
     T = np.array(model.T_right_left, dtype=np.float64)
     size = model.image_size
-    R1, R2, P1, P2, _Q, _roi1, _roi2 = cv2.stereoRectify(
-        K1, d1, K2, d2, size, R, T, flags=cv2.CALIB_ZERO_DISPARITY, alpha=1.0
-    )
-    maps = []
-    for K, d, Rr, P in ((K1, d1, R1, P1), (K2, d2, R2, P2)):
-        mx, my = cv2.initUndistortRectifyMap(K, d, Rr, P, size, cv2.CV_32FC1)
+    cameras = (model.left, model.right)
+    if model.refractive:
+        # rotations from the paraxial pinholes; the projection and the maps from the exact rays
+        K1, K2 = (_paraxial_camera_matrix(c) for c in cameras)
+        R1, R2, *_ = cv2.stereoRectify(
+            K1, np.zeros(5), K2, np.zeros(5), size, R, T, flags=cv2.CALIB_ZERO_DISPARITY
+        )
+        P1, P2 = _refractive_projections(model, R1, R2, T)
+        maps = [
+            _refractive_map(c, Rr, P, size)
+            for c, Rr, P in zip(cameras, (R1, R2), (P1, P2), strict=True)
+        ]
+    else:
+        R1, R2, P1, P2, _Q, _roi1, _roi2 = cv2.stereoRectify(
+            *(cameras[0].K_array, cameras[0].dist_array),
+            *(cameras[1].K_array, cameras[1].dist_array),
+            size,
+            R,
+            T,
+            flags=cv2.CALIB_ZERO_DISPARITY,
+            alpha=1.0,
+        )
+        maps = [
+            cv2.initUndistortRectifyMap(c.K_array, c.dist_array, Rr, P, size, cv2.CV_32FC1)
+            for c, Rr, P in zip(cameras, (R1, R2), (P1, P2), strict=True)
+        ]
+    for mx, my in maps:
         mx.setflags(write=False)
         my.setflags(write=False)
-        maps.append((mx, my))
     for a in (R1, R2, P1, P2):
         a.setflags(write=False)
     if P2[1, 3] != 0.0 or P2[0, 3] >= 0.0:
@@ -127,3 +155,71 @@ def rectify_pair(
     for image, (mx, my) in ((left, rect.map_left), (right, rect.map_right)):
         out.append(cv2.remap(image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT))
     return out[0], out[1]
+
+
+def _project(points: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """(3, N) points or directions of a rectified frame to (N, 2) pixels of projection ``P``."""
+    x = P[:, :3] @ points
+    return (x[:2] / x[2]).T
+
+
+def _paraxial_camera_matrix(camera: CameraIntrinsics) -> np.ndarray:
+    """The pinhole that approximates a camera behind a port near its axis (focal x n_water)."""
+    K = camera.K_array.copy()
+    assert camera.port is not None
+    K[:2, :2] *= camera.port.n_water
+    return K
+
+
+def _refractive_projections(
+    model: StereoModel, R1: np.ndarray, R2: np.ndarray, T: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The shared rectified projection that keeps every raw pixel of both cameras in the image.
+
+    The water directions of each raw image's border, rotated into the rectified frames, span a box
+    of tangents; the focal length and principal point map the union of both boxes onto the image
+    (``alpha = 1`` of ``stereoRectify``), centred.
+    """
+    width, height = model.image_size
+    edge = np.linspace(0.0, 1.0, BORDER_SAMPLES)
+    border = np.concatenate(
+        [
+            np.column_stack([edge * (width - 1), np.zeros_like(edge)]),
+            np.column_stack([edge * (width - 1), np.full_like(edge, height - 1)]),
+            np.column_stack([np.zeros_like(edge), edge * (height - 1)]),
+            np.column_stack([np.full_like(edge, width - 1), edge * (height - 1)]),
+        ]
+    )
+    tangents = []
+    for camera, Rr in ((model.left, R1), (model.right, R2)):
+        _, directions = pixel_rays(camera, border)
+        rotated = Rr @ directions.T
+        tangents.append((rotated[:2] / rotated[2]).T)
+    lo, hi = np.concatenate(tangents).min(axis=0), np.concatenate(tangents).max(axis=0)
+    f = float(min((width - 1) / (hi[0] - lo[0]), (height - 1) / (hi[1] - lo[1])))
+    cx = ((width - 1) - f * (hi[0] + lo[0])) / 2
+    cy = ((height - 1) - f * (hi[1] + lo[1])) / 2
+    P1 = np.array([[f, 0.0, cx, 0.0], [0.0, f, cy, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    P2 = P1.copy()
+    P2[0, 3] = f * float((R2 @ T)[0])
+    return P1, P2
+
+
+def _refractive_map(
+    camera: CameraIntrinsics, Rr: np.ndarray, P: np.ndarray, size: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Remap tables of a camera behind a port: rectified pixel -> water direction -> raw pixel."""
+    assert camera.port is not None
+    width, height = size
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    f, cx, cy = P[0, 0], P[0, 2], P[1, 2]
+    rect = np.stack([(u.ravel() - cx) / f, (v.ravel() - cy) / f, np.ones(u.size)])
+    water = (Rr.T @ rect).T
+    water /= np.linalg.norm(water, axis=1, keepdims=True)
+    air, valid = air_directions(water, camera.port)
+    raw, _ = cv2.projectPoints(
+        air.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), camera.K_array, camera.dist_array
+    )
+    raw = raw.reshape(-1, 2).astype(np.float32)
+    raw[~valid] = -1.0
+    return raw[:, 0].reshape(height, width).copy(), raw[:, 1].reshape(height, width).copy()

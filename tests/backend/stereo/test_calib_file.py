@@ -63,7 +63,7 @@ def _set(data: dict[str, Any], dotted: str, value: Any) -> None:
     [
         ("kind", "intrinsics", "'kind'"),
         ("kind", KeyError, "'kind' is missing"),
-        ("model", "refractive", "'model'"),
+        ("model", "fisheye", "'model'"),
         ("medium", "oil", "'medium'"),
         ("image_size", [646], "'image_size'"),
         ("image_size", [646.5, 482], "'image_size'"),

@@ -1,0 +1,140 @@
+"""3D points from rectified disparities, for pinhole and refractive (flat-port) stereo models.
+
+A rectified left pixel ``(x, y)`` with disparity ``d`` matches the rectified right pixel
+``(x - d, y)``. For a pinhole model the point is ``((x - c_x) Z / f, (y - c_y) Z / f, Z)`` with
+``Z = f B / d`` in the rectified left frame, rotated back into the left camera frame (``R1^T``).
+For a refractive model each rectified pixel stands for one direction in water; the two exact rays
+(from the outer port faces, ``backend.stereo.refraction``) are intersected in the least-squares
+sense (the midpoint of their closest approach).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from backend.stereo.model import StereoModel
+from backend.stereo.rectify import Rectification, rectification
+from backend.stereo.refraction import water_ray_origins
+
+PARALLEL_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class CloudPoints:
+    """Points triangulated from a disparity map.
+
+    Attributes:
+        points_m: (N, 3) float64 points in the left camera frame, metres.
+        rectified_px: (N, 2) float64 (column, row) of each point in the rectified left image.
+        raw_left_px: (N, 2) float64 where each point lies in the raw left image, pixels.
+    """
+
+    points_m: np.ndarray
+    rectified_px: np.ndarray
+    raw_left_px: np.ndarray
+
+
+def triangulate_rectified(
+    model: StereoModel, x: np.ndarray, y: np.ndarray, disparity: np.ndarray
+) -> np.ndarray:
+    """Points of rectified left pixels and their disparities.
+
+    Args:
+        model: the stereo model the disparities were matched with (its rectification).
+        x: (N,) columns of the rectified left image, pixels.
+        y: (N,) rows of the rectified left image, pixels.
+        disparity: (N,) positive disparities, rectified pixels.
+
+    Returns:
+        (N, 3) float64 points in the left camera frame, metres (NaN where a ray has no solution).
+    """
+    rect = rectification(model)
+    x, y, d = (np.asarray(a, dtype=np.float64).ravel() for a in (x, y, disparity))
+    f, cx, cy = rect.focal_px, float(rect.P1[0, 2]), float(rect.P1[1, 2])
+    if not model.refractive:
+        z = f * rect.baseline_m / d
+        rectified = np.stack([(x - cx) * z / f, (y - cy) * z / f, z])
+        return np.asarray((rect.R1.T @ rectified).T)
+    return _refractive_points(model, rect, x, y, d)
+
+
+def _refractive_points(
+    model: StereoModel, rect: Rectification, x: np.ndarray, y: np.ndarray, d: np.ndarray
+) -> np.ndarray:
+    """Midpoints of the closest approach of the left and right water rays (see the module doc)."""
+    assert model.left.port is not None and model.right.port is not None
+    f, cx, cy = rect.focal_px, float(rect.P1[0, 2]), float(rect.P1[1, 2])
+    R = np.array(model.R_right_left, dtype=np.float64)
+    T = np.array(model.T_right_left, dtype=np.float64)
+    rays = []
+    for port, Rr, column in ((model.left.port, rect.R1, x), (model.right.port, rect.R2, x - d)):
+        direction = (Rr.T @ np.stack([(column - cx) / f, (y - cy) / f, np.ones_like(y)])).T
+        direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+        origin, valid = water_ray_origins(direction, port)
+        origin[~valid] = np.nan
+        rays.append((origin, direction))
+    (o1, u1), (o2_right, u2_right) = rays
+    o2 = (o2_right - T) @ R  # R^T (X_right - T): the right ray in the left frame
+    u2 = u2_right @ R
+    w = o1 - o2
+    b = np.einsum("ij,ij->i", u1, u2)
+    p, q = np.einsum("ij,ij->i", u1, w), np.einsum("ij,ij->i", u2, w)
+    denom = 1.0 - b * b
+    denom = np.where(denom > PARALLEL_EPS, denom, np.nan)
+    s1 = (b * q - p) / denom
+    s2 = (q - b * p) / denom
+    return np.asarray(0.5 * ((o1 + s1[:, None] * u1) + (o2 + s2[:, None] * u2)))
+
+
+def points_from_disparity(
+    model: StereoModel,
+    disparity: np.ndarray,
+    *,
+    region: tuple[float, float, float, float] | None = None,
+    step: int = 1,
+) -> CloudPoints:
+    """The point cloud of a rectified disparity map.
+
+    Args:
+        model: the stereo model the map was computed with.
+        disparity: (h, w) float32 rectified disparity, pixels, NaN invalid
+            (``backend.stereo.compute_disparity``).
+        region: (x0, y0, x1, y1) keep only points whose raw left pixel lies in this box (inclusive,
+            raw left-image pixels), or None for all.
+        step: keep every ``step``-th row and column (a regular sub-sample), >= 1.
+
+    Returns:
+        The valid points, in the left camera frame.
+
+    Raises:
+        ValueError: a map of the wrong size, or a bad ``step`` or ``region``.
+    """
+    width, height = model.image_size
+    if disparity.shape != (height, width):
+        raise ValueError(
+            f"the disparity map is {disparity.shape[1]}x{disparity.shape[0]}, "
+            f"the calibration is {width}x{height}"
+        )
+    if step < 1:
+        raise ValueError(f"step must be >= 1, got {step}")
+    rect = rectification(model)
+    rows, cols = np.mgrid[0:height:step, 0:width:step]
+    d = disparity[rows, cols]
+    keep = np.isfinite(d) & (d > 0)
+    raw_x = rect.map_left[0][rows, cols]
+    raw_y = rect.map_left[1][rows, cols]
+    if region is not None:
+        x0, y0, x1, y1 = region
+        if not (x0 <= x1 and y0 <= y1):
+            raise ValueError(f"region must be x0,y0,x1,y1 with x0 <= x1 and y0 <= y1, got {region}")
+        keep &= (raw_x >= x0) & (raw_x <= x1) & (raw_y >= y0) & (raw_y <= y1)
+    x, y = cols[keep].astype(np.float64), rows[keep].astype(np.float64)
+    points = triangulate_rectified(model, x, y, d[keep])
+    finite = np.all(np.isfinite(points), axis=1)
+    return CloudPoints(
+        points_m=points[finite],
+        rectified_px=np.column_stack([x, y])[finite],
+        raw_left_px=np.column_stack([raw_x[keep], raw_y[keep]]).astype(np.float64)[finite],
+    )
