@@ -402,16 +402,11 @@ def match_pairs(
         label_image = _cloud_labels(index, left, right, labels, model.image_size, settings)
         rect_left, rect_right = rectify_pair(model, left, right)
         disparity = compute_disparity(rect_left, rect_right, search=search, settings=settings.sgbm)
-        ys, xs = np.nonzero(np.isfinite(disparity))
+        rect_labels = _rectified_labels(label_image, rect.map_left)
+        ys, xs = np.nonzero(np.isfinite(disparity) & (rect_labels > 0))
         d = disparity[ys, xs].astype(np.float64)
         x, y = xs.astype(np.float64), ys.astype(np.float64)
-        raw_left = _raw_pixels(x, y, rect.P1, rect.R1, model.left)
-        raw_right = _raw_pixels(x - d, y, rect.P2, rect.R2, model.right)
-        u, v = np.rint(raw_left).astype(np.int64).T
-        w, h = model.image_size
-        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
-        label = np.zeros(len(u), dtype=np.int64)
-        label[inside] = label_image[v[inside], u[inside]]
+        label = rect_labels[ys, xs]
         keep = _lattice(xs, ys, label > 0, settings.max_points_per_pair)
         if settings.reject_outliers:
             keep &= _planar_inliers(x, y, d, label, keep, seed=index)
@@ -425,8 +420,8 @@ def match_pairs(
             )
         remap = np.zeros(int(label.max()) + 1, dtype=np.int64)
         remap[good] = offset + np.arange(len(good))
-        lefts.append(raw_left[keep])
-        rights.append(raw_right[keep])
+        lefts.append(_raw_pixels(x[keep], y[keep], rect.P1, rect.R1, model.left))
+        rights.append(_raw_pixels(x[keep] - d[keep], y[keep], rect.P2, rect.R2, model.right))
         clouds.append(remap[label[keep]])
         offset += len(good)
         points_per_pair.append(int(np.count_nonzero(keep)))
@@ -755,6 +750,17 @@ def _cloud_labels(
             inside = cv2.erode((out == value).astype(np.uint8), kernel) > 0
             eroded[inside] = value
         out = eroded
+    return out
+
+
+def _rectified_labels(labels: np.ndarray, maps: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """(h, w) int64 label of the raw pixel nearest to each rectified pixel (0 outside the image)."""
+    h, w = labels.shape
+    u = np.rint(maps[0]).astype(np.int64)
+    v = np.rint(maps[1]).astype(np.int64)
+    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    out = np.zeros(maps[0].shape, dtype=np.int64)
+    out[inside] = labels[v[inside], u[inside]]
     return out
 
 
