@@ -448,8 +448,9 @@ def undistort_points(
     """Raw pixels to undistorted normalized coordinates (OpenCV's distortion model, vectorised).
 
     Newton's method on ``distort(x) = x_d`` with the analytic 2x2 Jacobian of every point, from
-    ``x = x_d``, until no coordinate moves more than ``tolerance`` (quadratic convergence: 4-6
-    iterations where OpenCV's fixed-point iteration needs 15-25 for the same 1e-12).
+    ``x = x_d``, until no coordinate moves more than ``tolerance`` (quadratic convergence: 3-5
+    iterations where OpenCV's fixed-point iteration needs 15-25 for the same 1e-12). A radial-only
+    distortion (k1, k2, k3) takes a 1-D Newton iteration on each point's radial scale instead.
 
     Args:
         pixels: (N, 2) float64 raw pixels.
@@ -465,6 +466,9 @@ def undistort_points(
     fx, skew, cx, fy, cy = K[0, 0], K[0, 1], K[0, 2], K[1, 1], K[1, 2]
     y_d = (pixels[:, 1] - cy) / fy
     x_d = (pixels[:, 0] - cx - skew * y_d) / fx
+    if p1 == p2 == k4 == k5 == k6 == s1 == s2 == s3 == s4 == 0.0:
+        scale = _radial_scale(x_d * x_d + y_d * y_d, k1, k2, k3, max_iterations, tolerance)
+        return np.stack([x_d * scale, y_d * scale], axis=1)
     x, y = x_d.copy(), y_d.copy()
     for _ in range(max_iterations):
         r2 = x * x + y * y
@@ -491,6 +495,28 @@ def undistort_points(
         if not moved > tolerance:  # converged (or NaN: a distortion that does not invert)
             break
     return np.stack([x, y], axis=1)
+
+
+def _radial_scale(
+    rd2: np.ndarray, k1: float, k2: float, k3: float, max_iterations: int, tolerance: float
+) -> np.ndarray:
+    """Radial-only distortion: ``s`` with ``s (1 + k1 s^2 rd2 + k2 s^4 rd2^2 + k3 s^6 rd2^3) = 1``.
+
+    Newton's method on the scale ``s = r / r_d`` of every point (1-D: a quarter of the 2-D
+    iteration's work), from ``s = 1``.
+    """
+    a, b, c = k1 * rd2, k2 * rd2 * rd2, k3 * rd2 * rd2 * rd2
+    rd = np.sqrt(rd2)
+    s = np.ones_like(rd2)
+    for _ in range(max_iterations):
+        s2 = s * s
+        f = s * (1.0 + s2 * (a + s2 * (b + s2 * c))) - 1.0
+        df = 1.0 + s2 * (3.0 * a + s2 * (5.0 * b + s2 * 7.0 * c))
+        step = f / df
+        s -= step
+        if not np.max(np.abs(step) * rd, initial=0.0) > tolerance:  # how far a point moved
+            break
+    return s
 
 
 def triangulate_midpoint(
