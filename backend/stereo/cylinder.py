@@ -23,6 +23,9 @@ Pipes are found in stereo point clouds this way (ARCHITECTURE.md). The fit:
    the Gauss-Newton covariance (residual variance x ``(J^T J)^-1``); stereo points are correlated
    (neighbouring pixels share matching windows), so they are lower bounds.
 
+``fit_cylinder_in_region`` runs it on the stereo points of a region of a raw pair, with the inlier
+threshold derived from the calibration (0.5 px of disparity at the cylinder's depth).
+
 The cloud is in any frame whose origin is the camera centre (the left camera frame for stereo):
 the reported axis point is the axis's point closest to the origin, and ``axis_distance_m`` its
 distance.
@@ -31,11 +34,21 @@ distance.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 import open3d as o3d
+
+from backend.stereo.disparity import (
+    DisparitySearch,
+    SgbmSettings,
+    compute_disparity,
+    disparity_search,
+)
+from backend.stereo.measure import DEFAULT_RANGE_M, MeasurementError, _rectified
+from backend.stereo.model import StereoModel
+from backend.stereo.triangulate import points_from_disparity
 
 BATCH = 32
 """Hypotheses scored together (memory: BATCH x points x 3 float64)."""
@@ -107,8 +120,10 @@ class CylinderSettings:
                 f"iterations must satisfy 1 <= min <= max, got "
                 f"{self.min_iterations}, {self.max_iterations}"
             )
-        if self.max_points < 2 or self.min_points < 5:
-            raise ValueError("max_points >= 2 and min_points >= 5 needed")
+        if self.max_points < 2 or self.min_points < 6 or self.min_inliers < 6:
+            raise ValueError("max_points >= 2, min_points >= 6 and min_inliers >= 6 needed")
+        if not 0.0 <= self.min_inlier_ratio <= 1.0:
+            raise ValueError(f"min_inlier_ratio must be in [0, 1], got {self.min_inlier_ratio}")
 
 
 @dataclass(frozen=True)
@@ -244,7 +259,8 @@ def fit_cylinder(
         N = estimate_normals(P, neighbours=min(settings.normal_neighbours, len(P)))
     else:
         N = N[keep]
-    N = N / np.linalg.norm(N, axis=1, keepdims=True)
+    length = np.linalg.norm(N, axis=1, keepdims=True)
+    N = N / np.where(length > 0.0, length, 1.0)  # a zero normal never agrees with a radius
 
     best, iterations = _ransac(P, N, settings, rng)
     if best is None:
@@ -497,3 +513,122 @@ def _report(
         rms_residual_m=float(np.sqrt(np.mean(residual**2))),
         iterations=iterations,
     )
+
+
+THRESHOLD_DISPARITY_PX = 0.5
+"""Default inlier threshold of a stereo cloud: the depth change of 0.5 px of disparity (twice the
+0.25 px matching floor of ``backend.stereo.measure``) at the cylinder's depth."""
+
+MIN_THRESHOLD_M = 0.001
+
+RETHRESHOLD_RATIO = 1.25
+"""Refit when the threshold at the found cylinder's depth differs more than this from the first."""
+
+
+@dataclass(frozen=True)
+class RegionCylinderFit:
+    """A cylinder fitted to the stereo points of a region of the raw left image.
+
+    Attributes:
+        fit: the cylinder, in the left camera frame.
+        region: (x0, y0, x1, y1) the region of the raw left image, pixels (inclusive).
+        search: the disparity interval searched.
+        threshold_derived: whether the inlier threshold came from the calibration (0.5 px of
+            disparity at the cylinder's depth) rather than from the caller.
+    """
+
+    fit: CylinderFit
+    region: tuple[float, float, float, float]
+    search: DisparitySearch
+    threshold_derived: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields (``measure --region ... --fit cylinder --json``)."""
+        return {
+            **self.fit.to_dict(),
+            "region": list(self.region),
+            "threshold_derived": self.threshold_derived,
+            "min_disparity": self.search.min_disparity,
+            "num_disparities": self.search.num_disparities,
+        }
+
+
+def fit_cylinder_in_region(
+    model: StereoModel,
+    left: np.ndarray,
+    right: np.ndarray,
+    region: tuple[float, float, float, float],
+    *,
+    range_m: tuple[float, float] = DEFAULT_RANGE_M,
+    threshold_m: float | None = None,
+    settings: CylinderSettings | None = None,
+    sgbm: SgbmSettings | None = None,
+    rng: np.random.Generator | None = None,
+) -> RegionCylinderFit:
+    """Fit a cylinder (a pipe) to the stereo points of a region of a raw stereo pair.
+
+    The pair is rectified, matched (SGBM, search range from the calibration and ``range_m``),
+    the points whose raw left pixel lies in the region are triangulated
+    (``backend.stereo.triangulate``, pinhole or refractive) and ``fit_cylinder`` runs on them.
+
+    Args:
+        model: the stereo calibration.
+        left: (h, w) or (h, w, 3) uint8 raw left image of the model's image size.
+        right: the raw right image, same shape.
+        region: (x0, y0, x1, y1) raw left-image pixels, inclusive, inside the image.
+        range_m: (Z_min, Z_max) working depths, metres; sets the disparity search range.
+        threshold_m: inlier threshold, metres; None derives it from the calibration: the depth
+            change of 0.5 px of disparity at the median depth of the points, then again at the
+            found cylinder's depth if that differs by more than 25 %.
+        settings: the other fit settings (default ``CylinderSettings()``); their ``threshold_m``
+            is replaced by the one above.
+        sgbm: SGBM settings (default ``SgbmSettings()``).
+        rng: random generator of the samples (default seeded with 0).
+
+    Returns:
+        The fit with the region and the disparity search it used.
+
+    Raises:
+        CylinderFitError: a region that is empty or not inside the image, too few points in it,
+            or no cylinder found.
+        MeasurementError: images of the wrong size, a bad working range or a pair that cannot be
+            rectified.
+        ValueError: a threshold that is not positive.
+    """
+    x0, y0, x1, y1 = (float(v) for v in region)
+    width, height = model.image_size
+    where = f"region {x0:g},{y0:g},{x1:g},{y1:g}"
+    if not all(math.isfinite(v) for v in (x0, y0, x1, y1)) or not (x0 < x1 and y0 < y1):
+        raise CylinderFitError(f"{where}: it must be X0,Y0,X1,Y1 with X0 < X1 and Y0 < Y1")
+    if not (-0.5 <= x0 and -0.5 <= y0 and x1 <= width - 0.5 and y1 <= height - 0.5):
+        raise CylinderFitError(f"{where}: not inside the {width}x{height} image")
+    base = settings or CylinderSettings()
+    if threshold_m is not None:
+        base = replace(base, threshold_m=threshold_m)
+    rect, left_r, right_r = _rectified(model, left, right)  # the size check of measure_pixel
+    try:
+        search = disparity_search(rect.focal_px, rect.baseline_m, range_m)
+    except ValueError as exc:
+        raise MeasurementError(str(exc)) from None
+    disparity = compute_disparity(left_r, right_r, search=search, settings=sgbm)
+    points = points_from_disparity(model, disparity, region=(x0, y0, x1, y1)).points_m
+    fb = rect.focal_px * rect.baseline_m
+    try:
+        if threshold_m is not None:
+            fit = fit_cylinder(points, settings=base, rng=rng)
+        else:
+            z = float(np.median(points[:, 2])) if len(points) else 1.0
+            fit = fit_cylinder(points, settings=_at_depth(base, z, fb), rng=rng)
+            again = _at_depth(base, fit.axis_distance_m - fit.radius_m, fb)
+            ratio = again.threshold_m / fit.threshold_m
+            if not 1.0 / RETHRESHOLD_RATIO <= ratio <= RETHRESHOLD_RATIO:
+                fit = fit_cylinder(points, settings=again, rng=rng)
+    except CylinderFitError as exc:
+        raise CylinderFitError(f"{where}: {exc}") from None
+    return RegionCylinderFit(fit, (x0, y0, x1, y1), search, threshold_m is None)
+
+
+def _at_depth(settings: CylinderSettings, z_m: float, fb: float) -> CylinderSettings:
+    """``settings`` with the threshold of ``THRESHOLD_DISPARITY_PX`` of disparity at ``z_m``."""
+    threshold = max(THRESHOLD_DISPARITY_PX * z_m * z_m / fb, MIN_THRESHOLD_M)
+    return replace(settings, threshold_m=threshold)

@@ -198,3 +198,9 @@ def test_bad_arguments() -> None:
         CylinderSettings(radius_min_m=0.2, radius_max_m=0.1)
     with pytest.raises(ValueError, match="normal_angle_deg"):
         CylinderSettings(normal_angle_deg=120.0)
+    with pytest.raises(ValueError, match="min_inliers >= 6"):
+        CylinderSettings(min_inliers=3)
+    with pytest.raises(ValueError, match="min_inlier_ratio"):
+        CylinderSettings(min_inlier_ratio=1.5)
+    with pytest.raises(ValueError, match="iterations"):
+        CylinderSettings(min_iterations=300, max_iterations=100)
