@@ -1,17 +1,21 @@
-"""Cylinder fit on the simulated tank scene's PVC pipe (radius 0.055 m, axis at 2.675 m), in air.
+"""Cylinder fit on the simulated tank scene's PVC pipe (radius 0.055 m, axis at 2.675 m).
 
 The cloud comes from the real path: rectification, SGBM, ``points_from_disparity`` on a region of
-the raw left image around the pipe; the truth is ``scene.objects`` (left camera frame).
+the raw left image around the pipe; the truth is ``scene.objects`` (left camera frame). In air with
+the session's scene and its true pinhole calibration; in water with a scene rendered here and the
+true refractive (flat-port) calibration.
 """
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import cv2
 import numpy as np
 import pytest
 
+from backend.stereo.calib_file import load_stereo_calibration
 from backend.stereo.cylinder import (
     CylinderFitError,
     CylinderSettings,
@@ -19,7 +23,11 @@ from backend.stereo.cylinder import (
     fit_cylinder_in_region,
 )
 from backend.stereo.measure import MeasurementError
-from tests.backend.stereo.conftest import Scene
+from backend.stereo.model import StereoModel
+from backend.stereo.refraction import project_through_port
+from hw.sim import capture
+from tests.backend.stereo.conftest import SCENE_SCALE, Scene
+from tests.backend.stereo.helpers import calibration_from_truth, read_image
 
 pytestmark = pytest.mark.slow  # shares the session's rendered tank scene (~8 s once)
 
@@ -41,10 +49,13 @@ def pipe_region(scene: Scene) -> tuple[float, float, float, float]:
             for side in (-1, 1)
         ]
     )
-    cam = scene.truth["left"]
-    pixels, _ = cv2.projectPoints(
-        points, np.zeros(3), np.zeros(3), np.array(cam["K"]), np.array(cam["dist"])
-    )
+    if scene.model.refractive:
+        pixels = project_through_port(scene.model.left, points)
+    else:
+        cam = scene.truth["left"]
+        pixels, _ = cv2.projectPoints(
+            points, np.zeros(3), np.zeros(3), np.array(cam["K"]), np.array(cam["dist"])
+        )
     pixels = pixels.reshape(-1, 2)
     width, height = scene.model.image_size
     x0, y0 = np.maximum(pixels.min(axis=0) - MARGIN_PX, 0.0)
@@ -130,3 +141,47 @@ def test_bad_regions(scene: Scene) -> None:
     with pytest.raises(MeasurementError, match="the left image is 323x241"):
         small = cv2.resize(scene.left, (323, 241))
         fit_cylinder_in_region(scene.model, small, scene.right, (0, 0, 10, 10))
+
+
+@pytest.fixture(scope="module")
+def water_scene(tmp_path_factory: pytest.TempPathFactory) -> Scene:
+    """The tank scene in water at verge 0, half size, with its true refractive calibration."""
+    folder = tmp_path_factory.mktemp("tank_scene_water")
+    truth = capture(folder, target="scene", pairs=1, medium="water", image_scale=SCENE_SCALE)
+    calib = calibration_from_truth(truth)
+    rig = truth["rig"]
+    port = {key: rig["port"][key] for key in ("distance_m", "thickness_m", "n_glass")}
+    for side in ("left", "right"):
+        calib[side]["port"] = {**port, "n_water": rig["n_water"]}
+    calib["model"] = "refractive"
+    calib_path = folder / "calib.json"
+    calib_path.write_text(json.dumps(calib), encoding="utf-8")
+    model: StereoModel = load_stereo_calibration(calib_path)
+    view = truth["views"][0]
+    return Scene(
+        folder=folder,
+        truth=truth,
+        calib_path=calib_path,
+        model=model,
+        left_path=folder / view["left"],
+        right_path=folder / view["right"],
+        left=read_image(folder / view["left"]),
+        right=read_image(folder / view["right"]),
+    )
+
+
+def test_pipe_in_water_with_the_refractive_model(water_scene: Scene) -> None:
+    """Measured (half size, seed 0): radius +7.5 %, axis distance +9.0 mm (+0.33 %), 0.11 deg.
+
+    The cloud itself is flatter than the pipe in water (its front strip lies 6.5 mm behind the
+    true surface, the flanks 2 mm; in air 3-4 mm everywhere): SGBM on the dimmer, blurred water
+    images, which the fit follows.
+    """
+    assert water_scene.model.refractive
+    region = pipe_region(water_scene)
+    result = fit_cylinder_in_region(water_scene.model, water_scene.left, water_scene.right, region)
+    dr, dd, angle = compare(water_scene, result, "water, refractive")
+    assert abs(dr) < 0.10
+    assert abs(dd) < 0.015
+    assert angle < 1.0
+    assert result.fit.inlier_ratio > 0.5
