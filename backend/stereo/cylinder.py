@@ -22,6 +22,8 @@ Pipes are found in stereo point clouds this way (ARCHITECTURE.md). The fit:
    set is stable. The formal 1-sigma of the radius and of the camera-to-axis distance come from
    the Gauss-Newton covariance (residual variance x ``(J^T J)^-1``); stereo points are correlated
    (neighbouring pixels share matching windows), so they are lower bounds.
+5. **A pipe, not a strip**: the inliers must cover ``min_arc_deg`` of the circumference (a flat
+   face fits a wide cylinder over a few degrees).
 
 ``fit_cylinder_in_region`` runs it on the stereo points of a region of a raw pair, with the inlier
 threshold derived from the calibration (0.5 px of disparity at the cylinder's depth).
@@ -84,6 +86,8 @@ class CylinderSettings:
         min_points: fewest finite points accepted.
         min_inliers: fewest inliers a cylinder needs.
         min_inlier_ratio: smallest share of the points that must be inliers.
+        min_arc_deg: smallest arc of the circumference the inliers must cover, degrees (a
+            flat strip fits a wide cylinder over a few degrees: that is not a pipe).
         refine_iterations: most Levenberg-Marquardt iterations per refinement round.
     """
 
@@ -99,6 +103,7 @@ class CylinderSettings:
     min_points: int = 30
     min_inliers: int = 30
     min_inlier_ratio: float = 0.05
+    min_arc_deg: float = 45.0
     refine_iterations: int = 50
 
     def __post_init__(self) -> None:
@@ -124,6 +129,8 @@ class CylinderSettings:
             raise ValueError("max_points >= 2, min_points >= 6 and min_inliers >= 6 needed")
         if not 0.0 <= self.min_inlier_ratio <= 1.0:
             raise ValueError(f"min_inlier_ratio must be in [0, 1], got {self.min_inlier_ratio}")
+        if not 0.0 <= self.min_arc_deg <= 360.0:
+            raise ValueError(f"min_arc_deg must be in [0, 360], got {self.min_arc_deg}")
 
 
 @dataclass(frozen=True)
@@ -141,6 +148,8 @@ class CylinderFit:
             metres (the visible part of the cylinder).
         inlier_count: points within the threshold (and normal angle) of the refined cylinder.
         threshold_m: the inlier threshold used, metres.
+        arc_deg: arc of the circumference the inliers cover (1st to 99th percentile of their
+            angles about the axis), degrees; a camera sees at most about 180.
         point_count: finite points given.
         rms_residual_m: RMS distance of the inliers from the refined surface, metres.
         iterations: hypotheses drawn.
@@ -155,6 +164,7 @@ class CylinderFit:
     extent_m: tuple[float, float]
     inlier_count: int
     threshold_m: float
+    arc_deg: float
     point_count: int
     rms_residual_m: float
     iterations: int
@@ -182,6 +192,7 @@ class CylinderFit:
             "visible_length_m": self.visible_length_m,
             "inlier_count": self.inlier_count,
             "threshold_m": self.threshold_m,
+            "arc_deg": self.arc_deg,
             "point_count": self.point_count,
             "inlier_ratio": self.inlier_ratio,
             "rms_residual_m": self.rms_residual_m,
@@ -282,7 +293,14 @@ def fit_cylinder(
             f"no cylinder found: the refined radius {cylinder.r:.4f} m is outside the bounds "
             f"{settings.radius_min_m:g}-{settings.radius_max_m:g} m"
         )
-    return _report(P[inliers], cylinder, cov, len(P), iterations, settings.threshold_m)
+    fit = _report(P[inliers], cylinder, cov, len(P), iterations, settings.threshold_m)
+    if fit.arc_deg < settings.min_arc_deg:
+        raise CylinderFitError(
+            f"no cylinder found: the best (radius {cylinder.r:.4f} m) covers only "
+            f"{fit.arc_deg:.0f} deg of its circumference, at least {settings.min_arc_deg:g} are "
+            f"needed (a flat strip, not a pipe)"
+        )
+    return fit
 
 
 def _ransac(
@@ -498,7 +516,8 @@ def _report(
     e1, e2 = _tangent_basis(cyl.a)
     grad = np.array([0.0, 0.0, q @ e1, q @ e2, 0.0]) / max(distance, 1e-12)
     along = (inliers - q) @ a
-    residual = np.linalg.norm(np.cross(inliers - q, a), axis=1) - cyl.r
+    w = inliers - q - along[:, None] * a
+    residual = np.linalg.norm(w, axis=1) - cyl.r
     return CylinderFit(
         axis_point_m=(float(q[0]), float(q[1]), float(q[2])),
         axis_direction=(float(a[0]), float(a[1]), float(a[2])),
@@ -509,10 +528,24 @@ def _report(
         extent_m=(float(along.min()), float(along.max())),
         inlier_count=len(inliers),
         threshold_m=threshold_m,
+        arc_deg=_arc_deg(w, e1, e2),
         point_count=point_count,
         rms_residual_m=float(np.sqrt(np.mean(residual**2))),
         iterations=iterations,
     )
+
+
+def _arc_deg(w: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> float:
+    """Arc covered by (M, 3) radial vectors ``w`` (perpendicular to the axis), degrees.
+
+    The angles about the axis are centred on their circular mean; the arc runs from their 1st to
+    their 99th percentile (a few stray inliers do not widen it).
+    """
+    theta = np.arctan2(w @ e2, w @ e1)
+    mean = math.atan2(float(np.sin(theta).mean()), float(np.cos(theta).mean()))
+    centred = np.mod(theta - mean + math.pi, 2.0 * math.pi) - math.pi
+    low, high = np.percentile(centred, [1.0, 99.0])
+    return math.degrees(float(high - low))
 
 
 THRESHOLD_DISPARITY_PX = 0.5

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -106,6 +107,7 @@ def test_recovers_a_half_cylinder_among_outliers_and_a_wall(name: str) -> None:
     assert fit.inlier_ratio == pytest.approx(fit.inlier_count / 5000)
     assert fit.rms_residual_m < 0.0025
     assert 0 < fit.radius_sigma_m < 0.002 and 0 < fit.axis_distance_sigma_m < 0.002
+    assert 120.0 < fit.arc_deg < 185.0  # the part facing the camera
 
 
 def test_visible_extent_along_the_axis() -> None:
@@ -177,6 +179,22 @@ def test_no_cylinder_in_a_plane_or_in_noise() -> None:
         fit_cylinder(noise, settings=CylinderSettings(threshold_m=0.005, min_inlier_ratio=0.2))
 
 
+def test_a_narrow_strip_is_not_a_pipe() -> None:
+    """A flat 25 mm strip, or 10 degrees of a 0.15 m cylinder: no pipe (too flat, too narrow)."""
+    rng = np.random.default_rng(6)
+    y = rng.uniform(-0.4, 0.4, 2000)
+    flat = np.column_stack([rng.uniform(-0.0125, 0.0125, 2000), y, np.full(2000, 1.2)])
+    settings = CylinderSettings(threshold_m=0.001)
+    with pytest.raises(CylinderFitError, match="no cylinder"):
+        fit_cylinder(flat + rng.normal(0.0, 0.0003, flat.shape), settings=settings)
+    theta = rng.uniform(-np.radians(5.0), np.radians(5.0), 2000)
+    strip = np.column_stack([0.15 * np.sin(theta), y, 1.35 - 0.15 * np.cos(theta)])
+    with pytest.raises(CylinderFitError, match=r"covers only 10 deg of its circumference"):
+        fit_cylinder(strip, settings=settings)
+    fit = fit_cylinder(strip, settings=replace(settings, min_arc_deg=5.0))
+    assert fit.radius_m == pytest.approx(0.15, rel=1e-3) and 9.0 < fit.arc_deg < 10.0
+
+
 def test_radius_bounds_exclude_the_pipe() -> None:
     rng = np.random.default_rng(4)
     surface, _ = half_cylinder(rng, [0.0, 0.0, 2.0], [0.0, 1.0, 0.0], 0.05, 0.6, 2000)
@@ -202,5 +220,7 @@ def test_bad_arguments() -> None:
         CylinderSettings(min_inliers=3)
     with pytest.raises(ValueError, match="min_inlier_ratio"):
         CylinderSettings(min_inlier_ratio=1.5)
+    with pytest.raises(ValueError, match="min_arc_deg"):
+        CylinderSettings(min_arc_deg=-1.0)
     with pytest.raises(ValueError, match="iterations"):
         CylinderSettings(min_iterations=300, max_iterations=100)

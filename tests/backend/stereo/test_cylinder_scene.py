@@ -102,6 +102,7 @@ def test_pipe_radius_and_axis_distance(scene: Scene) -> None:
     # 0.5 px of disparity at the pipe's front: (2.67 m)^2 / (f B) / 2 ~ 15 mm at half size
     assert 0.010 < result.fit.threshold_m < 0.020
     assert result.fit.inlier_ratio > 0.4
+    assert result.fit.arc_deg > 120.0  # measured 192: the front half and a few silhouette points
     # the pipe stands on the floor (y = 0.45 m) and reaches 1.1 m up; the region holds most of it
     low, high = result.fit.extent_m
     assert result.fit.axis_point_m[1] + high == pytest.approx(0.45, abs=0.05)
@@ -124,6 +125,12 @@ def test_no_cylinder_where_there_is_none(scene: Scene) -> None:
         fit_cylinder_in_region(
             scene.model, scene.left, scene.right, (560, 40, 640, 120), settings=settings
         )
+
+
+def test_the_flat_face_of_a_bar_is_not_a_pipe(scene: Scene) -> None:
+    """Around the near bar (1.125 m, 25 mm square): a 0.16 m cylinder fits 13 deg of its face."""
+    with pytest.raises(CylinderFitError, match=r"covers only \d+ deg of its circumference"):
+        fit_cylinder_in_region(scene.model, scene.left, scene.right, (300, 300, 420, 420))
 
 
 def test_bad_regions(scene: Scene) -> None:
