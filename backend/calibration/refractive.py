@@ -33,6 +33,8 @@ DISTANCE_BOUNDS_M = (0.0, 0.3)
 """Port distances searched, metres."""
 
 MIN_VIEWS = 3
+MAX_EVALUATIONS = 200
+"""Cap of least-squares iterations per camera (it converges in 10-20)."""
 
 
 class RefractiveError(ValueError):
@@ -202,8 +204,9 @@ def _fit_port(
         jac_sparsity=sparsity,
         bounds=(lower, upper),
         method="trf",
-        ftol=1e-12,
-        xtol=1e-12,
+        ftol=1e-10,
+        xtol=1e-10,
+        max_nfev=MAX_EVALUATIONS,
     )
     r = solution.fun.reshape(n_views, n_points, 2)
     per_view = np.sqrt(np.mean(np.sum(r * r, axis=2), axis=1))

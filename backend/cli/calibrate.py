@@ -5,20 +5,16 @@
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import math
-import os
 import re
-import subprocess
-import sys
-import tempfile
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from backend.cli import calibrate_curve
+from backend.cli import calibrate_curve, calibrate_underwater
 from backend.cli.errors import CliError, board_size
+from backend.cli.inputs import detect, pair_listing
+from backend.cli.outputs import emit, run_record
 
 
 def add_parser(commands: Any) -> None:
@@ -54,6 +50,7 @@ def add_parser(commands: Any) -> None:
     stereo.set_defaults(run=run_stereo)
     _add_verged(actions)
     calibrate_curve.add_parser(actions)
+    calibrate_underwater.add_parser(actions)
 
 
 def _add_verged(actions: Any) -> None:
@@ -93,50 +90,6 @@ def _add_verged(actions: Any) -> None:
     verged.set_defaults(run=run_verged)
 
 
-def _code_version() -> str:
-    """The installed vergecal version plus the git commit of the checkout, if there is one."""
-    try:
-        version = metadata.version("vergecal")
-    except metadata.PackageNotFoundError:
-        version = "unknown"
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return version
-    return f"{version}+g{commit}"
-
-
-def _run_record() -> dict[str, Any]:
-    """Provenance shared by every result: code version, argv, time (UTC ISO 8601)."""
-    return {
-        "code_version": _code_version(),
-        "argv": ["vergecal", *sys.argv[1:]],
-        "created_at": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-    }
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same folder and a rename."""
-    try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise CliError(f"cannot write {path}: {exc.strerror or exc}") from exc
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as stream:
-            stream.write(text)
-        os.replace(tmp, path)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise CliError(f"cannot write {path}: {exc.strerror or exc}") from exc
-
-
 def _read_calibration(path: str) -> Any:
     from backend.calibration import StereoCalibration
 
@@ -146,38 +99,6 @@ def _read_calibration(path: str) -> Any:
         raise CliError(f"cannot read {path}: {exc.strerror or exc}") from exc
     except (UnicodeDecodeError, ValueError) as exc:
         raise CliError(f"{path}: {exc}") from exc
-
-
-def _pair_listing(folder: str) -> Any:
-    """The matched pairs of a pairs folder (``hw.cameras.pairs.scan_pairs``), or a CliError."""
-    from hw.cameras.pairs import scan_pairs
-
-    try:
-        listing = scan_pairs(folder)
-    except (FileNotFoundError, NotADirectoryError) as exc:
-        raise CliError(str(exc)) from exc
-    if listing.unmatched:
-        names = ", ".join(str(p.relative_to(folder)) for p in listing.unmatched[:5])
-        more = f" and {len(listing.unmatched) - 5} more" if len(listing.unmatched) > 5 else ""
-        raise CliError(f"{folder}: images without a partner of the same name: {names}{more}")
-    if not listing.pairs:
-        raise CliError(f"{folder}: no image pairs (left/NAME + right/NAME, or leftNN + rightNN)")
-    return listing.pairs
-
-
-def _detect(folder: str, pairs: Any, board: Any, *, window: int, cache_dir: str | None) -> Any:
-    """Chessboard detections of ``pairs`` (``detect_folder``), or a CliError."""
-    from backend.calibration import CornerCache, DetectionError, DetectionSettings, detect_folder
-
-    cache = CornerCache(cache_dir) if cache_dir else None
-    try:
-        return detect_folder(
-            folder, pairs, board, settings=DetectionSettings(subpix_window=window), cache=cache
-        )
-    except DetectionError as exc:
-        raise CliError(str(exc)) from exc
-    except OSError as exc:
-        raise CliError(f"corner cache {cache_dir}: {exc.strerror or exc}") from exc
 
 
 def run_stereo(args: argparse.Namespace) -> int:
@@ -190,7 +111,7 @@ def run_stereo(args: argparse.Namespace) -> int:
     if args.out and not Path(args.out).resolve().parent.is_dir():
         raise CliError(f"--out: no such folder {Path(args.out).resolve().parent}")
 
-    pairs = _pair_listing(args.dir)
+    pairs = pair_listing(args.dir)
     air = _read_calibration(args.air) if args.air else None
 
     from backend.calibration import (
@@ -202,12 +123,12 @@ def run_stereo(args: argparse.Namespace) -> int:
     )
 
     board = ChessBoard(cols, rows, args.square)
-    run = _detect(args.dir, pairs, board, window=args.window, cache_dir=args.cache)
+    run = detect(args.dir, pairs, board, window=args.window, cache_dir=args.cache)
     provenance = {
         "input_folder": str(Path(args.dir).resolve()),
         "image_sha256": {p.name: [p.left.image_sha256, p.right.image_sha256] for p in run.pairs},
         "detection": {"subpix_window": args.window, "cache": args.cache},
-        **_run_record(),
+        **run_record(),
     }
     try:
         result = calibrate_stereo(
@@ -226,19 +147,9 @@ def run_stereo(args: argparse.Namespace) -> int:
         raise CliError(f"{args.dir}: {exc}") from exc
     except ValueError as exc:
         raise CliError(str(exc)) from exc
-    if _emit(args, result.to_json(), result.to_dict()):
+    if emit(args, result.to_json(), result.to_dict()):
         _print_summary(result, args.out)
     return 0
-
-
-def _emit(args: argparse.Namespace, text: str, data: dict[str, Any]) -> bool:
-    """Write ``text`` to ``--out`` atomically; print ``data`` with ``--json``, else return True."""
-    if args.out:
-        _write_atomic(Path(args.out), text + "\n")
-    if args.json:
-        print(json.dumps(data, allow_nan=False))
-        return False
-    return True
 
 
 def _print_summary(result: Any, out: str | None) -> None:
@@ -318,7 +229,7 @@ def _fit_verged(args: argparse.Namespace) -> int:
     if args.window < 1:
         raise CliError(f"--window must be at least 1, got {args.window}")
     intrinsics = _read_calibration(args.intrinsics)
-    listings = [(steps, folder, _pair_listing(folder)) for steps, folder in positions]
+    listings = [(steps, folder, pair_listing(folder)) for steps, folder in positions]
 
     from backend.calibration import CalibrationError, ChessBoard, calibrate_stereo
     from backend.calibration.verged import VergedError, fit_verged
@@ -326,7 +237,7 @@ def _fit_verged(args: argparse.Namespace) -> int:
     board = intrinsics.board if args.board is None else ChessBoard(cols, rows, args.square)
     calibrations = []
     for steps, folder, pairs in listings:
-        run = _detect(folder, pairs, board, window=args.window, cache_dir=args.cache)
+        run = detect(folder, pairs, board, window=args.window, cache_dir=args.cache)
         sizes = {p.left.image_size for p in run.pairs if p.usable}
         if sizes and sizes != {intrinsics.image_size}:
             raise CliError(
@@ -356,13 +267,13 @@ def _fit_verged(args: argparse.Namespace) -> int:
             for (steps, folder), (_, c) in zip(positions, calibrations, strict=True)
         ],
         "detection": {"subpix_window": args.window, "cache": args.cache},
-        **_run_record(),
+        **run_record(),
     }
     try:
         model = fit_verged(calibrations, provenance=provenance)
     except VergedError as exc:
         raise CliError(str(exc)) from exc
-    if _emit(args, model.to_json(), model.to_dict()):
+    if emit(args, model.to_json(), model.to_dict()):
         _print_model(model, args.out)
     return 0
 
@@ -404,12 +315,12 @@ def _predict_verged(args: argparse.Namespace) -> int:
             model,
             args.predict,
             allow_extrapolation=args.allow_extrapolation,
-            provenance={"verged_model": str(Path(args.model).resolve()), **_run_record()},
+            provenance={"verged_model": str(Path(args.model).resolve()), **run_record()},
         )
     except VergedError as exc:
         raise CliError(f"{exc}; pass --allow-extrapolation to predict there anyway") from exc
     text = json.dumps(data, indent=2, allow_nan=False)
-    if not _emit(args, text, data):
+    if not emit(args, text, data):
         return 0
     print(
         f"{data['provenance']['method']}: baseline {data['baseline_m']:.4f}, "

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from backend.cli.errors import CliError
+from backend.cli.outputs import emit, run_record
 
 
 def add_parser(actions: Any) -> None:
@@ -59,7 +60,6 @@ def run_curve(args: argparse.Namespace) -> int:
         read_image,
         read_manifest,
     )
-    from backend.cli.calibrate import _emit, _run_record
 
     try:
         rows = read_manifest(args.manifest)
@@ -80,7 +80,7 @@ def run_curve(args: argparse.Namespace) -> int:
         "background_sha256": {side: bg[1] for side, bg in backgrounds.items()},
         "image_sha256": hashes,
         "spot_settings": dataclasses.asdict(spot_settings),
-        **_run_record(),
+        **run_record(),
     }
     try:
         curve = fit_curve(points, include_outside=args.include_outside, provenance=provenance)
@@ -94,7 +94,7 @@ def run_curve(args: argparse.Namespace) -> int:
             f"the common field of view ({'; '.join(fitted.outside)}): {fate}",
             file=sys.stderr,
         )
-    if _emit(args, curve.to_json(), curve.to_dict()):
+    if emit(args, curve.to_json(), curve.to_dict()):
         _print_curve(curve, args.out)
     return 0
 
