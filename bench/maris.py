@@ -18,8 +18,9 @@ import argparse
 import json
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -41,6 +42,16 @@ from backend.stereo import (
 )
 from backend.stereo.calib_file import stereo_model_from_dict
 from hw.sim import capture
+
+T = TypeVar("T")
+
+
+def read(path: Path, flags: int = cv2.IMREAD_COLOR) -> np.ndarray:
+    """The image at ``path``, or exit with a one-line error."""
+    image = cv2.imread(str(path), flags)
+    if image is None:
+        raise SystemExit(f"cannot read {path}")
+    return np.asarray(image)
 
 
 def in_air_model(truth: dict[str, Any]) -> StereoModel:
@@ -69,7 +80,8 @@ def published_candidate(
     """J of one candidate the published way: re-rectify, re-match, re-triangulate every pair."""
     rect = rectification(model)  # a new model: its maps are built, not cached
     search = disparity_search(rect.focal_px, rect.baseline_m, settings.range_m)
-    clouds, points = [], []
+    clouds: list[np.ndarray] = []
+    points: list[np.ndarray] = []
     for left, right, labels in pairs:
         rect_left, rect_right = rectify_pair(model, left, right)
         disparity = compute_disparity(rect_left, rect_right, search=search, settings=settings.sgbm)
@@ -90,7 +102,7 @@ def published_candidate(
     return float(np.sum(plane_distances(np.concatenate(points), dense, int(dense.max()) + 1)))
 
 
-def timed(fn):  # type: ignore[no-untyped-def]
+def timed(fn: Callable[[], T]) -> tuple[float, T]:
     """(wall time in seconds, result) of one run."""
     start = time.perf_counter()
     result = fn()
@@ -130,11 +142,15 @@ def main() -> int:
             )
             print(f"rendered {args.pairs} pairs in {time.perf_counter() - start:.1f} s")
         truth = json.loads((folder / "truth.json").read_text(encoding="utf-8"))
-        pairs = []
+        pairs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         for view in truth["views"][: args.pairs]:
-            images = [cv2.imread(str(folder / view[k])) for k in ("left", "right")]
-            mask = cv2.imread(str(folder / view["mask"]), cv2.IMREAD_UNCHANGED)
-            pairs.append((images[0], images[1], mask))
+            pairs.append(
+                (
+                    read(folder / view["left"]),
+                    read(folder / view["right"]),
+                    read(folder / view["mask"], cv2.IMREAD_UNCHANGED),
+                )
+            )
         h, w = pairs[0][0].shape[:2]
         print(f"{len(pairs)} pairs at {w}x{h}, {cv2.getNumThreads()} OpenCV threads")
         scaled = scale_to_water(in_air_model(truth), n_water=truth["rig"]["n_water"])

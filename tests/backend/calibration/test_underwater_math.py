@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import cv2
 import numpy as np
@@ -34,12 +35,12 @@ def _model() -> StereoModel:
         )
         for _ in range(2)
     ]
-    R, _ = cv2.Rodrigues(np.array([0.01, -0.03, 0.002]))
+    R = np.asarray(cv2.Rodrigues(np.array([0.01, -0.03, 0.002]))[0], dtype=np.float64)
     return StereoModel(
         image_size=(1292, 964),
         left=cameras[0],
         right=cameras[1],
-        R_right_left=tuple(map(tuple, R)),
+        R_right_left=tuple(tuple(float(v) for v in row) for row in R),
         T_right_left=(-0.29, 0.002, 0.001),
         medium="air",
     )
@@ -88,7 +89,7 @@ def test_undistort_points_matches_opencv(dist: tuple[float, ...]) -> None:
     ours = undistort_points(pixels, K, dist)
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-15)
     theirs = cv2.undistortPointsIter(
-        pixels.reshape(-1, 1, 2), K, np.array(dist), None, None, criteria
+        pixels.reshape(-1, 1, 2), K, np.array(dist), np.eye(3), np.eye(3), criteria
     ).reshape(-1, 2)
     np.testing.assert_allclose(ours, theirs, atol=1e-11, rtol=0)
     # and it inverts the forward model exactly
@@ -141,7 +142,9 @@ def test_plane_distances_match_a_per_cloud_pca() -> None:
     assert plane_distances(flat, np.zeros(100, dtype=int), 1)[0] < 1e-12
 
 
-def _bowl(center: tuple[float, float], settings: MarisSettings):  # type: ignore[no-untyped-def]
+def _bowl(
+    center: tuple[float, float], settings: MarisSettings
+) -> tuple[Any, Any, np.ndarray, list]:
     """An objective over the grid with its minimum at ``center`` (plus a tilted valley)."""
     dk1_axis, dk2_axis = settings.axes()
     calls: list[tuple[float, float]] = []
@@ -221,4 +224,4 @@ def test_settings_check_the_grid() -> None:
         {"paraboloid_cells": 4},
     ):
         with pytest.raises(UnderwaterError):
-            MarisSettings(**bad)  # type: ignore[arg-type]
+            MarisSettings(**bad)
