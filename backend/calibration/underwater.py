@@ -389,11 +389,24 @@ def match_pairs(
 ) -> Correspondences:
     """Match every pair once: raw pixel correspondences inside the labels, per cloud.
 
+    Args:
+        model: the model that rectifies the pairs (and whose search range SGBM uses).
+        pairs: (left, right, labels) per pair, as ``refine_maris`` takes them.
+        settings: ``range_m``, ``sgbm``, ``erode_px``, ``max_points_per_pair``,
+            ``reject_outliers`` and ``min_cloud_points`` apply.
+
+    Returns:
+        The raw pixel pairs of all pairs, concatenated, with their cloud indices.
+
     Raises:
-        UnderwaterError: an image of the wrong size or shape, or a pair without a cloud of at
-            least ``settings.min_cloud_points`` correspondences (naming the pair index).
+        UnderwaterError: an image of the wrong size or shape, a pair without a cloud of at
+            least ``settings.min_cloud_points`` correspondences (naming the pair index), or a
+            model that does not rectify to a horizontal pair.
     """
-    rect = rectification(model)
+    try:
+        rect = rectification(model)
+    except ValueError as exc:
+        raise UnderwaterError(f"cannot rectify the model: {exc}") from None
     search = disparity_search(rect.focal_px, rect.baseline_m, settings.range_m)
     lefts, rights, clouds = [], [], []
     points_per_pair, clouds_per_pair = [], []
