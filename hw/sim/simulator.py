@@ -382,13 +382,18 @@ def _inside(pixels: np.ndarray, size: tuple[int, int], margin: float) -> np.ndar
 
 
 def _object_truth(obj: SceneObject, T_left_mount: np.ndarray) -> dict[str, Any]:
-    """Name, kind, reference position (left camera frame, metres), z_m, range_m, axis, sizes."""
+    """Name, kind, reference position (left camera frame, metres), z_m, range_m, axis, sizes.
+
+    ``centre_m`` is the object's own origin: the middle of a bar's or pipe's axis (which runs
+    ``length_m / 2`` either way along ``axis_direction``), a cone's base centre.
+    """
     T_left_object = T_left_mount @ obj.T_mount_object
     position = apply(T_left_object, obj.reference_m[None, :])[0]
     out: dict[str, Any] = {
         "name": obj.name,
         "kind": obj.kind,
         "position_m": position.tolist(),
+        "centre_m": T_left_object[:3, 3].tolist(),
         "z_m": float(position[2]),
         "range_m": float(np.linalg.norm(position)),
     }
