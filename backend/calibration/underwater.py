@@ -111,6 +111,8 @@ class MarisSettings:
         sgbm: the SGBM settings.
         max_iterations: cap on the undistortion's fixed-point iterations.
         tolerance: undistortion stops when no normalized coordinate moves more than this.
+        near_fraction: cells whose J is within this fraction of ``J(0, 0) - J_best`` above the
+            minimum count as "near the minimum" (``MarisResult.near_dk1``, ``near_dk2``).
     """
 
     dk1_range: tuple[float, float] = (0.0, 0.3)
@@ -127,6 +129,7 @@ class MarisSettings:
     sgbm: SgbmSettings = dataclasses.field(default_factory=SgbmSettings)
     max_iterations: int = 100
     tolerance: float = 1e-12
+    near_fraction: float = 0.01
 
     def __post_init__(self) -> None:
         if self.search not in SEARCHES:
@@ -186,6 +189,10 @@ class MarisResult:
         pair_count: number of pairs.
         on_boundary: the best cell lies on an edge of the search range (widen it there).
         boundary: the edges it lies on ("dk1_min", "dk1_max", "dk2_min", "dk2_max").
+        near_dk1: (min, max) dK1 of the evaluated cells near the minimum (J within
+            ``near_fraction`` of the improvement J(0, 0) - J_best above it): how well the pairs
+            pin dK1 down.
+        near_dk2: the same for dK2 (along J's flat valley often the whole range).
         seconds: wall time per stage ("match", "search", "refine"), seconds.
         settings: the settings used.
     """
@@ -209,6 +216,8 @@ class MarisResult:
     pair_count: int
     on_boundary: bool
     boundary: tuple[str, ...]
+    near_dk1: tuple[float, float]
+    near_dk2: tuple[float, float]
     seconds: dict[str, float]
     settings: MarisSettings
 
@@ -237,6 +246,8 @@ class MarisResult:
             "pair_count": self.pair_count,
             "on_boundary": self.on_boundary,
             "boundary": list(self.boundary),
+            "near_dk1": list(self.near_dk1),
+            "near_dk2": list(self.near_dk2),
             "seconds": dict(self.seconds),
             "settings": self.settings.to_dict(),
             "model": model_to_dict(self.model),
@@ -343,6 +354,10 @@ def refine_maris(
             "maris: the minimum lies on the search range's edge (%s): widen the range there",
             ", ".join(boundary),
         )
+    with np.errstate(invalid="ignore"):  # NaN cells (not evaluated) are not near
+        near = grid <= j_best + settings.near_fraction * max(j_zero - j_best, 0.0)
+    near[bi, bj] = True
+    rows, cols = np.nonzero(near)
     for array in (dk1_axis, dk2_axis, grid):
         array.setflags(write=False)
     return MarisResult(
@@ -365,6 +380,8 @@ def refine_maris(
         pair_count=len(pairs),
         on_boundary=bool(boundary),
         boundary=boundary,
+        near_dk1=(float(dk1_axis[rows.min()]), float(dk1_axis[rows.max()])),
+        near_dk2=(float(dk2_axis[cols.min()]), float(dk2_axis[cols.max()])),
         seconds=seconds,
         settings=settings,
     )

@@ -108,6 +108,11 @@ def test_minimum_removes_most_of_the_bend(pipes: Pipes, fast: MarisResult) -> No
     edges = {"dk1_min": i == 0, "dk1_max": i == 50, "dk2_min": j == 0, "dk2_max": j == 50}
     assert set(fast.boundary) == {name for name, hit in edges.items() if hit}
     assert fast.on_boundary == bool(fast.boundary)
+    # dK1 is pinned down to a few steps, dK2 is not (k1 and k2 trade off along J's valley)
+    assert fast.near_dk1[0] <= fast.best_cell_dk[0] <= fast.near_dk1[1]
+    assert fast.near_dk1[1] - fast.near_dk1[0] < 0.1
+    assert fast.near_dk2[0] <= fast.best_cell_dk[1] <= fast.near_dk2[1]
+    assert fast.near_dk2[1] - fast.near_dk2[0] > 0.1
     assert all(5000 < n <= 10_000 for n in fast.points_per_pair)
     assert fast.clouds_per_pair == (4,) * PAIRS and fast.pair_count == PAIRS
     assert set(fast.seconds) == {"match", "search", "refine"}
