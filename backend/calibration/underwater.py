@@ -107,9 +107,9 @@ class MarisSettings:
         erode_px: labels are eroded by this many pixels first (SGBM's disparities are least
             reliable on an object's outline).
         range_m: (Z_min, Z_max) depths of the pipes, metres: the SGBM search range (a narrower
-            range than ``measure``'s 0.5-10 m halves SGBM's time at full size).
+            range than ``measure``'s 0.5-10 m: 528 instead of 1,200 disparities at full size).
         sgbm: the SGBM settings.
-        max_iterations: cap on the undistortion's fixed-point iterations.
+        max_iterations: cap on the undistortion's Newton iterations.
         tolerance: undistortion stops when no normalized coordinate moves more than this.
         near_fraction: cells whose J is within this fraction of ``J(0, 0) - J_best`` above the
             minimum count as "near the minimum" (``MarisResult.near_dk1``, ``near_dk2``).
@@ -152,9 +152,11 @@ class MarisSettings:
 
     def axes(self) -> tuple[np.ndarray, np.ndarray]:
         """The grid's dK1 and dK2 values, both ends included."""
-        return tuple(  # type: ignore[return-value]
-            lo + self.step * np.arange(round((hi - lo) / self.step) + 1)
-            for lo, hi in (self.dk1_range, self.dk2_range)
+        lo1, hi1 = self.dk1_range
+        lo2, hi2 = self.dk2_range
+        return (
+            lo1 + self.step * np.arange(round((hi1 - lo1) / self.step) + 1),
+            lo2 + self.step * np.arange(round((hi2 - lo2) / self.step) + 1),
         )
 
     def to_dict(self) -> dict[str, Any]:
