@@ -160,6 +160,34 @@ def calibrate_refractive(
     )
 
 
+def with_ports(air: StereoModel, ports: StereoModel) -> StereoModel:
+    """The in-air model ``air`` behind the ports of the refractive model ``ports``.
+
+    The ports are fixed to the cameras, so a port fit made at one verge position holds at every
+    other: the in-air extrinsics of a new position (e.g. the verged model's prediction) plus the
+    ports of an earlier refractive calibration give the water calibration of that position.
+
+    Raises:
+        RefractiveError: ``air`` already has ports, ``ports`` has none, or the cameras differ.
+    """
+    if air.refractive or not ports.refractive:
+        raise RefractiveError("give an in-air calibration and a refractive one to take ports from")
+    for side in ("left", "right"):
+        a, p = getattr(air, side), getattr(ports, side)
+        if a.K != p.K or a.dist != p.dist or air.image_size != ports.image_size:
+            raise RefractiveError(
+                f"the {side} camera's intrinsics differ between the two calibrations: the ports "
+                f"were fitted for other intrinsics"
+            )
+    assert ports.left.port is not None and ports.right.port is not None
+    return dataclasses.replace(
+        air,
+        medium="water",
+        left=dataclasses.replace(air.left, port=ports.left.port),
+        right=dataclasses.replace(air.right, port=ports.right.port),
+    )
+
+
 def _with_port(camera: CameraIntrinsics, port: FlatPort, distance_m: float) -> CameraIntrinsics:
     return dataclasses.replace(camera, port=dataclasses.replace(port, distance_m=distance_m))
 

@@ -68,6 +68,12 @@ def add_parser(actions: Any) -> None:
     refractive.add_argument(
         "--port-distance", type=float, default=0.03, help="start value of the port distance, m"
     )
+    refractive.add_argument(
+        "--port-from",
+        metavar="CALIB.json",
+        help="take the ports of this refractive calibration instead of fitting them (no --pairs): "
+        "for another verge position of the same cameras, e.g. a verged model's prediction",
+    )
     refractive.add_argument("--window", type=int, default=5, help="cornerSubPix window (5)")
     refractive.add_argument("--cache", help="corner cache folder")
     underwater.set_defaults(run=run_underwater)
@@ -81,7 +87,9 @@ def run_underwater(args: argparse.Namespace) -> int:
         raise CliError(f"--n-water must be in [1, 2), got {args.n_water}")
     if args.method == "scale" and (args.pairs or args.mask):
         raise CliError("--method scale takes no --pairs or --mask")
-    if args.method != "scale" and not args.pairs:
+    if args.port_from and (args.method != "refractive" or args.pairs):
+        raise CliError("--port-from is for --method refractive, instead of --pairs")
+    if args.method != "scale" and not (args.pairs or args.port_from):
         raise CliError(f"--method {args.method} needs --pairs DIR")
     if args.method != "maris" and args.mask:
         raise CliError("--mask is for --method maris")
@@ -222,8 +230,17 @@ def _image(path: Path, flags: int, size: tuple[int, int], what: str) -> Any:
 
 def _refractive(args: argparse.Namespace, air: Any, board: Any) -> tuple[Any, dict[str, Any]]:
     from backend.calibration import ChessBoard
-    from backend.calibration.refractive import RefractiveError, calibrate_refractive
-    from backend.stereo import FlatPort
+    from backend.calibration.refractive import RefractiveError, calibrate_refractive, with_ports
+    from backend.stereo import CalibrationFileError, FlatPort, load_stereo_calibration
+
+    if args.port_from:
+        try:
+            model = with_ports(air, load_stereo_calibration(args.port_from))
+        except CalibrationFileError as exc:
+            raise CliError(f"--port-from: {exc}") from exc
+        except RefractiveError as exc:
+            raise CliError(f"--port-from {args.port_from}: {exc}") from exc
+        return model, {"method": "refractive", "ports_from": str(Path(args.port_from).resolve())}
 
     if (args.board is None) != (args.square is None):
         raise CliError("give --board and --square together (or neither: the air board)")
@@ -269,6 +286,8 @@ def _summary(details: dict[str, Any]) -> list[str]:
             f"mm); {details['evaluations']} of the grid's cells evaluated, "
             f"{details['pair_count']} pairs"
         ]
+    if "ports_from" in details:
+        return [f"ports taken from {details['ports_from']}"]
     lines = []
     for side in ("left", "right"):
         fit = details[side]

@@ -223,3 +223,44 @@ def test_measure_with_the_predicted_calibration(
     assert max(map(abs, errors["chessboard"])) < 1.0
     assert all(abs(m) > abs(c) for m, c in zip(errors["model"], errors["chessboard"], strict=True))
     assert max(map(abs, errors["model"])) < 5.0
+
+
+def test_verged_in_water_with_the_ports_of_one_refractive_calibration(
+    model: VergedModel,
+    intrinsics: StereoCalibration,
+    per_position: dict[int, StereoCalibration],
+    sim_water: tuple[Path, dict[str, Any]],
+    tmp_path: Path,
+) -> None:
+    """Water at S = -2 without a board there: the ports fitted once at S = 0 (in-water chessboard
+    views, ``calibrate_refractive``) put behind the verged model's in-air prediction for S = -2,
+    against the same ports behind S = -2's own (in-air) chessboard calibration."""
+    import cv2
+
+    from backend.calibration.accuracy import check_ranges
+    from backend.calibration.refractive import calibrate_refractive, with_ports
+    from backend.calibration.verged import predicted_calibration
+    from backend.stereo import stereo_model_from_dict
+
+    air = stereo_model_from_dict(intrinsics.to_dict())
+    ports = calibrate_refractive(air, detect(sim_water[0], SIM_BOARD), SIM_BOARD).model
+    steps = -2
+    scene = tmp_path / "scene"
+    capture(scene, target="scene", pairs=1, medium="water", verge_steps=steps,
+            seed=10 + POSITIONS.index(steps), image_scale=SIM_SCALE)  # fmt: skip
+    truth = json.loads((scene / "truth.json").read_text())
+    left, right = (cv2.imread(str(scene / f"{side}/0001.png")) for side in ("left", "right"))
+    worst = {}
+    for name, in_air in (
+        ("chessboard", stereo_model_from_dict(per_position[steps].to_dict())),
+        ("model", stereo_model_from_dict(predicted_calibration(model, steps))),
+    ):
+        checks = check_ranges(with_ports(in_air, ports), left, right, truth)
+        errors = [c.error_percent for c in checks]
+        assert all(e is not None for e in errors), [c.note for c in checks]
+        worst[name] = max(abs(e) for e in errors if e is not None)
+        print(name, [(c.name, c.where, round(c.error_percent or 0.0, 2)) for c in checks])
+    print("worst |range error| % in water at S = -2:", worst)
+    # measured: chessboard + ports 0.6 %, model + ports 4.4 % (the loose mount's slop)
+    assert worst["chessboard"] < 2.0
+    assert worst["chessboard"] < worst["model"] < 8.0
