@@ -65,7 +65,7 @@ def stereo_model_from_dict(data: Any) -> StereoModel:
     kind = _field(data, "kind")
     if kind != "stereo":
         raise CalibrationFileError(
-            f"field 'kind' is {kind!r}: measure needs a 'stereo' calibration"
+            f"field 'kind' is {kind!r}: not a stereo calibration (a 'stereo' one is needed)"
         )
     model = _field(data, "model")
     if model not in MODELS:
