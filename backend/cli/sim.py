@@ -22,10 +22,11 @@ def add_parser(commands: Any) -> None:
     capture.add_argument("--rig", help="rig description JSON (defaults: the Mako G125C tank rig)")
     capture.add_argument(
         "--target",
-        choices=["chessboard", "scene", "pipes"],
+        choices=["chessboard", "scene", "pipes", "spot"],
         default="chessboard",
         help="what the cameras see: a chessboard at random poses, the tank scene, pipes on a "
-        "seabed (default chessboard)",
+        "seabed (with masks/), a ball in the empty tank (pair 0001 is the empty tank: the "
+        "background of calibrate curve) (default chessboard)",
     )
     capture.add_argument("--pairs", type=int, default=10, help="number of pairs (default 10)")
     capture.add_argument(
