@@ -36,6 +36,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from backend.stereo.calib_file import stereo_model_to_dict
 from backend.stereo.disparity import SgbmSettings, compute_disparity, disparity_search
 from backend.stereo.model import CameraIntrinsics, StereoModel
 from backend.stereo.rectify import rectification, rectify_pair
@@ -252,7 +253,7 @@ class MarisResult:
             "near_dk2": list(self.near_dk2),
             "seconds": dict(self.seconds),
             "settings": self.settings.to_dict(),
-            "model": model_to_dict(self.model),
+            "model": stereo_model_to_dict(self.model),
         }
 
 
@@ -608,26 +609,6 @@ def plane_distances(points: np.ndarray, cloud: np.ndarray, clouds: int) -> np.nd
     distance = np.abs(np.einsum("ij,ij->i", centred, normal[cloud]))
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.bincount(cloud, distance, minlength=clouds) / count
-
-
-def model_to_dict(model: StereoModel) -> dict[str, Any]:
-    """The calibration-file object (``kind: "stereo"``, ``model: "pinhole"``) of a pinhole model."""
-    return {
-        "kind": "stereo",
-        "model": "pinhole",
-        "medium": model.medium,
-        "image_size": list(model.image_size),
-        **{
-            side: {
-                "K": [list(row) for row in camera.K],
-                "dist": list(camera.dist),
-                "rms_px": camera.rms_px,
-            }
-            for side, camera in (("left", model.left), ("right", model.right))
-        },
-        "R": [list(row) for row in model.R_right_left],
-        "T": list(model.T_right_left),
-    }
 
 
 class _Objective:

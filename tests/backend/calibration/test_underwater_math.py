@@ -16,14 +16,13 @@ from backend.calibration.underwater import (
     _refine_cell,
     _valley_search,
     corrected_model,
-    model_to_dict,
     plane_distances,
     scale_to_water,
     triangulate_midpoint,
     undistort_points,
 )
 from backend.stereo import CameraIntrinsics, StereoModel
-from backend.stereo.calib_file import stereo_model_from_dict
+from backend.stereo.calib_file import stereo_model_from_dict, stereo_model_to_dict
 
 K = np.array([[1625.0, 0.0, 646.2], [0.0, 1630.0, 481.7], [0.0, 0.0, 1.0]])
 
@@ -68,7 +67,7 @@ def test_corrected_model_adds_to_k1_k2_of_both_cameras_and_round_trips_as_a_file
     for camera in (model.left, model.right):
         assert camera.dist[:2] == pytest.approx((0.13, 0.15))
         assert camera.dist[2:] == (0.001, -0.0005, 0.002)
-    assert stereo_model_from_dict(model_to_dict(model)) == model
+    assert stereo_model_from_dict(stereo_model_to_dict(model)) == model
 
 
 @pytest.mark.parametrize(
