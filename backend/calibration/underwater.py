@@ -40,6 +40,7 @@ from backend.stereo.calib_file import stereo_model_to_dict
 from backend.stereo.disparity import SgbmSettings, compute_disparity, disparity_search
 from backend.stereo.model import CameraIntrinsics, StereoModel
 from backend.stereo.rectify import rectification, rectify_pair
+from backend.stereo.triangulate import closest_point_midpoints
 
 log = logging.getLogger(__name__)
 
@@ -569,16 +570,7 @@ def triangulate_midpoint(
     d1 = np.column_stack([xy_left, np.ones(len(xy_left))])
     d2 = np.column_stack([xy_right, np.ones(len(xy_right))]) @ R_right_left  # R^T d, row-wise
     centre = -R_right_left.T @ T_right_left  # the right camera centre in the left frame
-    a = np.einsum("ij,ij->i", d1, d1)
-    b = np.einsum("ij,ij->i", d1, d2)
-    c = np.einsum("ij,ij->i", d2, d2)
-    d = -(d1 @ centre)
-    e = -(d2 @ centre)
-    denominator = a * c - b * b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = (b * e - c * d) / denominator
-        t = (a * e - b * d) / denominator
-    return 0.5 * (d1 * s[:, None] + centre + d2 * t[:, None])
+    return closest_point_midpoints(np.zeros(3), d1, centre, d2)
 
 
 def plane_distances(points: np.ndarray, cloud: np.ndarray, clouds: int) -> np.ndarray:

@@ -19,7 +19,12 @@ from backend.stereo.disparity import (
 from backend.stereo.measure import Measurement, MeasurementError, measure_pixel
 from backend.stereo.model import CameraIntrinsics, FlatPort, StereoModel
 from backend.stereo.rectify import Rectification, rectification, rectify_pair
-from backend.stereo.triangulate import CloudPoints, points_from_disparity, triangulate_rectified
+from backend.stereo.triangulate import (
+    CloudPoints,
+    closest_point_midpoints,
+    points_from_disparity,
+    triangulate_rectified,
+)
 
 __all__ = [
     "CalibrationFileError",
@@ -32,6 +37,7 @@ __all__ = [
     "Rectification",
     "SgbmSettings",
     "StereoModel",
+    "closest_point_midpoints",
     "compute_disparity",
     "disparity_search",
     "load_stereo_calibration",

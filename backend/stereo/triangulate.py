@@ -5,7 +5,8 @@ A rectified left pixel ``(x, y)`` with disparity ``d`` matches the rectified rig
 ``Z = f B / d`` in the rectified left frame, rotated back into the left camera frame (``R1^T``).
 For a refractive model each rectified pixel stands for one direction in water; the two exact rays
 (from the outer port faces, ``backend.stereo.refraction``) are intersected in the least-squares
-sense (the midpoint of their closest approach).
+sense (the midpoint of their closest approach, ``closest_point_midpoints``, which maris's
+triangulation of undistorted pixels uses too).
 """
 
 from __future__ import annotations
@@ -77,15 +78,38 @@ def _refractive_points(
         rays.append((origin, direction))
     (o1, u1), (o2_right, u2_right) = rays
     o2 = (o2_right - T) @ R  # R^T (X_right - T): the right ray in the left frame
-    u2 = u2_right @ R
+    return closest_point_midpoints(o1, u1, o2, u2_right @ R)
+
+
+def closest_point_midpoints(
+    o1: np.ndarray, u1: np.ndarray, o2: np.ndarray, u2: np.ndarray
+) -> np.ndarray:
+    """Midpoints of the closest approach of pairs of rays ``o1 + s u1`` and ``o2 + t u2``.
+
+    Args:
+        o1: (N, 3) or (3,) origins of the first rays (one origin shared by all: (3,)).
+        u1: (N, 3) directions of the first rays (any non-zero length).
+        o2: (N, 3) or (3,) origins of the second rays, in the same frame.
+        u2: (N, 3) directions of the second rays.
+
+    Returns:
+        (N, 3) float64 midpoints, in the rays' frame and unit (NaN for parallel rays, whose
+        ``1 - cos^2`` of the angle between them is at most ``PARALLEL_EPS``, or NaN input).
+    """
     w = o1 - o2
+    a = np.einsum("ij,ij->i", u1, u1)
     b = np.einsum("ij,ij->i", u1, u2)
-    p, q = np.einsum("ij,ij->i", u1, w), np.einsum("ij,ij->i", u2, w)
-    denom = 1.0 - b * b
-    denom = np.where(denom > PARALLEL_EPS, denom, np.nan)
-    s1 = (b * q - p) / denom
-    s2 = (q - b * p) / denom
-    return np.asarray(0.5 * ((o1 + s1[:, None] * u1) + (o2 + s2[:, None] * u2)))
+    c = np.einsum("ij,ij->i", u2, u2)
+    if w.ndim == 1:
+        d, e = u1 @ w, u2 @ w
+    else:
+        d, e = np.einsum("ij,ij->i", u1, w), np.einsum("ij,ij->i", u2, w)
+    denom = a * c - b * b
+    with np.errstate(invalid="ignore"):
+        denom = np.where(denom > PARALLEL_EPS * a * c, denom, np.nan)
+    s = (b * e - c * d) / denom
+    t = (a * e - b * d) / denom
+    return np.asarray(0.5 * (s[:, None] * u1 + t[:, None] * u2 + (o1 + o2)))
 
 
 def points_from_disparity(
