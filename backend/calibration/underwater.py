@@ -37,9 +37,9 @@ import cv2
 import numpy as np
 
 from backend.stereo.calib_file import stereo_model_to_dict
-from backend.stereo.disparity import SgbmSettings, compute_disparity, disparity_search
+from backend.stereo.disparity import SgbmSettings, rectified_disparity
 from backend.stereo.model import CameraIntrinsics, StereoModel
-from backend.stereo.rectify import rectification, rectify_pair
+from backend.stereo.rectify import rectification
 from backend.stereo.triangulate import closest_point_midpoints
 
 log = logging.getLogger(__name__)
@@ -428,14 +428,14 @@ def match_pairs(
         rect = rectification(model)
     except ValueError as exc:
         raise UnderwaterError(f"cannot rectify the model: {exc}") from None
-    search = disparity_search(rect.focal_px, rect.baseline_m, settings.range_m)
     lefts, rights, clouds = [], [], []
     points_per_pair, clouds_per_pair = [], []
     offset = 0
     for index, (left, right, labels) in enumerate(pairs):
         label_image = _cloud_labels(index, left, right, labels, model.image_size, settings)
-        rect_left, rect_right = rectify_pair(model, left, right)
-        disparity = compute_disparity(rect_left, rect_right, search=search, settings=settings.sgbm)
+        disparity = rectified_disparity(
+            model, left, right, range_m=settings.range_m, settings=settings.sgbm
+        ).disparity
         rect_labels = _rectified_labels(label_image, rect.map_left)
         ys, xs = np.nonzero(np.isfinite(disparity) & (rect_labels > 0))
         d = disparity[ys, xs].astype(np.float64)

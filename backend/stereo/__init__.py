@@ -12,9 +12,11 @@ from backend.stereo.calib_file import (
 )
 from backend.stereo.disparity import (
     DisparitySearch,
+    RectifiedDisparity,
     SgbmSettings,
     compute_disparity,
     disparity_search,
+    rectified_disparity,
 )
 from backend.stereo.measure import Measurement, MeasurementError, measure_pixel
 from backend.stereo.model import CameraIntrinsics, FlatPort, StereoModel
@@ -35,6 +37,7 @@ __all__ = [
     "Measurement",
     "MeasurementError",
     "Rectification",
+    "RectifiedDisparity",
     "SgbmSettings",
     "StereoModel",
     "closest_point_midpoints",
@@ -44,6 +47,7 @@ __all__ = [
     "measure_pixel",
     "points_from_disparity",
     "rectification",
+    "rectified_disparity",
     "rectify_pair",
     "stereo_model_from_dict",
     "stereo_model_to_dict",

@@ -42,13 +42,8 @@ from typing import Any
 import numpy as np
 import open3d as o3d
 
-from backend.stereo.disparity import (
-    DisparitySearch,
-    SgbmSettings,
-    compute_disparity,
-    disparity_search,
-)
-from backend.stereo.measure import DEFAULT_RANGE_M, MeasurementError, _rectified
+from backend.stereo.disparity import DisparitySearch, SgbmSettings, rectified_disparity
+from backend.stereo.measure import DEFAULT_RANGE_M, MeasurementError
 from backend.stereo.model import StereoModel
 from backend.stereo.triangulate import points_from_disparity
 
@@ -638,12 +633,11 @@ def fit_cylinder_in_region(
     base = settings or CylinderSettings()
     if threshold_m is not None:
         base = replace(base, threshold_m=threshold_m)
-    rect, left_r, right_r = _rectified(model, left, right)  # the size check of measure_pixel
     try:
-        search = disparity_search(rect.focal_px, rect.baseline_m, range_m)
+        matched = rectified_disparity(model, left, right, range_m=range_m, settings=sgbm)
     except ValueError as exc:
         raise MeasurementError(str(exc)) from None
-    disparity = compute_disparity(left_r, right_r, search=search, settings=sgbm)
+    rect, disparity, search = matched.rect, matched.disparity, matched.search
     points = points_from_disparity(model, disparity, region=(x0, y0, x1, y1)).points_m
     fb = rect.focal_px * rect.baseline_m
     try:

@@ -9,6 +9,10 @@ true disparity is small is seen by both cameras. ``compute_disparity`` therefore
 on the left by that many columns (edge pixels replicated) and crops the pad off the result, so every
 column of the left image gets a disparity wherever the right camera sees the point. A match that
 falls into the pad (``x - d < -0.5``: the right camera does not see the point) is removed.
+
+``rectified_disparity`` is the whole step from a raw pair and its calibration: the image-size
+check, the (cached) rectification, the search range of the working depths and SGBM; measurement,
+the cylinder fit and maris's matching all start from it.
 """
 
 from __future__ import annotations
@@ -18,6 +22,9 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from backend.stereo.model import StereoModel
+from backend.stereo.rectify import Rectification, rectification, rectify_pair
 
 DISPARITY_ALIGN = 16
 """SGBM needs the number of disparities to be a multiple of 16."""
@@ -154,3 +161,56 @@ def compute_disparity(
     columns = np.arange(disparity.shape[1], dtype=np.float32)
     disparity[columns[None, :] - disparity < -0.5] = np.nan  # matched into the pad: not seen
     return disparity
+
+
+@dataclass(frozen=True, eq=False)
+class RectifiedDisparity:
+    """The disparity map of a raw pair, with the rectification and search it was matched with.
+
+    Attributes:
+        rect: the model's rectification (maps, projections, focal length, baseline).
+        disparity: (h, w) float32 rectified disparity of the left image, pixels, NaN invalid.
+        search: the disparity interval searched.
+    """
+
+    rect: Rectification
+    disparity: np.ndarray
+    search: DisparitySearch
+
+
+def rectified_disparity(
+    model: StereoModel,
+    left: np.ndarray,
+    right: np.ndarray,
+    *,
+    range_m: tuple[float, float],
+    settings: SgbmSettings | None = None,
+) -> RectifiedDisparity:
+    """Rectify a raw pair with its calibration and match it (SGBM over the working range).
+
+    Args:
+        model: the stereo calibration (pinhole or refractive).
+        left: (h, w) or (h, w, 3) uint8 raw left image of the model's image size.
+        right: the raw right image, same shape.
+        range_m: (Z_min, Z_max) working depths, metres; sets the disparity search range.
+        settings: SGBM settings (default ``SgbmSettings()``).
+
+    Returns:
+        The rectification, the rectified disparity map and the search range.
+
+    Raises:
+        ValueError: an image of another size than the calibration's, a model that does not
+            rectify to a horizontal pair, or a bad working range (one line each).
+    """
+    width, height = model.image_size
+    for side, image in (("left", left), ("right", right)):
+        if image.shape[:2] != (height, width):
+            raise ValueError(
+                f"the {side} image is {image.shape[1]}x{image.shape[0]}, the calibration is "
+                f"{width}x{height}"
+            )
+    rect = rectification(model)
+    search = disparity_search(rect.focal_px, rect.baseline_m, range_m)
+    left_r, right_r = rectify_pair(model, left, right)
+    disparity = compute_disparity(left_r, right_r, search=search, settings=settings)
+    return RectifiedDisparity(rect=rect, disparity=disparity, search=search)

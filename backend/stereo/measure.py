@@ -15,14 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from backend.stereo.disparity import (
-    DisparitySearch,
-    SgbmSettings,
-    compute_disparity,
-    disparity_search,
-)
+from backend.stereo.disparity import DisparitySearch, SgbmSettings, rectified_disparity
 from backend.stereo.model import StereoModel
-from backend.stereo.rectify import Rectification, rectification, rectify_pair
+from backend.stereo.rectify import rectification
 from backend.stereo.triangulate import triangulate_rectified
 
 MATCHING_FLOOR_PX = 0.25
@@ -141,13 +136,13 @@ def measure_pixel(
         MeasurementError: images of the wrong size, a pixel outside the image, a bad window or
             range, or no valid disparity in the window.
     """
-    rect, left_r, right_r = _rectified(model, left, right)
     try:
-        search = disparity_search(rect.focal_px, rect.baseline_m, range_m)
+        matched = rectified_disparity(model, left, right, range_m=range_m, settings=settings)
     except ValueError as exc:
         raise MeasurementError(str(exc)) from None
-    disparity = compute_disparity(left_r, right_r, search=search, settings=settings)
-    return measure_in_disparity(model, disparity, x, y, window=window, search=search)
+    return measure_in_disparity(
+        model, matched.disparity, x, y, window=window, search=matched.search
+    )
 
 
 def measure_in_disparity(
@@ -218,22 +213,3 @@ def measure_in_disparity(
         range_sigma_m=rng * scale,
         search=search,
     )
-
-
-def _rectified(
-    model: StereoModel, left: np.ndarray, right: np.ndarray
-) -> tuple[Rectification, np.ndarray, np.ndarray]:
-    """Check the image sizes, then the (cached) rectification and the rectified pair."""
-    width, height = model.image_size
-    for side, image in (("left", left), ("right", right)):
-        if image.shape[:2] != (height, width):
-            raise MeasurementError(
-                f"the {side} image is {image.shape[1]}x{image.shape[0]}, the calibration is "
-                f"{width}x{height}"
-            )
-    try:
-        rect = rectification(model)
-    except ValueError as exc:
-        raise MeasurementError(str(exc)) from None
-    left_r, right_r = rectify_pair(model, left, right)
-    return rect, left_r, right_r
