@@ -21,6 +21,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from backend.stereo.sensitivity import dz_dbaseline, dz_dfocal, dz_dyaw
+
 INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
 RANGE_DISTANCES = (0.5, 1.0, 2.0, 3.0, 5.0)
 METHOD = (
@@ -167,9 +169,9 @@ def range_errors(
     """
     out = []
     for z in distances:
-        from_b = z / baseline * baseline_std
-        from_f = z / focal_px * focal_std_px
-        from_yaw = z * z / baseline * yaw_std
+        from_b = abs(dz_dbaseline(z, baseline)) * baseline_std
+        from_f = abs(dz_dfocal(z, focal_px)) * focal_std_px
+        from_yaw = abs(dz_dyaw(z, baseline)) * yaw_std
         sigma = math.sqrt(from_b**2 + from_f**2 + from_yaw**2)
         out.append(RangeError(float(z), sigma, 100.0 * sigma / z, from_b, from_f, from_yaw))
     return tuple(out)

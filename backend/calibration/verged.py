@@ -29,6 +29,7 @@ from backend.calibration.result import (
     parse_json,
 )
 from backend.calibration.uncertainty import rotation_angles
+from backend.stereo.sensitivity import dz_dbaseline, dz_dyaw
 
 KIND = "verged_model"
 PARAMETERS = ("yaw", "pitch", "roll", "Tx", "Ty", "Tz")
@@ -169,8 +170,8 @@ def compare(
     d_baseline = float(np.linalg.norm(T_right_left)) - baseline
     errors = []
     for z in distances:
-        from_yaw = -(z * z / baseline) * float(d[0])
-        from_b = z / baseline * d_baseline
+        from_yaw = dz_dyaw(z, baseline) * float(d[0])
+        from_b = dz_dbaseline(z, baseline) * d_baseline
         total = from_yaw + from_b
         errors.append(RangeErrorAt(float(z), from_yaw, from_b, total, 100.0 * abs(total) / z))
     a = np.degrees(d[:3])

@@ -45,6 +45,8 @@ import open3d as o3d
 from backend.stereo.disparity import DisparitySearch, SgbmSettings, rectified_disparity
 from backend.stereo.measure import DEFAULT_RANGE_M, MeasurementError
 from backend.stereo.model import StereoModel
+from backend.stereo.rectify import Rectification
+from backend.stereo.sensitivity import dz_ddisparity
 from backend.stereo.triangulate import points_from_disparity
 
 BATCH = 32
@@ -639,14 +641,13 @@ def fit_cylinder_in_region(
         raise MeasurementError(str(exc)) from None
     rect, disparity, search = matched.rect, matched.disparity, matched.search
     points = points_from_disparity(model, disparity, region=(x0, y0, x1, y1)).points_m
-    fb = rect.focal_px * rect.baseline_m
     try:
         if threshold_m is not None:
             fit = fit_cylinder(points, settings=base, rng=rng)
         else:
             z = float(np.median(points[:, 2])) if len(points) else 1.0
-            fit = fit_cylinder(points, settings=_at_depth(base, z, fb), rng=rng)
-            again = _at_depth(base, fit.axis_distance_m - fit.radius_m, fb)
+            fit = fit_cylinder(points, settings=_at_depth(base, z, rect), rng=rng)
+            again = _at_depth(base, fit.axis_distance_m - fit.radius_m, rect)
             ratio = again.threshold_m / fit.threshold_m
             if not 1.0 / RETHRESHOLD_RATIO <= ratio <= RETHRESHOLD_RATIO:
                 fit = fit_cylinder(points, settings=again, rng=rng)
@@ -655,7 +656,8 @@ def fit_cylinder_in_region(
     return RegionCylinderFit(fit, (x0, y0, x1, y1), search, threshold_m is None)
 
 
-def _at_depth(settings: CylinderSettings, z_m: float, fb: float) -> CylinderSettings:
+def _at_depth(settings: CylinderSettings, z_m: float, rect: Rectification) -> CylinderSettings:
     """``settings`` with the threshold of ``THRESHOLD_DISPARITY_PX`` of disparity at ``z_m``."""
-    threshold = max(THRESHOLD_DISPARITY_PX * z_m * z_m / fb, MIN_THRESHOLD_M)
+    per_px = abs(dz_ddisparity(z_m, rect.focal_px, rect.baseline_m))
+    threshold = max(THRESHOLD_DISPARITY_PX * per_px, MIN_THRESHOLD_M)
     return replace(settings, threshold_m=threshold)

@@ -7,7 +7,8 @@ baseline ``B``, depth ``Z = f B / d``):
 - yaw (about y, the verge axis, of ``R_right_left`` in the ``Rz(roll) Ry(yaw) Rx(pitch)`` order):
   ``dZ/dyaw = -Z^2 / B`` per radian (``-(pi / 180) Z^2 / B`` per degree), because a yaw error
   shifts every right-image column by ``f dyaw`` pixels, i.e. the disparity by ``-f dyaw``;
-- disparity: ``dZ/dd = -Z^2 / (f B)`` per pixel.
+- disparity: ``dZ/dd = -Z^2 / (f B)`` per pixel;
+- focal length: ``dZ/df = Z / f`` per pixel of focal-length error.
 
 Signs are those of a **calibration error** (the calibration's value minus the rig's true one,
 as in ``backend.calibration.verged.compare``): a calibration whose baseline is 1 mm too long
@@ -67,6 +68,11 @@ def dz_dbaseline(z_m: float, baseline_m: float) -> float:
 def dz_dyaw(z_m: float, baseline_m: float) -> float:
     """``dZ/dyaw = -Z^2 / B``: depth error per radian of calibration yaw error, metres."""
     return -(z_m * z_m) / baseline_m
+
+
+def dz_dfocal(z_m: float, focal_px: float) -> float:
+    """``dZ/df = Z / f``: depth error per pixel of calibration focal-length error, metres."""
+    return z_m / focal_px
 
 
 def dz_ddisparity(z_m: float, focal_px: float, baseline_m: float) -> float:
