@@ -95,6 +95,9 @@ def run_underwater(args: argparse.Namespace) -> int:
         raise CliError("--mask is for --method maris")
     air, board = _read_air(args.air)
 
+    import cv2
+
+    cv2.setLogLevel(0)  # silent: OpenCV's own lines about a corrupt image would break the one line
     from backend.calibration.underwater import scale_to_water
 
     if args.method == "scale":
