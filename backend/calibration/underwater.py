@@ -21,6 +21,10 @@ triangulates them (midpoint of the two rays). The fast search then follows J's v
 same grid (a 1-D minimum over dK1 in each dK2 column, started from the previous column's: about
 300 of the 2,601 cells); the exhaustive search evaluates every cell of the same objective
 (``bench/maris.py`` compares them).
+
+The parts live in ``maris_settings`` (``MarisSettings``, ``UnderwaterError``), ``maris_match``
+(matching once) and ``maris_math`` (undistortion, triangulation, planes, grid search); their
+public names are importable from here too.
 """
 
 from __future__ import annotations
@@ -29,37 +33,49 @@ import dataclasses
 import logging
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import cv2
 import numpy as np
 
+from backend.calibration.maris_match import Correspondences, Pair, match_pairs
+from backend.calibration.maris_math import (
+    DISTORTION_TERMS,
+    padded_distortion,
+    plane_distances,
+    refine_cell,
+    triangulate_midpoint,
+    undistort_points,
+    valley_search,
+)
+from backend.calibration.maris_settings import SEARCHES, MarisSettings, UnderwaterError
 from backend.stereo.calib_file import stereo_model_to_dict
-from backend.stereo.disparity import SgbmSettings, rectified_disparity
 from backend.stereo.model import CameraIntrinsics, StereoModel
-from backend.stereo.rectify import rectification
-from backend.stereo.triangulate import closest_point_midpoints
+
+__all__ = [
+    "DISTORTION_TERMS",
+    "N_WATER",
+    "REFINEMENTS",
+    "SEARCHES",
+    "Correspondences",
+    "MarisResult",
+    "MarisSettings",
+    "Pair",
+    "UnderwaterError",
+    "corrected_model",
+    "match_pairs",
+    "plane_distances",
+    "refine_maris",
+    "scale_to_water",
+    "triangulate_midpoint",
+    "undistort_points",
+]
 
 log = logging.getLogger(__name__)
 
 N_WATER = 1.333
-SEARCHES = ("fast", "exhaustive")
 REFINEMENTS = ("paraboloid", "not_convex", "worse_than_cell")
-DISTORTION_TERMS = 12
-"""k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4: the OpenCV terms the undistortion handles."""
-
-OUTLIER_TRIALS = 200
-OUTLIER_SIGMAS = 4.0
-OUTLIER_FLOOR_PX = 2.0
-
-Pair = tuple[np.ndarray, np.ndarray, "np.ndarray | None"]
-"""(left, right, labels): raw uint8 images and an (h, w) label image (or None: one cloud)."""
-
-
-class UnderwaterError(ValueError):
-    """The in-air to underwater conversion cannot run on this input (named pair, bad settings)."""
 
 
 def scale_to_water(model: StereoModel, *, n_water: float = N_WATER) -> StereoModel:
@@ -87,85 +103,6 @@ def scale_to_water(model: StereoModel, *, n_water: float = N_WATER) -> StereoMod
     return dataclasses.replace(
         model, left=scaled(model.left), right=scaled(model.right), medium="water"
     )
-
-
-@dataclass(frozen=True)
-class MarisSettings:
-    """Settings of ``refine_maris``.
-
-    Attributes:
-        dk1_range: (min, max) of the dK1 grid, a whole number of steps apart.
-        dk2_range: (min, max) of the dK2 grid.
-        step: grid step of both (0.006: 51 x 51 = 2,601 cells over [0, 0.3]).
-        search: "fast" (along J's valley: a 1-D minimum over dK1 per dK2 column, each started
-            from the previous column's; ``_valley_search``) or "exhaustive" (every cell).
-        coarse_stride: cells between the fast search's first samples of the first column.
-        paraboloid_cells: side of the neighbourhood the paraboloid is fitted on (3 or 5).
-        max_points_per_pair: cap on the correspondences of a pair (a regular lattice of the
-            rectified pixels thins them).
-        min_cloud_points: clouds with fewer correspondences are left out.
-        reject_outliers: drop gross mismatches once, before the search (``_planar_inliers``:
-            disparities far from a robust plane through each cloud's).
-        erode_px: labels are eroded by this many pixels first (SGBM's disparities are least
-            reliable on an object's outline).
-        range_m: (Z_min, Z_max) depths of the pipes, metres: the SGBM search range (a narrower
-            range than ``measure``'s 0.5-10 m: 528 instead of 1,200 disparities at full size).
-        sgbm: the SGBM settings.
-        max_iterations: cap on the undistortion's Newton iterations.
-        tolerance: undistortion stops when no normalized coordinate moves more than this.
-        near_fraction: cells whose J is within this fraction of ``J(0, 0) - J_best`` above the
-            minimum count as "near the minimum" (``MarisResult.near_dk1``, ``near_dk2``).
-    """
-
-    dk1_range: tuple[float, float] = (0.0, 0.3)
-    dk2_range: tuple[float, float] = (0.0, 0.3)
-    step: float = 0.006
-    search: str = "fast"
-    coarse_stride: int = 8
-    paraboloid_cells: int = 3
-    max_points_per_pair: int = 10_000
-    min_cloud_points: int = 50
-    reject_outliers: bool = True
-    erode_px: int = 2
-    range_m: tuple[float, float] = (1.0, 6.0)
-    sgbm: SgbmSettings = dataclasses.field(default_factory=SgbmSettings)
-    max_iterations: int = 100
-    tolerance: float = 1e-12
-    near_fraction: float = 0.01
-
-    def __post_init__(self) -> None:
-        if self.search not in SEARCHES:
-            raise UnderwaterError(f"search must be one of {', '.join(SEARCHES)}: {self.search!r}")
-        if not self.step > 0:
-            raise UnderwaterError(f"step must be > 0, got {self.step}")
-        for name in ("dk1_range", "dk2_range"):
-            lo, hi = getattr(self, name)
-            cells = (hi - lo) / self.step
-            if not hi > lo or abs(cells - round(cells)) > 1e-6:
-                raise UnderwaterError(
-                    f"{name} {(lo, hi)} must rise by a whole number of steps of {self.step}"
-                )
-        if self.coarse_stride < 1:
-            raise UnderwaterError(f"coarse_stride must be >= 1, got {self.coarse_stride}")
-        if self.paraboloid_cells not in (3, 5):
-            raise UnderwaterError(f"paraboloid_cells must be 3 or 5, got {self.paraboloid_cells}")
-        if self.max_points_per_pair < 10 or self.min_cloud_points < 4:
-            raise UnderwaterError("max_points_per_pair must be >= 10, min_cloud_points >= 4")
-
-    def axes(self) -> tuple[np.ndarray, np.ndarray]:
-        """The grid's dK1 and dK2 values, both ends included."""
-        lo1, hi1 = self.dk1_range
-        lo2, hi2 = self.dk2_range
-        return (
-            lo1 + self.step * np.arange(round((hi1 - lo1) / self.step) + 1),
-            lo2 + self.step * np.arange(round((hi2 - lo2) / self.step) + 1),
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready settings."""
-        out = dataclasses.asdict(self)
-        out["sgbm"] = dataclasses.asdict(self.sgbm)
-        return out
 
 
 @dataclass(frozen=True)
@@ -258,27 +195,6 @@ class MarisResult:
         }
 
 
-@dataclass(frozen=True)
-class Correspondences:
-    """Matched raw pixels of all pairs, found once, and the cloud each belongs to.
-
-    Attributes:
-        left_px: (N, 2) float64 raw left-image pixels.
-        right_px: (N, 2) float64 raw right-image pixels of the same points.
-        cloud: (N,) int64 cloud index over all pairs (0 .. clouds - 1).
-        clouds: number of clouds.
-        points_per_pair: correspondences per pair.
-        clouds_per_pair: clouds per pair.
-    """
-
-    left_px: np.ndarray
-    right_px: np.ndarray
-    cloud: np.ndarray
-    clouds: int
-    points_per_pair: tuple[int, ...]
-    clouds_per_pair: tuple[int, ...]
-
-
 def refine_maris(
     model: StereoModel, pairs: Sequence[Pair], *, settings: MarisSettings | None = None
 ) -> MarisResult:
@@ -309,7 +225,7 @@ def refine_maris(
     if model.medium != "water":
         log.warning("refining a model made for %s (usually scale_to_water first)", model.medium)
     for camera in (model.left, model.right):
-        _padded_distortion(camera.dist)
+        padded_distortion(camera.dist)
     start = time.perf_counter()
     matches = match_pairs(model, pairs, settings=settings)
     seconds = {"match": time.perf_counter() - start}
@@ -329,13 +245,13 @@ def refine_maris(
             for j in range(len(dk2_axis)):
                 cell(i, j)
     else:
-        _valley_search(cell, grid, settings.coarse_stride)
+        valley_search(cell, grid, settings.coarse_stride)
     best = np.unravel_index(np.nanargmin(grid), grid.shape)
     bi, bj = int(best[0]), int(best[1])
     seconds["search"] = time.perf_counter() - start
 
     start = time.perf_counter()
-    dk1, dk2, refinement, j_best = _refine_cell(cell, objective, grid, (bi, bj), settings)
+    dk1, dk2, refinement, j_best = refine_cell(cell, objective, grid, (bi, bj), settings)
     zero = _index_of(dk1_axis, 0.0), _index_of(dk2_axis, 0.0)
     if zero[0] is not None and zero[1] is not None:
         j_zero = cell(zero[0], zero[1])
@@ -405,204 +321,6 @@ def corrected_model(model: StereoModel, dk1: float, dk2: float) -> StereoModel:
     )
 
 
-def match_pairs(
-    model: StereoModel, pairs: Sequence[Pair], *, settings: MarisSettings
-) -> Correspondences:
-    """Match every pair once: raw pixel correspondences inside the labels, per cloud.
-
-    Args:
-        model: the model that rectifies the pairs (and whose search range SGBM uses).
-        pairs: (left, right, labels) per pair, as ``refine_maris`` takes them.
-        settings: ``range_m``, ``sgbm``, ``erode_px``, ``max_points_per_pair``,
-            ``reject_outliers`` and ``min_cloud_points`` apply.
-
-    Returns:
-        The raw pixel pairs of all pairs, concatenated, with their cloud indices.
-
-    Raises:
-        UnderwaterError: an image of the wrong size or shape, a pair without a cloud of at
-            least ``settings.min_cloud_points`` correspondences (naming the pair index), or a
-            model that does not rectify to a horizontal pair.
-    """
-    try:
-        rect = rectification(model)
-    except ValueError as exc:
-        raise UnderwaterError(f"cannot rectify the model: {exc}") from None
-    lefts, rights, clouds = [], [], []
-    points_per_pair, clouds_per_pair = [], []
-    offset = 0
-    for index, (left, right, labels) in enumerate(pairs):
-        label_image = _cloud_labels(index, left, right, labels, model.image_size, settings)
-        disparity = rectified_disparity(
-            model, left, right, range_m=settings.range_m, settings=settings.sgbm
-        ).disparity
-        rect_labels = _rectified_labels(label_image, rect.map_left)
-        ys, xs = np.nonzero(np.isfinite(disparity) & (rect_labels > 0))
-        d = disparity[ys, xs].astype(np.float64)
-        x, y = xs.astype(np.float64), ys.astype(np.float64)
-        label = rect_labels[ys, xs]
-        keep = _lattice(xs, ys, label > 0, settings.max_points_per_pair)
-        if settings.reject_outliers:
-            keep &= _planar_inliers(x, y, d, label, keep, seed=index)
-        ids, counts = np.unique(label[keep], return_counts=True)
-        good = ids[counts >= settings.min_cloud_points]
-        keep &= np.isin(label, good)
-        if len(good) == 0:
-            raise UnderwaterError(
-                f"pair {index}: no cloud of {settings.min_cloud_points} or more valid "
-                "correspondences inside its mask (no texture, or a mask that misses the pipes?)"
-            )
-        remap = np.zeros(int(label.max()) + 1, dtype=np.int64)
-        remap[good] = offset + np.arange(len(good))
-        lefts.append(_raw_pixels(x[keep], y[keep], rect.P1, rect.R1, model.left))
-        rights.append(_raw_pixels(x[keep] - d[keep], y[keep], rect.P2, rect.R2, model.right))
-        clouds.append(remap[label[keep]])
-        offset += len(good)
-        points_per_pair.append(int(np.count_nonzero(keep)))
-        clouds_per_pair.append(len(good))
-        log.info("pair %d: %d correspondences in %d clouds", index, points_per_pair[-1], len(good))
-    return Correspondences(
-        left_px=np.concatenate(lefts),
-        right_px=np.concatenate(rights),
-        cloud=np.concatenate(clouds),
-        clouds=offset,
-        points_per_pair=tuple(points_per_pair),
-        clouds_per_pair=tuple(clouds_per_pair),
-    )
-
-
-def undistort_points(
-    pixels: np.ndarray,
-    K: np.ndarray,
-    dist: Sequence[float] | np.ndarray,
-    *,
-    max_iterations: int = 100,
-    tolerance: float = 1e-12,
-) -> np.ndarray:
-    """Raw pixels to undistorted normalized coordinates (OpenCV's distortion model, vectorised).
-
-    Newton's method on ``distort(x) = x_d`` with the analytic 2x2 Jacobian of every point, from
-    ``x = x_d``, until no coordinate moves more than ``tolerance`` (quadratic convergence: 3-5
-    iterations where OpenCV's fixed-point iteration needs 15-25 for the same 1e-12). A radial-only
-    distortion (k1, k2, k3) takes a 1-D Newton iteration on each point's radial scale instead.
-
-    Args:
-        pixels: (N, 2) float64 raw pixels.
-        K: (3, 3) camera matrix, pixels.
-        dist: distortion in OpenCV order, up to 12 terms (k1, k2, p1, p2, k3, k4, k5, k6, s1..s4).
-        max_iterations: cap on the iterations.
-        tolerance: convergence threshold on the normalized coordinates.
-
-    Returns:
-        (N, 2) float64 undistorted normalized coordinates (x / z, y / z).
-    """
-    k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = _padded_distortion(dist)
-    fx, skew, cx, fy, cy = K[0, 0], K[0, 1], K[0, 2], K[1, 1], K[1, 2]
-    y_d = (pixels[:, 1] - cy) / fy
-    x_d = (pixels[:, 0] - cx - skew * y_d) / fx
-    if p1 == p2 == k4 == k5 == k6 == s1 == s2 == s3 == s4 == 0.0:
-        scale = _radial_scale(x_d * x_d + y_d * y_d, k1, k2, k3, max_iterations, tolerance)
-        return np.stack([x_d * scale, y_d * scale], axis=1)
-    x, y = x_d.copy(), y_d.copy()
-    for _ in range(max_iterations):
-        r2 = x * x + y * y
-        num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        dnum = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
-        den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
-        dden = k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2)
-        radial = num / den
-        dradial = 2.0 * (dnum * den - num * dden) / (den * den)  # d radial / d x = this * x
-        prism_x = s1 + 2.0 * s2 * r2
-        prism_y = s3 + 2.0 * s4 * r2
-        fx_ = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) + r2 * (s1 + s2 * r2) - x_d
-        fy_ = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y + r2 * (s3 + s4 * r2) - y_d
-        a = radial + dradial * x * x + 2.0 * p1 * y + 6.0 * p2 * x + 2.0 * prism_x * x
-        b = dradial * x * y + 2.0 * p1 * x + 2.0 * p2 * y + 2.0 * prism_x * y
-        c = dradial * x * y + 2.0 * p1 * x + 2.0 * p2 * y + 2.0 * prism_y * x
-        d = radial + dradial * y * y + 6.0 * p1 * y + 2.0 * p2 * x + 2.0 * prism_y * y
-        det = a * d - b * c
-        step_x = (d * fx_ - b * fy_) / det
-        step_y = (a * fy_ - c * fx_) / det
-        x -= step_x
-        y -= step_y
-        moved = max(np.max(np.abs(step_x), initial=0.0), np.max(np.abs(step_y), initial=0.0))
-        if not moved > tolerance:  # converged (or NaN: a distortion that does not invert)
-            break
-    return np.stack([x, y], axis=1)
-
-
-def _radial_scale(
-    rd2: np.ndarray, k1: float, k2: float, k3: float, max_iterations: int, tolerance: float
-) -> np.ndarray:
-    """Radial-only distortion: ``s`` with ``s (1 + k1 s^2 rd2 + k2 s^4 rd2^2 + k3 s^6 rd2^3) = 1``.
-
-    Newton's method on the scale ``s = r / r_d`` of every point (1-D: a quarter of the 2-D
-    iteration's work), from ``s = 1``.
-    """
-    a, b, c = k1 * rd2, k2 * rd2 * rd2, k3 * rd2 * rd2 * rd2
-    rd = np.sqrt(rd2)
-    s = np.ones_like(rd2)
-    for _ in range(max_iterations):
-        s2 = s * s
-        f = s * (1.0 + s2 * (a + s2 * (b + s2 * c))) - 1.0
-        df = 1.0 + s2 * (3.0 * a + s2 * (5.0 * b + s2 * 7.0 * c))
-        step = f / df
-        s -= step
-        if not np.max(np.abs(step) * rd, initial=0.0) > tolerance:  # how far a point moved
-            break
-    return s
-
-
-def triangulate_midpoint(
-    xy_left: np.ndarray, xy_right: np.ndarray, R_right_left: np.ndarray, T_right_left: np.ndarray
-) -> np.ndarray:
-    """Midpoints of the closest approach of matched rays, left camera frame.
-
-    Args:
-        xy_left: (N, 2) undistorted normalized coordinates in the left camera.
-        xy_right: (N, 2) the same in the right camera.
-        R_right_left: (3, 3) maps left-camera coordinates to right-camera coordinates.
-        T_right_left: (3,) metres: ``X_right = R_right_left @ X_left + T_right_left``.
-
-    Returns:
-        (N, 3) float64 points in the left camera frame, metres (NaN for parallel rays).
-    """
-    d1 = np.column_stack([xy_left, np.ones(len(xy_left))])
-    d2 = np.column_stack([xy_right, np.ones(len(xy_right))]) @ R_right_left  # R^T d, row-wise
-    centre = -R_right_left.T @ T_right_left  # the right camera centre in the left frame
-    return closest_point_midpoints(np.zeros(3), d1, centre, d2)
-
-
-def plane_distances(points: np.ndarray, cloud: np.ndarray, clouds: int) -> np.ndarray:
-    """Mean absolute distance of each cloud's points to its PCA plane, metres.
-
-    Args:
-        points: (N, 3) float64 points, metres.
-        cloud: (N,) int cloud index of each point, 0 .. clouds - 1.
-        clouds: number of clouds.
-
-    Returns:
-        (clouds,) float64 mean |n . (p - c)| per cloud (``c`` the centroid, ``n`` the covariance
-        eigenvector of the smallest eigenvalue); NaN for a cloud without points.
-    """
-    count = np.bincount(cloud, minlength=clouds).astype(np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        centroid = np.stack(
-            [np.bincount(cloud, points[:, k], minlength=clouds) / count for k in range(3)], axis=1
-        )
-        centred = points - centroid[cloud]
-        covariance = np.empty((clouds, 3, 3))
-        for r in range(3):
-            for s in range(r, 3):
-                value = np.bincount(cloud, centred[:, r] * centred[:, s], minlength=clouds)
-                covariance[:, r, s] = covariance[:, s, r] = value / count
-    _, vectors = np.linalg.eigh(np.nan_to_num(covariance))
-    normal = vectors[:, :, 0]  # eigh sorts the eigenvalues ascending
-    distance = np.abs(np.einsum("ij,ij->i", centred, normal[cloud]))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.bincount(cloud, distance, minlength=clouds) / count
-
-
 class _Objective:
     """J(dK1, dK2) over fixed correspondences: undistort, triangulate, PCA planes; counts calls."""
 
@@ -639,247 +357,6 @@ class _Objective:
         bend = plane_distances(points, self._matches.cloud, self._matches.clouds)
         value = float(np.sum(bend))
         return value if math.isfinite(value) else math.inf
-
-
-def _valley_search(cell: Callable[[int, int], float], grid: np.ndarray, stride: int) -> None:
-    """Evaluate the grid along J's valley; ``grid`` holds every value evaluated (NaN elsewhere).
-
-    k2 acts on r^4 and k1 on r^2, so J is steep across dK1 and nearly flat along a valley that
-    runs across the dK2 columns (and, on a grid, its column minima form a saw-tooth with many
-    local minima: no 2-D descent finds the grid's best cell reliably). So every dK2 column gets
-    its own 1-D minimum over dK1: the first column from every ``stride``-th cell and a window of
-    +-``stride`` around the best of them; each next column from a window of +-2 cells around the
-    previous column's minimum, extended while its minimum lies on a window edge inside the grid.
-    The grid's best cell is then the exhaustive search's whenever J is unimodal in dK1 along
-    each column (it is, steeply, for real pipes).
-    """
-    n1, n2 = grid.shape
-    coarse = sorted(set(range(0, n1, stride)) | {n1 - 1})
-    for i in coarse:
-        cell(i, 0)
-    start = int(coarse[int(np.nanargmin(grid[coarse, 0]))])
-    best = _column_minimum(cell, grid, 0, start, stride)
-    for j in range(1, n2):
-        best = _column_minimum(cell, grid, j, best, 2)
-
-
-def _column_minimum(
-    cell: Callable[[int, int], float], grid: np.ndarray, j: int, start: int, radius: int
-) -> int:
-    """The row of column ``j``'s minimum: a window of +-``radius`` rows around ``start``, extended
-    (by ``radius`` rows at a time) while its minimum lies on an edge that is not the grid's."""
-    n1 = grid.shape[0]
-    lo, hi = max(start - radius, 0), min(start + radius, n1 - 1)
-    while True:
-        for i in range(lo, hi + 1):
-            cell(i, j)
-        best = lo + int(np.argmin(grid[lo : hi + 1, j]))
-        if best == lo and lo > 0:
-            lo = max(lo - radius, 0)
-        elif best == hi and hi < n1 - 1:
-            hi = min(hi + radius, n1 - 1)
-        else:
-            return best
-
-
-def _refine_cell(
-    cell: Callable[[int, int], float],
-    objective: _Objective,
-    grid: np.ndarray,
-    best: tuple[int, int],
-    settings: MarisSettings,
-) -> tuple[float, float, str, float]:
-    """Second stage: the least-squares paraboloid over the cells around ``best``.
-
-    The neighbourhood is ``paraboloid_cells`` square, shifted inside the grid when ``best`` is on
-    its edge; its missing cells are evaluated. A convex paraboloid's minimum, clamped to the
-    neighbourhood, is evaluated and kept unless J there is above the best cell's.
-
-    Returns:
-        (dk1, dk2, refinement, J there).
-    """
-    n1, n2 = grid.shape
-    half = settings.paraboloid_cells // 2
-    i0 = min(max(best[0] - half, 0), max(n1 - settings.paraboloid_cells, 0))
-    j0 = min(max(best[1] - half, 0), max(n2 - settings.paraboloid_cells, 0))
-    rows = range(i0, min(i0 + settings.paraboloid_cells, n1))
-    cols = range(j0, min(j0 + settings.paraboloid_cells, n2))
-    dk1_axis, dk2_axis = settings.axes()
-    cell_dk = float(dk1_axis[best[0]]), float(dk2_axis[best[1]])
-    j_cell = cell(*best)
-    u, v, values = [], [], []
-    for i in rows:
-        for j in cols:
-            u.append(i - best[0])
-            v.append(j - best[1])
-            values.append(cell(i, j))
-    if len(values) < 6:  # a grid too small for a paraboloid
-        return (*cell_dk, "not_convex", j_cell)
-    uu, vv = np.array(u, dtype=np.float64), np.array(v, dtype=np.float64)
-    design = np.column_stack([np.ones_like(uu), uu, vv, uu * uu, uu * vv, vv * vv])
-    coeffs, *_ = np.linalg.lstsq(design, np.array(values), rcond=None)
-    _, gu, gv, a, b, c = coeffs
-    hessian = np.array([[2 * a, b], [b, 2 * c]])
-    if not (hessian[0, 0] > 0 and np.linalg.det(hessian) > 0):
-        return (*cell_dk, "not_convex", j_cell)
-    su, sv = np.linalg.solve(hessian, -np.array([gu, gv]))
-    su = float(np.clip(su, min(u), max(u)))
-    sv = float(np.clip(sv, min(v), max(v)))
-    dk1 = cell_dk[0] + su * settings.step
-    dk2 = cell_dk[1] + sv * settings.step
-    j_refined = objective(dk1, dk2)
-    if not j_refined <= j_cell:
-        return (*cell_dk, "worse_than_cell", j_cell)
-    return dk1, dk2, "paraboloid", j_refined
-
-
-def _cloud_labels(
-    index: int,
-    left: np.ndarray,
-    right: np.ndarray,
-    labels: np.ndarray | None,
-    size: tuple[int, int],
-    settings: MarisSettings,
-) -> np.ndarray:
-    """Validate pair ``index`` and give its (h, w) int64 cloud labels (eroded, 0 = ignore)."""
-    w, h = size
-    for name, image in (("left", left), ("right", right)):
-        image = np.asarray(image)
-        if image.dtype != np.uint8 or image.ndim not in (2, 3) or image.shape[:2] != (h, w):
-            raise UnderwaterError(
-                f"pair {index}: the {name} image must be {w}x{h} uint8 (the calibration's size), "
-                f"got {image.dtype} {'x'.join(map(str, image.shape))}"
-            )
-        if image.ndim == 3 and image.shape[2] != 3:
-            raise UnderwaterError(f"pair {index}: the {name} image must be grey or BGR")
-    if np.asarray(left).shape != np.asarray(right).shape:
-        raise UnderwaterError(f"pair {index}: left and right images differ in shape")
-    out: np.ndarray
-    if labels is None:
-        out = np.ones((h, w), dtype=np.int64)
-    else:
-        labels = np.asarray(labels)
-        if labels.shape != (h, w) or not (
-            np.issubdtype(labels.dtype, np.integer) or labels.dtype == bool
-        ):
-            raise UnderwaterError(
-                f"pair {index}: the labels must be an {w}x{h} integer image, got {labels.dtype} "
-                f"{'x'.join(map(str, labels.shape))}"
-            )
-        if labels.size and labels.min() < 0:
-            raise UnderwaterError(f"pair {index}: labels must be >= 0")
-        values = np.unique(labels[labels > 0])
-        if len(values) == 1:  # a binary mask: one cloud per connected component
-            _, components = cv2.connectedComponents((labels > 0).astype(np.uint8), connectivity=8)
-            out = components.astype(np.int64)
-        else:
-            out = labels.astype(np.int64)
-    if settings.erode_px > 0:
-        kernel = np.ones((2 * settings.erode_px + 1,) * 2, dtype=np.uint8)
-        eroded = np.zeros_like(out)
-        for value in np.unique(out[out > 0]):
-            inside = cv2.erode((out == value).astype(np.uint8), kernel) > 0
-            eroded[inside] = value
-        out = eroded
-    return out
-
-
-def _rectified_labels(labels: np.ndarray, maps: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-    """(h, w) int64 label of the raw pixel nearest to each rectified pixel (0 outside the image)."""
-    h, w = labels.shape
-    u = np.rint(maps[0]).astype(np.int64)
-    v = np.rint(maps[1]).astype(np.int64)
-    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
-    out = np.zeros(maps[0].shape, dtype=np.int64)
-    out[inside] = labels[v[inside], u[inside]]
-    return out
-
-
-def _raw_pixels(
-    x: np.ndarray, y: np.ndarray, P: np.ndarray, R_rect_cam: np.ndarray, camera: CameraIntrinsics
-) -> np.ndarray:
-    """(N, 2) raw pixels of rectified pixels ``(x, y)`` (projection ``P``, rotation ``R``)."""
-    rays = np.column_stack([(x - P[0, 2]) / P[0, 0], (y - P[1, 2]) / P[1, 1], np.ones(len(x))])
-    rays_cam = rays @ R_rect_cam  # R^T ray, row-wise: from the rectified frame to the camera's
-    pixels, _ = cv2.projectPoints(
-        rays_cam.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), camera.K_array, camera.dist_array
-    )
-    return pixels.reshape(-1, 2).astype(np.float64)
-
-
-def _lattice(xs: np.ndarray, ys: np.ndarray, keep: np.ndarray, cap: int) -> np.ndarray:
-    """``keep`` thinned to a regular lattice of rectified pixels (stride s) of at most ``cap``."""
-    stride = max(1, math.isqrt(max(int(np.count_nonzero(keep)) // cap, 0)))
-    while True:
-        thinned = keep & (xs % stride == 0) & (ys % stride == 0)
-        if np.count_nonzero(thinned) <= cap:
-            return thinned
-        stride += 1
-
-
-def _planar_inliers(
-    x: np.ndarray,
-    y: np.ndarray,
-    d: np.ndarray,
-    label: np.ndarray,
-    keep: np.ndarray,
-    *,
-    seed: int,
-) -> np.ndarray:
-    """Drop gross mismatches: per cloud, disparities far from a robust plane ``d = a x + b y + c``.
-
-    In a rectified pinhole pair a plane in space has an affine disparity, so the near-planar
-    surface of a pipe does too, up to its bulge (a few pixels); SGBM's gross errors (e.g. where
-    the right camera does not see the point, next to the image border) lie tens of pixels off.
-    The plane is the least-median-of-squares one of ``OUTLIER_TRIALS`` random triplets, refitted
-    on its inliers; a point is kept within ``max(OUTLIER_SIGMAS * 1.4826 * MAD, OUTLIER_FLOOR_PX)``
-    of it. Done once, with the input model's matching, so every candidate sees the same points.
-
-    Returns:
-        (N,) bool: ``keep`` without the outliers.
-    """
-    rng = np.random.default_rng(seed)
-    out = keep.copy()
-    for value in np.unique(label[keep]):
-        rows = np.flatnonzero(keep & (label == value))
-        if len(rows) < 3:
-            continue
-        design = np.column_stack([x[rows], y[rows], np.ones(len(rows))])
-        target = d[rows]
-        best, best_median = None, np.inf
-        for _ in range(OUTLIER_TRIALS):
-            pick = rng.choice(len(rows), 3, replace=False)
-            try:
-                coeffs = np.linalg.solve(design[pick], target[pick])
-            except np.linalg.LinAlgError:
-                continue
-            median = float(np.median(np.abs(design @ coeffs - target)))
-            if median < best_median:
-                best, best_median = coeffs, median
-        if best is None:
-            continue
-        for _ in range(2):  # refit on the inliers, then the final threshold from their spread
-            residual = design @ best - target
-            limit = max(
-                OUTLIER_SIGMAS * 1.4826 * float(np.median(np.abs(residual))), OUTLIER_FLOOR_PX
-            )
-            inliers = np.abs(residual) <= limit
-            best, *_ = np.linalg.lstsq(design[inliers], target[inliers], rcond=None)
-        residual = design @ best - target
-        median = float(np.median(np.abs(residual)))
-        out[rows] = np.abs(residual) <= max(OUTLIER_SIGMAS * 1.4826 * median, OUTLIER_FLOOR_PX)
-    return out
-
-
-def _padded_distortion(dist: Sequence[float] | np.ndarray) -> tuple[float, ...]:
-    """The 12 OpenCV terms the undistortion handles, zero-padded."""
-    values = [float(v) for v in dist]
-    if len(values) > DISTORTION_TERMS and any(v != 0.0 for v in values[DISTORTION_TERMS:]):
-        raise UnderwaterError("tilted-sensor distortion (tau_x, tau_y) is not supported by maris")
-    if len(values) < 4:
-        raise UnderwaterError(f"distortion needs at least 4 terms, got {len(values)}")
-    values = values[:DISTORTION_TERMS] + [0.0] * (DISTORTION_TERMS - len(values))
-    return tuple(values)
 
 
 def _index_of(axis: np.ndarray, value: float) -> int | None:

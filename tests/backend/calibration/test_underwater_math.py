@@ -9,12 +9,11 @@ import cv2
 import numpy as np
 import pytest
 
+from backend.calibration.maris_match import _lattice
+from backend.calibration.maris_math import refine_cell, valley_search
 from backend.calibration.underwater import (
     MarisSettings,
     UnderwaterError,
-    _lattice,
-    _refine_cell,
-    _valley_search,
     corrected_model,
     plane_distances,
     scale_to_water,
@@ -169,7 +168,7 @@ def _bowl(
 def test_valley_search_finds_the_exhaustive_best_cell(center: tuple[float, float]) -> None:
     settings = MarisSettings()
     _, cell, grid, calls = _bowl(center, settings)
-    _valley_search(cell, grid, settings.coarse_stride)
+    valley_search(cell, grid, settings.coarse_stride)
     best = np.unravel_index(np.nanargmin(grid), grid.shape)
     _, full_cell, full, _ = _bowl(center, settings)
     for i in range(full.shape[0]):
@@ -182,9 +181,9 @@ def test_valley_search_finds_the_exhaustive_best_cell(center: tuple[float, float
 def _refined(center: tuple[float, float]) -> tuple[float, float, str, float, np.ndarray]:
     settings = MarisSettings()
     objective, cell, grid, _ = _bowl(center, settings)
-    _valley_search(cell, grid, settings.coarse_stride)
+    valley_search(cell, grid, settings.coarse_stride)
     bi, bj = np.unravel_index(np.nanargmin(grid), grid.shape)
-    return (*_refine_cell(cell, objective, grid, (int(bi), int(bj)), settings), grid)
+    return (*refine_cell(cell, objective, grid, (int(bi), int(bj)), settings), grid)
 
 
 def test_paraboloid_recovers_the_sub_step_minimum() -> None:
