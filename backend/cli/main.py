@@ -13,7 +13,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from backend.cli import calibrate, measure, rig, sensitivity, serve, sim
+from backend.cli import calibrate, measure, rig, sensitivity, serve, sim, store
 from backend.cli.errors import EXIT_BAD_INPUT, CliError, OneLineParser
 
 Runner = Callable[[argparse.Namespace], int]
@@ -33,6 +33,7 @@ def build_parser() -> OneLineParser:
     measure.add_parser(commands)
     calibrate.add_parser(commands)
     sensitivity.add_parser(commands)
+    store.add_parser(commands)
     return parser
 
 

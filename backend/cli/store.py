@@ -1,0 +1,421 @@
+"""``vergecal store``: list, show, diff, approve, activate, roll back, retire, export, import,
+back up, restore and check the calibration store (thin shell over ``calib_store``).
+
+The data directory is ``--data-dir``, else ``VERGECAL_DATA_DIR``, else ``./var``;
+``VERGECAL_DATABASE_URL`` points the database elsewhere (blobs stay in the data directory). The
+environment is read here, never in ``calib_store``. Each sub-command takes ``--json`` (one JSON
+value on stdout: an array for ``list``, ``history`` and ``lineage``, an object otherwise); every
+error is one line and exit 2, and a failed command has changed nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import getpass
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from backend.cli.errors import CliError, OneLineParser
+
+if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
+
+    from calib_store.db import Store
+
+DEFAULT_DATA_DIR = "./var"
+DEFAULT_RIG = "default"
+FORMATS = ("opencv", "ros", "kalibr", "json")
+KINDS = ("intrinsics", "stereo", "verged_model", "underwater", "distance_curve")
+METRIC_KEYS = (
+    "rms_px",
+    "epipolar_rms_px",
+    "epipolar_mean_abs_px",
+    "per_view_rms_px",
+    "views_used",
+    "views_rejected",
+    "uncertainty",
+    "coverage",
+)
+"""Fields of an imported calibration document copied into the version's metrics."""
+
+
+def add_parser(commands: Any) -> None:
+    """Add ``store`` and its sub-commands to the top-level sub-parser action ``commands``."""
+    store = commands.add_parser(
+        "store",
+        help="calibration versions: list, diff, activate, roll back, export, import, back up",
+        description="Manage the calibration versions of the service's data directory.",
+    )
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "--data-dir",
+        type=Path,
+        help=f"data directory (default: $VERGECAL_DATA_DIR, else {DEFAULT_DATA_DIR})",
+    )
+    common.add_argument("--json", action="store_true", help="print the result as JSON")
+    who = argparse.ArgumentParser(add_help=False)
+    who.add_argument("--by", help="user name recorded in the audit log (default: login name)")
+    slot = argparse.ArgumentParser(add_help=False)
+    slot.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name (default {DEFAULT_RIG})")
+    slot.add_argument("--kind", default="stereo", choices=KINDS, help="default stereo")
+    slot.add_argument("--medium", default="air", choices=("air", "water"), help="default air")
+
+    sub = store.add_subparsers(dest="store_command", metavar="COMMAND", parser_class=OneLineParser)
+    sub.required = True
+
+    def command(name: str, run: Callable[..., Any], text: str, *parents: Any) -> Any:
+        parser = sub.add_parser(name, help=text, description=text, parents=[common, *parents])
+        parser.set_defaults(run=lambda args: _run(args, run))
+        return parser
+
+    listing = command("list", _list, "list versions (filters optional)")
+    listing.add_argument("--rig")
+    listing.add_argument("--kind", choices=KINDS)
+    listing.add_argument("--medium", choices=("air", "water"))
+    listing.add_argument("--state", choices=("draft", "approved", "active", "retired"))
+    command("show", _show, "one version with its parameters, metrics and lineage").add_argument(
+        "id", type=int
+    )
+    diff = command("diff", _diff, "parameters, metrics and range change from version A to B")
+    diff.add_argument("a", type=int)
+    diff.add_argument("b", type=int)
+    command("approve", _approve, "approve a draft", who).add_argument("id", type=int)
+    activate = command(
+        "activate",
+        _activate,
+        "make a version the active one of its rig, kind and medium (a draft is approved first); "
+        "the previous active one is retired",
+        who,
+    )
+    activate.add_argument("id", type=int)
+    command("retire", _retire, "retire a version", who).add_argument("id", type=int)
+    command(
+        "rollback",
+        _rollback,
+        "re-activate the version that was active before the current one",
+        who,
+        slot,
+    )
+    command("history", _history, "activations and rollbacks of a rig, kind, medium", slot)
+    command("lineage", _lineage, "a version and its ancestors").add_argument("id", type=int)
+    export = command("export", _export, "write a version's calibration in a format")
+    export.add_argument("id", type=int)
+    export.add_argument("--format", required=True, choices=FORMATS)
+    export.add_argument("--out", required=True, type=Path, help="file (ros: folder) to write")
+    imported = command(
+        "import", _import, "validate a calibration file and store it as a draft version", who
+    )
+    imported.add_argument("path", type=Path)
+    imported.add_argument("--rig", default=DEFAULT_RIG, help=f"default {DEFAULT_RIG}")
+    imported.add_argument("--format", choices=FORMATS, help="default: guessed from the content")
+    imported.add_argument(
+        "--medium", choices=("air", "water"), help="for formats that do not record it"
+    )
+    imported.add_argument("--notes", default="")
+    command(
+        "backup", _backup, "online backup of the database and blobs to a new folder"
+    ).add_argument("path", type=Path)
+    restore = command("restore", _restore, "replace the store by a backup folder")
+    restore.add_argument("path", type=Path)
+    restore.add_argument("--force", action="store_true", help="overwrite a non-empty store")
+    command("integrity", _integrity, "check the database, the blobs and the datasets")
+    command("gc", _gc, "remove blobs no dataset uses")
+
+
+def _run(args: argparse.Namespace, run: Callable[..., Any]) -> int:
+    """Open the store, run the sub-command, print its result; StoreError -> CliError."""
+    from calib_store.db import StoreError
+
+    data_dir = args.data_dir or Path(os.environ.get("VERGECAL_DATA_DIR") or DEFAULT_DATA_DIR)
+    try:
+        data, text = run(args, data_dir)
+    except (StoreError, ValueError) as exc:
+        raise CliError(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+    if args.json:
+        print(json.dumps(data, allow_nan=False))
+    else:
+        print(text)
+    return 0
+
+
+def _open(data_dir: Path) -> Store:
+    from calib_store.db import open_store
+
+    return open_store(data_dir, url=os.environ.get("VERGECAL_DATABASE_URL") or None)
+
+
+def _in_transaction(data_dir: Path, work: Callable[[Session, Store], Any]) -> Any:
+    store = _open(data_dir)
+    try:
+        with store.transaction() as session:
+            return work(session, store)
+    finally:
+        store.close()
+
+
+def _by(args: argparse.Namespace) -> str:
+    if args.by:
+        return str(args.by)
+    try:
+        return getpass.getuser()
+    except (OSError, KeyError):
+        return "unknown"
+
+
+def _line(version: dict[str, Any]) -> str:
+    parent = f" parent {version['parent']}" if version["parent"] is not None else ""
+    return (
+        f"{version['id']:>5}  {version['rig']}  {version['kind']}  {version['medium']}  "
+        f"{version['state']:<8}  {version['created_at']}  {version['created_by']}{parent}"
+    )
+
+
+def _list(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import versions
+
+    def work(session: Session, _store: Store) -> list[dict[str, Any]]:
+        found = versions.list_versions(
+            session, rig=args.rig, kind=args.kind, medium=args.medium, state=args.state
+        )
+        return [versions.version_dict(v) for v in found]
+
+    rows = _in_transaction(data_dir, work)
+    return rows, "\n".join(_line(r) for r in rows) if rows else "no versions"
+
+
+def _show(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import versions
+
+    def work(session: Session, _store: Store) -> dict[str, Any]:
+        version = versions.get_version(session, args.id)
+        data = versions.version_dict(version, parameters=True)
+        data["lineage"] = [v.id for v in versions.lineage(session, version)]
+        return data
+
+    data = _in_transaction(data_dir, work)
+    return data, json.dumps(data, indent=2)
+
+
+def _diff(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import diff, versions
+
+    def work(session: Session, _store: Store) -> dict[str, Any]:
+        a, b = versions.get_version(session, args.a), versions.get_version(session, args.b)
+        result = diff.diff_versions(a.parameters, b.parameters, a.metrics, b.metrics)
+        return {"a": a.id, "b": b.id, **result.to_dict()}
+
+    data = _in_transaction(data_dir, work)
+    lines = [f"version {data['a']} -> {data['b']}"]
+    for section in ("parameters", "metrics"):
+        for c in data[section]:
+            if c["delta"] == 0.0:
+                continue
+            unit = f" {c['unit']}" if c["unit"] else ""
+            if c["a"] is None and c["b"] is None:
+                lines.append(f"  {c['name']}: {_num(c['delta'])}{unit}")
+            else:
+                lines.append(
+                    f"  {c['name']}: {_num(c['a'])} -> {_num(c['b'])} "
+                    f"(delta {_num(c['delta'])}{unit})"
+                )
+    for r in data["range_changes"]:
+        lines.append(
+            f"  at {r['distance_m']:g} m: reads {r['z_b_m']:.4f} m "
+            f"({r['change_m'] * 1000:+.1f} mm, {r['percent']:+.2f} %)"
+        )
+    return data, "\n".join(lines)
+
+
+def _num(value: float | None) -> str:
+    return "-" if value is None else f"{value + 0.0:.6g}"
+
+
+def _state_change(
+    args: argparse.Namespace, data_dir: Path, change: Callable[[Session], Any]
+) -> tuple[Any, str]:
+    from calib_store import versions
+    from calib_store.models import Activation
+
+    def work(session: Session, _store: Store) -> dict[str, Any]:
+        result = change(session)
+        if isinstance(result, Activation):
+            version = versions.get_version(session, result.version_id)
+            return {
+                "version": versions.version_dict(version),
+                "activation": versions.activation_dict(result),
+            }
+        return {"version": versions.version_dict(result)}
+
+    data = _in_transaction(data_dir, work)
+    text = _line(data["version"])
+    if "activation" in data:
+        previous = data["activation"]["previous"]
+        text += f"\n{data['activation']['action']}: previous active version: {previous}"
+    return data, text
+
+
+def _approve(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import versions
+
+    return _state_change(args, data_dir, lambda s: versions.approve(s, args.id, by=_by(args)))
+
+
+def _activate(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import versions
+
+    return _state_change(
+        args, data_dir, lambda s: versions.activate(s, args.id, by=_by(args), approve=True)
+    )
+
+
+def _retire(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import versions
+
+    return _state_change(args, data_dir, lambda s: versions.retire(s, args.id, by=_by(args)))
+
+
+def _rollback(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import versions
+
+    return _state_change(
+        args,
+        data_dir,
+        lambda s: versions.rollback(s, args.rig, args.kind, args.medium, by=_by(args)),
+    )
+
+
+def _history(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import versions
+
+    def work(session: Session, _store: Store) -> list[dict[str, Any]]:
+        found = versions.history(session, args.rig, args.kind, args.medium)
+        return [versions.activation_dict(a) for a in found]
+
+    rows = _in_transaction(data_dir, work)
+    text = "\n".join(
+        f"{r['at']}  {r['action']:<8} version {r['version']} by {r['by']} "
+        f"(previous {r['previous']})"
+        for r in rows
+    )
+    return rows, text or "no activations"
+
+
+def _lineage(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import versions
+
+    def work(session: Session, _store: Store) -> list[dict[str, Any]]:
+        return [versions.version_dict(v) for v in versions.lineage(session, args.id)]
+
+    rows = _in_transaction(data_dir, work)
+    return rows, "\n".join(_line(r) for r in rows)
+
+
+def _export(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import versions
+    from calib_store.formats import export_calibration
+
+    def work(session: Session, _store: Store) -> dict[str, Any]:
+        version = versions.get_version(session, args.id)
+        if version.kind != "stereo":
+            raise CliError(
+                f"version {version.id} is a {version.kind} calibration: only stereo ones export"
+            )
+        export_calibration(version.parameters, args.format, args.out)
+        return {"version": versions.version_dict(version), "format": args.format}
+
+    data = _in_transaction(data_dir, work)
+    data["out"] = str(args.out)
+    return data, f"version {args.id} written to {args.out} ({args.format})"
+
+
+def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from backend.cli.outputs import code_version
+    from calib_store import versions
+    from calib_store.formats import import_calibration
+
+    doc = import_calibration(args.path, args.format, medium=args.medium)
+    provenance = doc.get("provenance")
+    if not isinstance(provenance, dict):
+        provenance = {}
+    metrics = {k: doc[k] for k in METRIC_KEYS if k in doc}
+
+    def work(session: Session, _store: Store) -> dict[str, Any]:
+        version = versions.save_version(
+            session,
+            args.rig,
+            doc["kind"],
+            doc["medium"],
+            doc,
+            metrics,
+            created_by=_by(args),
+            notes=args.notes or f"imported from {args.path.name}",
+            code_version=str(provenance.get("code_version") or code_version()),
+            verge_steps=doc.get("verge_steps"),
+        )
+        return versions.version_dict(version)
+
+    data = _in_transaction(data_dir, work)
+    return data, _line(data)
+
+
+def _backup(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import backup
+
+    store = _open(data_dir)
+    try:
+        report = backup.backup(store, args.path)
+    finally:
+        store.close()
+    data = _report(report)
+    return data, f"backup of {report.versions} versions and {report.blobs} blobs in {args.path}"
+
+
+def _restore(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import backup
+
+    report = backup.restore(data_dir, args.path, force=args.force)
+    data = _report(report)
+    return data, f"restored {report.versions} versions and {report.blobs} blobs from {args.path}"
+
+
+def _report(report: Any) -> dict[str, Any]:
+    return {
+        "path": str(report.path),
+        "versions": report.versions,
+        "blobs": report.blobs,
+        "blob_bytes": report.blob_bytes,
+    }
+
+
+def _integrity(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import backup
+
+    store = _open(data_dir)
+    try:
+        report = backup.integrity(store)
+    finally:
+        store.close()
+    if not report.ok:
+        raise CliError(
+            f"integrity check failed: {report.problems[0]} ({len(report.problems)} problems)"
+        )
+    data = {"ok": True, "problems": [], "versions": report.versions, "blobs": report.blobs}
+    return data, f"ok: {report.versions} versions, {report.blobs} blobs"
+
+
+def _gc(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import blobs
+
+    def work(session: Session, store: Store) -> dict[str, Any]:
+        report = blobs.gc(session, store.blobs_dir)
+        return {
+            "blobs": list(report.blobs),
+            "orphan_files": list(report.orphan_files),
+            "bytes_freed": report.bytes_freed,
+        }
+
+    data = _in_transaction(data_dir, work)
+    return data, f"removed {len(data['blobs'])} blobs, {data['bytes_freed']} bytes"

@@ -1,0 +1,265 @@
+"""Content-addressed files and datasets.
+
+A blob is a file named by the sha256 of its bytes, ``DATA_DIR/blobs/ab/cdef...`` (the first two
+hex digits name the folder), written to a temporary file in the same folder, fsynced and renamed,
+so a reader never sees half a file and the same content is stored once. The ``blobs`` table
+lists the committed ones. A dataset is a manifest: file names mapped to blobs. The file is
+written before its row, so a save that fails or is killed leaves at most an unreferenced file,
+which ``gc`` removes once it is older than its grace period. ``gc`` removes only blobs that no
+dataset lists, so deleting a version never deletes a blob another one uses.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from sqlalchemy import exists, func, select
+from sqlalchemy.orm import Session
+
+from calib_store.db import StoreError
+from calib_store.models import Blob, Dataset, DatasetBlob
+
+CHUNK = 1 << 20
+"""Bytes read at a time when hashing or copying a file."""
+
+GC_GRACE_S = 3600.0
+"""``gc`` leaves files without a row alone while younger than this: a save may be in progress."""
+
+BlobSource = bytes | Path
+
+
+def blob_path(blobs_dir: Path, sha256: str) -> Path:
+    """Where the blob with this hash lives: ``blobs_dir/ab/cdef...``."""
+    if len(sha256) != 64 or any(c not in "0123456789abcdef" for c in sha256):
+        raise StoreError(f"not a sha256 hex digest: {sha256!r}")
+    return blobs_dir / sha256[:2] / sha256[2:]
+
+
+def sha256_of(source: BlobSource) -> str:
+    """The sha256 hex digest of bytes or of a file's content (read in chunks)."""
+    digest = hashlib.sha256()
+    for chunk in _chunks(source):
+        digest.update(chunk)
+    return digest.hexdigest()
+
+
+def put_blob(session: Session, blobs_dir: Path, source: BlobSource) -> str:
+    """Store bytes or a file's content once; returns its sha256.
+
+    Args:
+        session: the caller's transaction (the ``blobs`` row is added there).
+        blobs_dir: ``DATA_DIR/blobs``.
+        source: the bytes, or the path of a file to copy.
+
+    Raises:
+        StoreError: the file cannot be read, or the blob cannot be written.
+    """
+    sha = sha256_of(source)
+    path = blob_path(blobs_dir, sha)
+    if not path.is_file() or sha256_of(path) != sha:
+        write_blob_file(path, source, sha)
+    if session.get(Blob, sha) is None:
+        session.add(Blob(sha256=sha, size=path.stat().st_size))
+        session.flush()
+    return sha
+
+
+def read_blob(blobs_dir: Path, sha256: str) -> bytes:
+    """The bytes of a blob.
+
+    Raises:
+        StoreError: no such blob on disk.
+    """
+    try:
+        return blob_path(blobs_dir, sha256).read_bytes()
+    except FileNotFoundError:
+        raise StoreError(f"blob {sha256} is missing from {blobs_dir}") from None
+
+
+def put_dataset(
+    session: Session,
+    blobs_dir: Path,
+    files: Mapping[str, BlobSource] | Sequence[Path],
+    *,
+    notes: str = "",
+) -> Dataset:
+    """Store files as blobs and a dataset whose manifest names them.
+
+    Args:
+        session: the caller's transaction.
+        blobs_dir: ``DATA_DIR/blobs``.
+        files: name -> bytes or path; or paths, named by their file names.
+        notes: free text.
+
+    Returns:
+        The dataset (``manifest(dataset)`` lists name -> sha256).
+
+    Raises:
+        StoreError: no files, two files with one name, or a file that cannot be read.
+    """
+    if isinstance(files, Mapping):
+        named = dict(files)
+    else:
+        named = {}
+        for path in files:
+            if path.name in named:
+                raise StoreError(f"two files of the dataset are named {path.name!r}")
+            named[path.name] = path
+    if not named:
+        raise StoreError("a dataset needs at least one file")
+    hashes = {name: put_blob(session, blobs_dir, source) for name, source in sorted(named.items())}
+    dataset = Dataset(manifest_sha256=_manifest_hash(hashes), notes=notes)
+    dataset.entries = [DatasetBlob(name=name, blob_sha256=sha) for name, sha in hashes.items()]
+    session.add(dataset)
+    session.flush()
+    return dataset
+
+
+def manifest(dataset: Dataset) -> dict[str, str]:
+    """The dataset's files: name -> sha256, sorted by name."""
+    return {entry.name: entry.blob_sha256 for entry in dataset.entries}
+
+
+def references(session: Session, sha256: str) -> int:
+    """How many dataset entries use this blob."""
+    query = select(func.count()).select_from(DatasetBlob).where(DatasetBlob.blob_sha256 == sha256)
+    return session.scalar(query) or 0
+
+
+@dataclass(frozen=True)
+class GcReport:
+    """What ``gc`` removed.
+
+    Attributes:
+        blobs: hashes of the unreferenced blobs removed (row and file).
+        orphan_files: files without a row removed (left by failed saves).
+        bytes_freed: total size removed.
+    """
+
+    blobs: tuple[str, ...]
+    orphan_files: tuple[str, ...]
+    bytes_freed: int
+
+
+def gc(session: Session, blobs_dir: Path, *, grace_s: float = GC_GRACE_S) -> GcReport:
+    """Remove blobs that no dataset lists, and stray files older than ``grace_s`` seconds.
+
+    The rows go in the caller's transaction; the files are deleted after the rows are flushed
+    (a file whose row rollback restores is re-created by the next ``put_blob`` of its bytes).
+    """
+    unreferenced = list(
+        session.scalars(select(Blob).where(~exists().where(DatasetBlob.blob_sha256 == Blob.sha256)))
+    )
+    known = set(session.scalars(select(Blob.sha256)))
+    removed: list[str] = []
+    freed = 0
+    for blob in unreferenced:
+        session.delete(blob)
+        removed.append(blob.sha256)
+    session.flush()
+    for sha in removed:
+        freed += _unlink(blob_path(blobs_dir, sha))
+    orphans: list[str] = []
+    now = time.time()
+    for path in blob_files(blobs_dir):
+        name = path.parent.name + path.name
+        if name in known or name in removed:
+            continue
+        if now - path.stat().st_mtime >= grace_s:
+            orphans.append(name)
+            freed += _unlink(path)
+    return GcReport(blobs=tuple(removed), orphan_files=tuple(orphans), bytes_freed=freed)
+
+
+def check_blobs(session: Session, blobs_dir: Path) -> list[str]:
+    """Problems with the blobs: a listed blob missing or whose bytes do not match its name."""
+    problems = []
+    for sha in session.scalars(select(Blob.sha256).order_by(Blob.sha256)):
+        path = blob_path(blobs_dir, sha)
+        if not path.is_file():
+            problems.append(f"blob {sha} is missing")
+        elif sha256_of(path) != sha:
+            problems.append(f"blob {sha} does not match its content")
+    missing = session.execute(
+        select(DatasetBlob.dataset_id, DatasetBlob.name).where(
+            ~exists().where(Blob.sha256 == DatasetBlob.blob_sha256)
+        )
+    )
+    problems += [f"dataset {d} lists {name!r} but its blob is not stored" for d, name in missing]
+    return problems
+
+
+def _manifest_hash(hashes: Mapping[str, str]) -> str:
+    text = json.dumps(sorted(hashes.items()), separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _chunks(source: BlobSource) -> Iterator[bytes]:
+    if isinstance(source, bytes | bytearray | memoryview):
+        yield bytes(source)
+        return
+    try:
+        with open(source, "rb") as stream:
+            while chunk := stream.read(CHUNK):
+                yield chunk
+    except OSError as exc:
+        raise StoreError(f"cannot read {source}: {exc.strerror or exc}") from None
+
+
+def write_blob_file(path: Path, source: BlobSource, sha: str) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-")
+    except OSError as exc:
+        raise StoreError(f"cannot write blob {sha}: {exc.strerror or exc}") from None
+    try:
+        digest = hashlib.sha256()
+        with os.fdopen(fd, "wb") as stream:
+            for chunk in _chunks(source):
+                digest.update(chunk)
+                stream.write(chunk)
+            stream.flush()
+            os.fsync(stream.fileno())
+        if digest.hexdigest() != sha:
+            what = "the bytes" if isinstance(source, bytes) else str(source)
+            raise StoreError(f"{what} changed while it was being stored")
+        os.replace(tmp, path)
+        _fsync_dir(path.parent)
+    except OSError as exc:
+        raise StoreError(f"cannot write blob {sha}: {exc.strerror or exc}") from None
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def _fsync_dir(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def blob_files(blobs_dir: Path) -> Iterator[Path]:
+    if not blobs_dir.is_dir():
+        return
+    for folder in sorted(blobs_dir.iterdir()):
+        if folder.is_dir() and len(folder.name) == 2:
+            for path in sorted(folder.iterdir()):
+                if path.is_file() and not path.name.startswith(".") and len(path.name) == 62:
+                    yield path
+
+
+def _unlink(path: Path) -> int:
+    try:
+        size = path.stat().st_size
+        path.unlink()
+    except FileNotFoundError:
+        return 0
+    return size

@@ -1,0 +1,222 @@
+"""Differences between two calibration documents: parameters, metrics, and the range they imply.
+
+Two stereo documents (``kind: "stereo"``, fields ``left``/``right`` with ``K`` and ``dist``, ``R``
+and ``T`` with ``X_right = R X_left + T``, metres) are compared parameter by parameter: fx, fy, cx,
+cy and each distortion coefficient per camera (pixels, unitless), the angles of ``R`` as yaw,
+pitch, roll in degrees with ``R = Rz(roll) @ Ry(yaw) @ Rx(pitch)`` (and the angle of the relative
+rotation ``R_b @ R_a.T``), ``T`` and the baseline ``|T|`` in millimetres. Any other kind is
+compared leaf by leaf over its numeric fields.
+
+What the difference means, ``range_changes``: a point on the left optical axis at depth Z, seen
+with version A (taken as the truth), is read back by version B. In the simple parallel-camera model
+the raw disparity is ``d = f_A B_A / Z - f_A yaw_A`` (pixels; small angles), and B reads
+``Z_B = f_B B_B / (d + f_B yaw_B)``, so a yaw difference ``dyaw`` gives about ``-(Z^2/B) dyaw``
+and a baseline or focal change gives ``Z (f_B B_B)/(f_A B_A) - Z``. ``f`` is the left camera's
+fx, ``B`` the baseline; principal points, distortion, pitch and roll do not enter this model.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from calib_store.db import StoreError
+
+DIST_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4", "tx", "ty")
+"""OpenCV's order of distortion coefficients."""
+
+RANGE_DISTANCES_M = (1.0, 2.0, 3.0)
+
+
+@dataclass(frozen=True)
+class Change:
+    """One compared value: ``a`` and ``b`` (None where a side lacks it), ``delta = b - a``."""
+
+    name: str
+    a: float | None
+    b: float | None
+    delta: float | None
+    unit: str
+
+
+@dataclass(frozen=True)
+class RangeChange:
+    """The depth version B reads for a point on the axis at ``distance_m`` under version A.
+
+    Attributes:
+        distance_m: true depth Z (metres).
+        z_b_m: depth read by B (metres).
+        change_m: ``z_b_m - distance_m``.
+        percent: ``100 * change_m / distance_m``.
+    """
+
+    distance_m: float
+    z_b_m: float
+    change_m: float
+    percent: float
+
+
+@dataclass(frozen=True)
+class VersionDiff:
+    """Parameters, metrics and range changes from A to B (``to_dict`` for JSON)."""
+
+    parameters: tuple[Change, ...]
+    metrics: tuple[Change, ...]
+    range_changes: tuple[RangeChange, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON object: ``parameters``, ``metrics``, ``range_changes`` lists."""
+        return {
+            "parameters": [asdict(c) for c in self.parameters],
+            "metrics": [asdict(c) for c in self.metrics],
+            "range_changes": [asdict(c) for c in self.range_changes],
+        }
+
+
+def diff_versions(
+    doc_a: dict[str, Any],
+    doc_b: dict[str, Any],
+    metrics_a: dict[str, Any] | None = None,
+    metrics_b: dict[str, Any] | None = None,
+    *,
+    distances_m: Sequence[float] = RANGE_DISTANCES_M,
+) -> VersionDiff:
+    """Compare two calibration documents and their metrics (A is the reference).
+
+    Args:
+        doc_a: parameters of version A.
+        doc_b: parameters of version B.
+        metrics_a: metrics of A (numeric leaves compared).
+        metrics_b: metrics of B.
+        distances_m: depths for the range changes (stereo only), metres.
+
+    Raises:
+        StoreError: a stereo document lacks K, R or T in the expected shape.
+    """
+    if _is_stereo(doc_a) and _is_stereo(doc_b):
+        parameters = tuple(stereo_parameter_changes(doc_a, doc_b))
+        ranges = tuple(range_changes(doc_a, doc_b, distances_m))
+    else:
+        parameters = tuple(_leaf_changes(doc_a, doc_b))
+        ranges = ()
+    return VersionDiff(
+        parameters=parameters,
+        metrics=tuple(_leaf_changes(metrics_a or {}, metrics_b or {})),
+        range_changes=ranges,
+    )
+
+
+def ypr_deg(R: np.ndarray) -> tuple[float, float, float]:
+    """Yaw, pitch, roll (degrees) of a rotation ``R = Rz(roll) @ Ry(yaw) @ Rx(pitch)``."""
+    yaw = math.atan2(-R[2, 0], math.hypot(R[2, 1], R[2, 2]))
+    pitch = math.atan2(R[2, 1], R[2, 2])
+    roll = math.atan2(R[1, 0], R[0, 0])
+    return math.degrees(yaw) + 0.0, math.degrees(pitch) + 0.0, math.degrees(roll) + 0.0
+
+
+def stereo_parameter_changes(doc_a: dict[str, Any], doc_b: dict[str, Any]) -> Iterator[Change]:
+    """Changes of the intrinsics per camera, then R (degrees), T and the baseline (millimetres)."""
+    for side in ("left", "right"):
+        Ka, Kb = _camera_matrix(doc_a, side), _camera_matrix(doc_b, side)
+        for name, (i, j) in (("fx", (0, 0)), ("fy", (1, 1)), ("cx", (0, 2)), ("cy", (1, 2))):
+            yield _change(f"{side}.{name}", Ka[i, j], Kb[i, j], "px")
+        da, db = _dist(doc_a, side), _dist(doc_b, side)
+        for k in range(max(len(da), len(db))):
+            yield _change(
+                f"{side}.dist.{DIST_NAMES[k] if k < len(DIST_NAMES) else k}",
+                da[k] if k < len(da) else None,
+                db[k] if k < len(db) else None,
+                "",
+            )
+    Ra, Rb = _rotation(doc_a), _rotation(doc_b)
+    for name, a, b in zip(("yaw", "pitch", "roll"), ypr_deg(Ra), ypr_deg(Rb), strict=True):
+        yield _change(f"R.{name}_deg", a, b, "deg")
+    cos = np.clip((np.trace(Rb @ Ra.T) - 1.0) / 2.0, -1.0, 1.0)
+    yield Change("R.relative_angle_deg", None, None, math.degrees(math.acos(cos)), "deg")
+    Ta, Tb = _translation(doc_a) * 1000.0, _translation(doc_b) * 1000.0
+    for k, axis in enumerate("xyz"):
+        yield _change(f"T.{axis}_mm", Ta[k], Tb[k], "mm")
+    yield _change("baseline_mm", float(np.linalg.norm(Ta)), float(np.linalg.norm(Tb)), "mm")
+
+
+def range_changes(
+    doc_a: dict[str, Any], doc_b: dict[str, Any], distances_m: Sequence[float]
+) -> Iterator[RangeChange]:
+    """The depth B reads for on-axis points at ``distances_m`` under A (see the module doc)."""
+    f_a, f_b = _camera_matrix(doc_a, "left")[0, 0], _camera_matrix(doc_b, "left")[0, 0]
+    B_a, B_b = (
+        float(np.linalg.norm(_translation(doc_a))),
+        float(np.linalg.norm(_translation(doc_b))),
+    )
+    yaw_a, yaw_b = (math.radians(ypr_deg(_rotation(d))[0]) for d in (doc_a, doc_b))
+    for z in distances_m:
+        disparity = f_a * B_a / z - f_a * yaw_a
+        denominator = disparity + f_b * yaw_b
+        z_b = f_b * B_b / denominator if denominator > 0 else math.inf
+        yield RangeChange(distance_m=z, z_b_m=z_b, change_m=z_b - z, percent=100.0 * (z_b - z) / z)
+
+
+def _is_stereo(doc: dict[str, Any]) -> bool:
+    return doc.get("kind") == "stereo" and all(k in doc for k in ("left", "right", "R", "T"))
+
+
+def _array(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise StoreError(f"field {name!r} is not numeric") from None
+    if array.shape != shape or not np.all(np.isfinite(array)):
+        raise StoreError(f"field {name!r} must be finite numbers of shape {shape}")
+    return array
+
+
+def _camera_matrix(doc: dict[str, Any], side: str) -> np.ndarray:
+    camera = doc.get(side)
+    return _array(camera.get("K") if isinstance(camera, dict) else None, (3, 3), f"{side}.K")
+
+
+def _dist(doc: dict[str, Any], side: str) -> list[float]:
+    camera = doc.get(side)
+    values = camera.get("dist", []) if isinstance(camera, dict) else []
+    return [float(v) for v in _array(values, (len(values),), f"{side}.dist")]
+
+
+def _rotation(doc: dict[str, Any]) -> np.ndarray:
+    return _array(doc.get("R"), (3, 3), "R")
+
+
+def _translation(doc: dict[str, Any]) -> np.ndarray:
+    return _array(doc.get("T"), (3,), "T").reshape(3)
+
+
+def _change(name: str, a: float | None, b: float | None, unit: str) -> Change:
+    a = None if a is None else float(a)
+    b = None if b is None else float(b)
+    return Change(name, a, b, None if a is None or b is None else b - a, unit)
+
+
+def _leaf_changes(a: Any, b: Any) -> Iterator[Change]:
+    """Numeric leaves of two JSON values, by dotted path (list items by index), sorted by path."""
+    leaves_a, leaves_b = dict(_leaves(a, "")), dict(_leaves(b, ""))
+    for name in sorted(set(leaves_a) | set(leaves_b)):
+        va, vb = leaves_a.get(name), leaves_b.get(name)
+        if va != vb or va is None:
+            yield _change(name, va, vb, "")
+
+
+def _leaves(value: Any, prefix: str) -> Iterator[tuple[str, float]]:
+    if isinstance(value, bool):
+        return
+    if isinstance(value, int | float):
+        if math.isfinite(value):
+            yield prefix, float(value)
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            yield from _leaves(item, f"{prefix}.{key}" if prefix else str(key))
+    elif isinstance(value, list):
+        for index, item in enumerate(value):
+            yield from _leaves(item, f"{prefix}.{index}" if prefix else str(index))
