@@ -4,31 +4,20 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import cv2
 import pytest
 
 from tests.backend.calibration.test_curve import scene_pair
+from tests.backend.cli_helpers import assert_one_line_error, run_vergecal
 
-VERGECAL = Path(sys.executable).with_name("vergecal")
 A, B = 60.0, -1.0  # the drawn rig: d = (z / A) ** (1 / B) pixels
 DISTANCES = (0.8, 1.1, 1.5, 2.0, 2.6, 3.5)
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [str(VERGECAL), "calibrate", "curve", *args], capture_output=True, text=True, check=False
-    )
-
-
-def _one_line_error(result: subprocess.CompletedProcess[str], match: str) -> None:
-    assert result.returncode == 2, (result.stdout, result.stderr)
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
-    assert match in lines[0], lines[0]
-    assert result.stdout == ""
+    return run_vergecal("calibrate", "curve", *args)
 
 
 def _write_pair(folder: Path, name: str, x_left: float, x_right: float, y: float = 75.0) -> None:
@@ -143,25 +132,27 @@ def test_bad_input_one_line_nothing_written(
     cv2.imwrite(str(drawn / "left" / "small.png"), small)
     out = tmp_path / "curve.json"
     result = _run(*_args(drawn, _manifest(drawn, "bad.csv", rows)), "--out", str(out))
-    _one_line_error(result, match)
+    assert_one_line_error(result, match)
     assert not out.exists()
 
 
 def test_bad_files(drawn: Path, tmp_path: Path) -> None:
     out = tmp_path / "curve.json"
-    _one_line_error(
+    assert_one_line_error(
         _run(*_args(drawn, _manifest(drawn, "cols.csv", ["a,b"], header="left,right"))),
         "the header must have the columns left,right,distance_m (missing distance_m)",
     )
-    _one_line_error(_run(*_args(drawn, "missing.csv")), "cannot read manifest")
+    assert_one_line_error(_run(*_args(drawn, "missing.csv")), "cannot read manifest")
     args = _args(drawn)
     args[3] = str(drawn / "bg" / "nope.png")
-    _one_line_error(_run(*args, "--out", str(out)), "--background-left: cannot read image")
+    assert_one_line_error(_run(*args, "--out", str(out)), "--background-left: cannot read image")
     args = _args(drawn)
     args[5] = str(drawn / "right" / "junk.png")
     (drawn / "right" / "junk.png").write_bytes(b"not a png")
-    _one_line_error(_run(*args), "--background-right: cannot decode image")
-    _one_line_error(_run(*_args(drawn), "--out", str(tmp_path / "no" / "c.json")), "--out: no such")
+    assert_one_line_error(_run(*args), "--background-right: cannot decode image")
+    assert_one_line_error(
+        _run(*_args(drawn), "--out", str(tmp_path / "no" / "c.json")), "--out: no such"
+    )
     missing = _run("--manifest", "x.csv")
     assert missing.returncode == 2 and "--background-left" in missing.stderr
     assert not out.exists()

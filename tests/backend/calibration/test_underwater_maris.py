@@ -22,7 +22,7 @@ from backend.calibration.underwater import (
     triangulate_midpoint,
     undistort_points,
 )
-from backend.stereo import MeasurementError, StereoModel, measure_pixel
+from backend.stereo import MeasurementError, StereoModel, closest_point_midpoints, measure_pixel
 from backend.stereo.calib_file import stereo_model_from_dict
 from hw.sim import capture
 from hw.sim.camera import PinholeCamera
@@ -246,12 +246,7 @@ def _exact_points(truth: dict[str, Any], left_px: np.ndarray, right_px: np.ndarr
     o1, d1 = _water_rays(truth, "left", left_px)
     o2, d2 = _water_rays(truth, "right", right_px)
     o2, d2 = (o2 - T) @ R, d2 @ R  # right camera frame to the left one: R^T (x - T)
-    w0 = o1 - o2
-    a, b, c = (np.einsum("ij,ij->i", *p) for p in ((d1, d1), (d1, d2), (d2, d2)))
-    d, e = np.einsum("ij,ij->i", d1, w0), np.einsum("ij,ij->i", d2, w0)
-    s = (b * e - c * d) / (a * c - b * b)
-    t = (a * e - b * d) / (a * c - b * b)
-    return 0.5 * (o1 + s[:, None] * d1 + o2 + t[:, None] * d2)
+    return closest_point_midpoints(o1, d1, o2, d2)
 
 
 def _triangulate(model: StereoModel, left_px: np.ndarray, right_px: np.ndarray) -> np.ndarray:

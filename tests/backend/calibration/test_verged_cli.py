@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,14 +13,11 @@ from backend.calibration import PairDetection, calibrate_stereo
 from backend.calibration.verged import fit_verged_parameters
 from tests.backend.calibration.conftest import OPENCV_BOARD
 from tests.backend.calibration.test_verged import BOARD, CAMERA, _params
-
-VERGECAL = Path(sys.executable).with_name("vergecal")
+from tests.backend.cli_helpers import assert_one_line_error, run_vergecal
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [str(VERGECAL), "calibrate", "verged", *args], capture_output=True, text=True, check=False
-    )
+    return run_vergecal("calibrate", "verged", *args)
 
 
 @pytest.fixture
@@ -41,14 +37,6 @@ def model_file(tmp_path: Path) -> Path:
     return path
 
 
-def _one_line_error(result: subprocess.CompletedProcess[str], match: str) -> None:
-    assert result.returncode == 2, (result.stdout, result.stderr)
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
-    assert match in lines[0], lines[0]
-    assert result.stdout == ""
-
-
 def test_predict_json_and_out(model_file: Path, tmp_path: Path) -> None:
     out = tmp_path / "calib.json"
     result = _run("--model", str(model_file), "--predict", "-2", "--out", str(out), "--json")
@@ -66,7 +54,7 @@ def test_predict_json_and_out(model_file: Path, tmp_path: Path) -> None:
 def test_extrapolation_needs_the_flag(model_file: Path, tmp_path: Path) -> None:
     out = tmp_path / "calib.json"
     refused = _run("--model", str(model_file), "--predict", "2", "--out", str(out))
-    _one_line_error(refused, "outside the calibrated range [-3, 0]")
+    assert_one_line_error(refused, "outside the calibrated range [-3, 0]")
     assert "--allow-extrapolation" in refused.stderr and not out.exists()
     allowed = _run("--model", str(model_file), "--predict", "2", "--allow-extrapolation", "--json")
     assert allowed.returncode == 0, allowed.stderr
@@ -91,7 +79,7 @@ def test_bad_positions(positions: list[str], match: str, model_file: Path, tmp_p
         "--intrinsics", str(model_file), *args, "--board", "9x6", "--square", "0.072",
         "--out", str(out),
     )  # fmt: skip
-    _one_line_error(result, match)
+    assert_one_line_error(result, match)
     assert not out.exists()
 
 
@@ -102,14 +90,14 @@ def test_wrong_kinds_and_missing_files(model_file: Path, tmp_path: Path) -> None
     positions = ["--position", "-3=a", "--position", "-2=b", "--position", "0=c"]
     board = ["--board", "9x6", "--square", "0.072"]
     fit = _run("--intrinsics", str(model_file), *positions, *board, "--out", str(out))
-    _one_line_error(fit, "not a stereo calibration")
+    assert_one_line_error(fit, "not a stereo calibration")
     predict = _run("--model", str(stereo), "--predict", "-1", "--out", str(out))
-    _one_line_error(predict, "not a verged model")
+    assert_one_line_error(predict, "not a verged model")
     missing = _run("--model", str(tmp_path / "none.json"), "--predict", "-1")
-    _one_line_error(missing, "cannot read")
+    assert_one_line_error(missing, "cannot read")
     broken = tmp_path / "broken.json"
     broken.write_text("{")
-    _one_line_error(_run("--model", str(broken), "--predict", "-1"), "malformed JSON")
+    assert_one_line_error(_run("--model", str(broken), "--predict", "-1"), "malformed JSON")
     assert not out.exists()
 
 
@@ -117,12 +105,12 @@ def test_missing_folders_and_forms(model_file: Path, tmp_path: Path) -> None:
     calib = tmp_path / "calib.json"
     calib.write_text(json.dumps({"kind": "stereo"}))
     no_dir = _run("--model", str(model_file), "--predict", "-1", "--out", "/no/such/x.json")
-    _one_line_error(no_dir, "--out: no such folder")
-    _one_line_error(_run("--model", str(model_file)), "--model needs --predict")
-    _one_line_error(_run("--predict", "-1"), "--predict needs --model")
-    _one_line_error(_run("--position", "-3=a"), "needs --intrinsics")
+    assert_one_line_error(no_dir, "--out: no such folder")
+    assert_one_line_error(_run("--model", str(model_file)), "--model needs --predict")
+    assert_one_line_error(_run("--predict", "-1"), "--predict needs --model")
+    assert_one_line_error(_run("--position", "-3=a"), "needs --intrinsics")
     both = _run("--model", str(model_file), "--predict", "-1", "--position", "0=a")
-    _one_line_error(both, "does not take --position")
+    assert_one_line_error(both, "does not take --position")
 
 
 def test_fit_on_real_pairs_and_bad_folders(
@@ -149,16 +137,16 @@ def test_fit_on_real_pairs_and_bad_folders(
     out.unlink()
     bad = _run("--intrinsics", str(calib), *positions, "--position", f"1={empty}", *board,
                "--out", str(out))  # fmt: skip
-    _one_line_error(bad, "no image pairs")
+    assert_one_line_error(bad, "no image pairs")
     missing = _run("--intrinsics", str(calib), *positions, "--position", "1=/no/such", *board)
-    _one_line_error(missing, "no such pairs folder")
+    assert_one_line_error(missing, "no such pairs folder")
     default_board = _run("--intrinsics", str(calib), *positions, "--position",
                          f"1={opencv_pairs}", "--json")  # fmt: skip
     assert default_board.returncode == 0, default_board.stderr
     assert json.loads(default_board.stdout)["board"] == {"cols": 9, "rows": 6, "square_m": 1.0}
     half = _run("--intrinsics", str(calib), *positions, "--board", "9x6")
-    _one_line_error(half, "give --board and --square together")
+    assert_one_line_error(half, "give --board and --square together")
     wrong_board = _run("--intrinsics", str(calib), *positions, "--position",
                        f"1={opencv_pairs}", "--board", "7x5", "--square", "1.0")  # fmt: skip
-    _one_line_error(wrong_board, "position -1")
+    assert_one_line_error(wrong_board, "position -1")
     assert not out.exists()

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.backend.cli_helpers import assert_one_line_error
 from tests.backend.stereo.conftest import Scene
 from tests.backend.stereo.test_cylinder_scene import pipe_region, truth_axis
 from tests.backend.stereo.test_measure_cli import run
@@ -70,9 +71,4 @@ def test_text_with_options(scene: Scene) -> None:
 )
 def test_bad_input_one_line_exit_2(scene: Scene, extra: list[str], message: str) -> None:
     done = run(*base_args(scene), *extra, "--json")
-    assert done.returncode == 2
-    assert done.stdout == ""
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1, done.stderr
-    assert lines[0].startswith("vergecal")
-    assert message in lines[0]
+    assert_one_line_error(done, message)

@@ -4,25 +4,20 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from tests.backend.cli_helpers import assert_one_line_error, run_vergecal
 from tests.backend.stereo.conftest import Scene
 
 pytestmark = pytest.mark.slow  # shares the session's rendered tank scene (~8 s once)
 
-VERGECAL = Path(sys.executable).with_name("vergecal")
-"""The installed console script beside this interpreter (the project's virtual environment)."""
-
 
 def run(*argv: str | Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [str(VERGECAL), "measure", *map(str, argv)], capture_output=True, text=True, check=False
-    )
+    return run_vergecal("measure", *argv)
 
 
 def pair_args(scene: Scene) -> list[str | Path]:
@@ -122,12 +117,8 @@ def test_bad_input_one_line_exit_2(
     elif case == "no_disparity":
         left = right = bad_files["flat_png"]
     done = run("--calib", calib, "--left", left, "--right", right, *extra, "--json")
-    assert done.returncode == 2
-    assert done.stdout == ""
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1, done.stderr
-    assert lines[0].startswith("vergecal: error: ")
-    assert message in lines[0]
+    assert_one_line_error(done, message)
+    assert done.stderr.startswith("vergecal: error: ")
 
 
 def test_missing_required_option_is_one_line() -> None:

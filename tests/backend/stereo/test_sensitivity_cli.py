@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-VERGECAL = Path(sys.executable).with_name("vergecal")
+from tests.backend.cli_helpers import assert_one_line_error, run_vergecal
+
 """The installed console script beside this interpreter (the project's virtual environment)."""
 
 CAMERA = {"K": [[1625.0, 0, 646], [0, 1625.0, 482], [0, 0, 1]], "dist": [0] * 5, "rms_px": 0.1}
@@ -30,9 +30,7 @@ TABLE = (
 
 
 def run(*argv: str | Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [str(VERGECAL), "sensitivity", *map(str, argv)], capture_output=True, text=True, check=False
-    )
+    return run_vergecal("sensitivity", *argv)
 
 
 @pytest.fixture(scope="module")
@@ -133,8 +131,4 @@ def test_text(files: dict[str, Path]) -> None:
 def test_bad_input(files: dict[str, Path], argv: list[str], message: str) -> None:
     named = {f"{{{name}}}": str(path) for name, path in files.items()}
     done = run(*(named.get(a, a) for a in argv))
-    assert done.returncode == 2
-    assert done.stdout == ""
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("vergecal")
-    assert message in lines[0]
+    assert_one_line_error(done, message)
