@@ -198,6 +198,10 @@ def _bad(state: RigState, tmp: Path, case: str) -> list[str | Path]:
         return ["--air", state.files["chessboard"], "--method", "scale"]
     if case == "air is already refractive":
         return ["--air", state.files["refractive"], "--method", "refractive", "--pairs", tmp]
+    if case == "refractive file labelled air":
+        data = json.loads(state.files["refractive"].read_text(encoding="utf-8"))
+        (tmp / "air.json").write_text(json.dumps({**data, "medium": "air"}), encoding="utf-8")
+        return ["--air", tmp / "air.json", "--method", "scale"]
     if case == "scale with pairs":
         return [*air, "--method", "scale", "--pairs", state.pipes.folder]
     if case == "maris without pairs":
@@ -247,6 +251,7 @@ def _bad(state: RigState, tmp: Path, case: str) -> list[str | Path]:
         ("air is a distance curve", "'distance_curve'"),
         ("air is a water calibration", "is a water calibration; give an in-air one"),
         ("air is already refractive", "is a water calibration; give an in-air one"),
+        ("refractive file labelled air", "a 'refractive' calibration is for water"),
         ("scale with pairs", "--method scale takes no --pairs"),
         ("maris without pairs", "--method maris needs --pairs DIR"),
         ("refractive without pairs", "--method refractive needs --pairs DIR"),
