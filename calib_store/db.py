@@ -1,10 +1,12 @@
 """The store's database: an engine from a data directory or a URL, sessions, migrations to head.
 
 SQLite is the embedded default: ``DATA_DIR/store.sqlite``, every connection in WAL mode with a busy
-timeout and foreign keys on (set by a ``connect`` listener), and every transaction opened with
-``BEGIN IMMEDIATE`` so that two writers queue on the busy timeout instead of failing when a read
-turns into a write. Any other SQLAlchemy URL (PostgreSQL for a shared lab server) is used as given.
-``open_store`` migrates the schema to the newest Alembic revision before it returns.
+timeout and foreign keys on (set by a ``connect`` listener). A writer's transaction
+(``Store.transaction``) opens with ``BEGIN IMMEDIATE``, so two writers queue on the busy timeout
+instead of failing when a read turns into a write; readers (``Store.sessions``) use a plain
+``BEGIN`` and never wait for a writer (WAL). Any other SQLAlchemy URL (PostgreSQL for a shared
+lab server) is used as given. ``open_store`` migrates the schema to the newest Alembic revision
+before it returns.
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ BLOBS_DIR = "blobs"
 
 BUSY_TIMEOUT_S = 30.0
 """How long a SQLite connection waits for another writer's lock before it gives up."""
+
+WRITE_OPTION = "vergecal_write"
+"""Execution option of a writer's connections: SQLite opens their transactions IMMEDIATE."""
 
 MIGRATIONS = Path(__file__).resolve().parent / "migrations"
 
@@ -69,7 +74,8 @@ def _configure_sqlite(engine: Engine, busy_timeout_s: float) -> None:
 
     @event.listens_for(engine, "begin")
     def _on_begin(connection: Any) -> None:
-        connection.exec_driver_sql("BEGIN IMMEDIATE")
+        immediate = connection.get_execution_options().get(WRITE_OPTION, False)
+        connection.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
 
 
 @dataclass(frozen=True)
@@ -78,12 +84,14 @@ class Store:
 
     Attributes:
         engine: the SQLAlchemy engine (migrated to head).
-        sessions: the session factory bound to ``engine``.
+        sessions: the session factory for readers.
+        writers: the session factory for writers (``transaction``).
         data_dir: the folder holding ``store.sqlite`` (when SQLite) and ``blobs/``.
     """
 
     engine: Engine
     sessions: sessionmaker[Session]
+    writers: sessionmaker[Session]
     data_dir: Path
 
     @property
@@ -100,8 +108,8 @@ class Store:
 
     @contextlib.contextmanager
     def transaction(self) -> Iterator[Session]:
-        """A session in one transaction: committed when the block ends, rolled back on error."""
-        with self.sessions.begin() as session:
+        """A writer's session in one transaction: committed at the end, rolled back on error."""
+        with self.writers.begin() as session:
             yield session
 
     def close(self) -> None:
@@ -131,6 +139,9 @@ def open_store(data_dir: str | Path, *, url: str | None = None, migrate: bool = 
     return Store(
         engine=engine,
         sessions=sessionmaker(engine, expire_on_commit=False),
+        writers=sessionmaker(
+            engine.execution_options(**{WRITE_OPTION: True}), expire_on_commit=False
+        ),
         data_dir=data_dir.resolve(),
     )
 
