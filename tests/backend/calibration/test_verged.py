@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -48,6 +49,13 @@ def _fit(steps: list[int], params: np.ndarray) -> VergedModel:
     return fit_verged_parameters(
         steps, params, image_size=(646, 482), medium="air", board=BOARD, left=CAMERA, right=CAMERA
     )
+
+
+def write_verged_model(path: Path) -> Path:
+    """The model fitted to the exact parameters at S = -3..0, written to ``path`` (CLI tests)."""
+    steps = [-3, -2, -1, 0]
+    path.write_text(_fit(steps, _params(np.array(steps))).to_json(), encoding="utf-8")
+    return path
 
 
 def test_angles_round_trip() -> None:

@@ -10,9 +10,8 @@ import numpy as np
 import pytest
 
 from backend.calibration import PairDetection, calibrate_stereo
-from backend.calibration.verged import fit_verged_parameters
 from tests.backend.calibration.conftest import OPENCV_BOARD
-from tests.backend.calibration.test_verged import BOARD, CAMERA, _params
+from tests.backend.calibration.test_verged import _params, write_verged_model
 from tests.backend.cli_helpers import assert_one_line_error, run_vergecal
 
 
@@ -22,19 +21,7 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
 
 @pytest.fixture
 def model_file(tmp_path: Path) -> Path:
-    steps = np.array([-3, -2, -1, 0])
-    model = fit_verged_parameters(
-        list(steps),
-        _params(steps),
-        image_size=(646, 482),
-        medium="air",
-        board=BOARD,
-        left=CAMERA,
-        right=CAMERA,
-    )
-    path = tmp_path / "model.json"
-    path.write_text(model.to_json())
-    return path
+    return write_verged_model(tmp_path / "model.json")
 
 
 def test_predict_json_and_out(model_file: Path, tmp_path: Path) -> None:
