@@ -1,11 +1,16 @@
-"""Calibration documents for the store tests: a stereo rig built from known numbers."""
+"""Shared by the store tests: calibration documents built from known numbers, a store fixture."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
+
+from calib_store.db import Store, open_store
 
 
 def rotation(yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0) -> np.ndarray:
@@ -45,3 +50,11 @@ def stereo_doc(
         "rms_px": rms_px,
         "epipolar_rms_px": 0.1,
     }
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> Iterator[Store]:
+    """A fresh store in ``tmp_path`` (a real SQLite file), closed after the test."""
+    opened = open_store(tmp_path)
+    yield opened
+    opened.close()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import datetime
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -13,14 +12,9 @@ from calib_store import audit, versions
 from calib_store.db import Store, StoreError, open_store
 from calib_store.models import AuditEntry, User, Version
 from calib_store.users import add_user, authenticate, hash_password, verify_password
-from tests.calib_store.store_docs import stereo_doc
+from tests.calib_store.store_docs import stereo_doc, store
 
-
-@pytest.fixture
-def store(tmp_path: Path) -> Iterator[Store]:
-    opened = open_store(tmp_path)
-    yield opened
-    opened.close()
+__all__ = ["store"]
 
 
 def _save(store: Store, *, rig: str = "tank", medium: str = "air", **doc: float) -> int:

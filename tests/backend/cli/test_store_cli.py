@@ -1,0 +1,159 @@
+"""``vergecal store``: the whole life of a calibration through the CLI with --json, and errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import cv2
+import pytest
+
+from backend.cli.main import main
+from tests.calib_store.store_docs import stereo_doc
+
+
+class Cli:
+    """Runs ``vergecal store ...`` in-process on one data directory; returns (code, out, err)."""
+
+    def __init__(self, data_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        self.data_dir = data_dir
+        self.capsys = capsys
+
+    def run(self, *argv: str) -> tuple[int, str, str]:
+        try:
+            code = main(["store", *argv, "--data-dir", str(self.data_dir)])
+        except SystemExit as exc:  # argparse's own errors
+            code = int(exc.code or 0)
+        captured = self.capsys.readouterr()
+        return code, captured.out, captured.err
+
+    def json(self, *argv: str) -> Any:
+        code, out, err = self.run(*argv, "--json")
+        assert code == 0, err
+        return json.loads(out)
+
+    def fails(self, *argv: str) -> str:
+        code, out, err = self.run(*argv)
+        assert code == 2 and out == ""
+        assert err.startswith("vergecal") and "error: " in err and err.count("\n") == 1
+        return err
+
+
+@pytest.fixture
+def cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Cli:
+    return Cli(tmp_path / "var", capsys)
+
+
+def _doc_file(folder: Path, name: str, **changes: float) -> Path:
+    path = folder / name
+    path.write_text(json.dumps(stereo_doc(**changes)), encoding="utf-8")  # type: ignore[arg-type]
+    return path
+
+
+def test_import_list_activate_diff_rollback_lineage(cli: Cli, tmp_path: Path) -> None:
+    first = cli.json("import", str(_doc_file(tmp_path, "a.json")), "--rig", "tank")
+    assert {k: first[k] for k in ("id", "rig", "kind", "medium", "state", "parent")} == {
+        "id": 1,
+        "rig": "tank",
+        "kind": "stereo",
+        "medium": "air",
+        "state": "draft",
+        "parent": None,
+    }
+    second = cli.json(
+        "import", str(_doc_file(tmp_path, "b.json", baseline_m=0.2929)), "--rig", "tank"
+    )
+    listed = cli.json("list")
+    assert isinstance(listed, list) and [v["id"] for v in listed] == [1, 2]
+    assert all("created_at" in v for v in listed)
+
+    assert cli.json("activate", "1", "--by", "lab")["activation"]["previous"] is None
+    activated = cli.json("activate", str(second["id"]), "--by", "lab")
+    assert activated["version"]["state"] == "active"
+    assert activated["activation"] == {
+        **activated["activation"],
+        "previous": 1,
+        "by": "lab",
+        "action": "activate",
+    }
+    assert cli.json("show", "1")["state"] == "retired"
+
+    diff = cli.json("diff", "1", "2")
+    baseline = next(c for c in diff["parameters"] if c["name"] == "baseline_mm")
+    assert baseline["delta"] == pytest.approx(2.9)
+    assert [r["percent"] for r in diff["range_changes"]] == pytest.approx([1.0, 1.0, 1.0])
+
+    rolled = cli.json("rollback", "--rig", "tank", "--by", "lab")
+    assert (rolled["version"]["id"], rolled["activation"]["previous"]) == (1, 2)
+    assert [h["action"] for h in cli.json("history", "--rig", "tank")] == [
+        "activate",
+        "activate",
+        "rollback",
+    ]
+    assert "nothing to roll back" in cli.fails("rollback", "--rig", "tank")
+    assert [v["id"] for v in cli.json("lineage", "2")] == [2]
+
+
+def test_export_each_format_and_import_back(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", str(_doc_file(tmp_path, "a.json", fx=1610.5)))
+    for fmt in ("opencv", "ros", "kalibr", "json"):
+        out = tmp_path / f"out-{fmt}"
+        assert cli.json("export", "1", "--format", fmt, "--out", str(out))["format"] == fmt
+        back = cli.json("import", str(out))
+        shown = cli.json("show", str(back["id"]))
+        assert shown["parameters"]["left"]["K"][0][0] == pytest.approx(1610.5)
+        assert shown["parameters"]["T"] == pytest.approx([-0.29, 0.0, 0.0])
+    storage = cv2.FileStorage(str(tmp_path / "out-opencv"), cv2.FILE_STORAGE_READ)
+    assert storage.getNode("M1").mat()[0, 0] == pytest.approx(1610.5)
+    storage.release()
+
+
+def test_backup_restore_and_integrity(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", str(_doc_file(tmp_path, "a.json")))
+    assert cli.json("backup", str(tmp_path / "bk"))["versions"] == 1
+    assert cli.json("integrity")["ok"] is True
+    assert "not empty" in cli.fails("restore", str(tmp_path / "bk"))
+    restored = Cli(tmp_path / "fresh", cli.capsys)
+    assert restored.json("restore", str(tmp_path / "bk"))["versions"] == 1
+    assert [v["id"] for v in restored.json("list")] == [1]
+    assert cli.json("restore", str(tmp_path / "bk"), "--force")["versions"] == 1
+    assert "not empty" in cli.fails("backup", str(tmp_path / "bk"))
+
+
+def test_bad_input_is_one_line_exit_2_and_stores_nothing(cli: Cli, tmp_path: Path) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"kind": "stereo", "medium": "air"', encoding="utf-8")
+    cli.fails("import", str(bad))
+    wrong = json.loads(json.dumps(stereo_doc()))
+    wrong["R"] = [[2, 0, 0], [0, 1, 0], [0, 0, 1]]
+    bad.write_text(json.dumps(wrong), encoding="utf-8")
+    assert "R" in cli.fails("import", str(bad))
+    cli.fails("import", str(tmp_path / "missing.json"))
+    assert cli.json("list") == []
+    assert "no calibration version 7" in cli.fails("show", "7")
+    assert "no calibration version" in cli.fails("activate", "7")
+    cli.fails("diff", "1", "2")
+    cli.json("import", str(_doc_file(tmp_path, "a.json")))
+    out = tmp_path / "x.yml"
+    cli.fails("export", "9", "--format", "opencv", "--out", str(out))
+    assert not out.exists()
+    cli.fails("restore", str(tmp_path / "nowhere"))
+    cli.fails("list", "--kind", "mono")  # argparse: one line, exit 2 too
+
+
+def test_data_dir_comes_from_the_environment(tmp_path: Path) -> None:
+    data = tmp_path / "from-env"
+    result = subprocess.run(
+        [sys.executable, "-m", "backend.cli.main", "store", "list", "--json"],
+        capture_output=True,
+        text=True,
+        env={"VERGECAL_DATA_DIR": str(data), "PATH": "/usr/bin:/bin"},
+        cwd=Path(__file__).resolve().parents[3],
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout) == []
+    assert (data / "store.sqlite").is_file()

@@ -1,0 +1,86 @@
+"""Diff of two stereo documents: angles, millimetres, metrics and the range change they imply."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from calib_store.diff import Change, diff_versions, ypr_deg
+from tests.calib_store.store_docs import rotation, stereo_doc
+
+
+def _by_name(changes: tuple[Change, ...]) -> dict[str, Change]:
+    return {c.name: c for c in changes}
+
+
+@pytest.mark.parametrize("angles", [(0.1, -0.05, 0.02), (-0.3, 0.2, -0.1), (0.0, 0.0, 0.0)])
+def test_yaw_pitch_roll_follow_the_architecture_convention(angles: tuple[float, ...]) -> None:
+    yaw, pitch, roll = angles
+    got = ypr_deg(rotation(yaw=yaw, pitch=pitch, roll=roll))
+    assert got == pytest.approx([math.degrees(a) for a in angles], abs=1e-9)
+
+
+def test_identical_versions_differ_by_nothing() -> None:
+    result = diff_versions(stereo_doc(), stereo_doc(), {"rms_px": 0.2}, {"rms_px": 0.2})
+    assert all(c.delta == 0.0 for c in result.parameters if c.name != "R.relative_angle_deg")
+    assert result.metrics == ()
+    assert [r.change_m for r in result.range_changes] == pytest.approx([0, 0, 0], abs=1e-12)
+    assert [r.distance_m for r in result.range_changes] == [1.0, 2.0, 3.0]
+
+
+def test_parameters_in_pixels_degrees_and_millimetres() -> None:
+    a = stereo_doc()
+    b = stereo_doc(fx=1630.0, baseline_m=0.2915, yaw=math.radians(0.5), k1=-0.1)
+    changes = _by_name(diff_versions(a, b).parameters)
+    assert changes["left.fx"].delta == pytest.approx(5.0)
+    assert changes["right.fy"].delta == pytest.approx(5.0)
+    assert changes["left.cx"].delta == 0.0
+    assert changes["left.dist.k1"].delta == pytest.approx(0.02)
+    assert changes["right.dist.k3"].delta == 0.0
+    assert changes["R.yaw_deg"].delta == pytest.approx(0.5)
+    assert changes["R.pitch_deg"].delta == pytest.approx(0.0, abs=1e-12)
+    assert changes["R.relative_angle_deg"].delta == pytest.approx(0.5)
+    assert changes["T.x_mm"].delta == pytest.approx(-1.5)
+    assert changes["baseline_mm"].a == pytest.approx(290.0)
+    assert changes["baseline_mm"].delta == pytest.approx(1.5)
+    assert changes["baseline_mm"].unit == "mm"
+
+
+def test_a_longer_baseline_reads_every_range_longer_by_its_ratio() -> None:
+    result = diff_versions(stereo_doc(baseline_m=0.29), stereo_doc(baseline_m=0.29 * 1.01))
+    assert [r.percent for r in result.range_changes] == pytest.approx([1.0, 1.0, 1.0])
+
+
+def test_a_yaw_difference_gives_about_minus_z_squared_over_b() -> None:
+    dyaw = math.radians(0.05)
+    result = diff_versions(stereo_doc(), stereo_doc(yaw=dyaw))
+    for r in result.range_changes:
+        z = r.distance_m
+        exact = 1.0 / (1.0 / z + dyaw / 0.29) - z  # Z_B = B / (B / Z + dyaw)
+        assert r.change_m == pytest.approx(exact, rel=1e-9)
+        assert r.change_m == pytest.approx(-(z**2) / 0.29 * dyaw, rel=0.02)
+    assert result.range_changes[2].change_m < result.range_changes[0].change_m < 0
+
+
+def test_metrics_metric_by_metric() -> None:
+    result = diff_versions(
+        stereo_doc(),
+        stereo_doc(),
+        {"rms_px": 0.2, "per_view_rms_px": {"01": 0.1}, "note": "x"},
+        {"rms_px": 0.25, "per_view_rms_px": {"01": 0.1, "02": 0.3}},
+    )
+    metrics = _by_name(result.metrics)
+    assert set(metrics) == {"rms_px", "per_view_rms_px.02"}
+    assert metrics["rms_px"].delta == pytest.approx(0.05)
+    assert (metrics["per_view_rms_px.02"].a, metrics["per_view_rms_px.02"].b) == (None, 0.3)
+
+
+def test_other_kinds_are_compared_leaf_by_leaf() -> None:
+    a = {"kind": "distance_curve", "a": 13170.0, "b": -1.035}
+    b = {"kind": "distance_curve", "a": 13000.0, "b": -1.035}
+    result = diff_versions(a, b)
+    assert [(c.name, c.delta) for c in result.parameters] == [("a", -170.0)]
+    assert result.range_changes == ()
+    assert np.isfinite(result.to_dict()["parameters"][0]["delta"])
