@@ -119,8 +119,8 @@ def trimmed_distortion(dist: np.ndarray, keep: int, fmt: str, name: str, path: P
         first = keep + int(np.flatnonzero(dropped)[0])
         raise FormatError(
             f"cannot export to {path}: field '{name}' has a non-zero coefficient {first + 1} "
-            f"({COEFFICIENTS[first]} = {dist[first]!r}) and {fmt} holds only the first {keep} "
-            f"({', '.join(COEFFICIENTS[:keep])}); dropping it would change the camera model"
+            f"({COEFFICIENTS[first]} = {float(dist[first])!r}) and {fmt} holds only the first "
+            f"{keep} ({', '.join(COEFFICIENTS[:keep])}); dropping it would change the camera model"
         )
     return dist[:keep]
 

@@ -12,6 +12,7 @@ default). Numbers are written with ``repr`` and come back exactly.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -110,9 +111,8 @@ def load(path: Path, *, medium: str | None = None) -> tuple[StereoParameters, li
 
 
 def _parameters(data: dict[str, Any], medium: str | None) -> tuple[StereoParameters, list[str]]:
-    extra = sorted(
-        k for k in data if isinstance(k, str) and k.startswith("cam") and k not in CAMERAS.values()
-    )
+    cams = [k for k in data if isinstance(k, str) and re.fullmatch(r"cam[0-9]+", k)]
+    extra = sorted(k for k in cams if k not in CAMERAS.values())
     if extra:
         raise CalibrationError(
             f"field '{extra[0]}': the camchain holds more than two cameras; a stereo pair is "

@@ -169,10 +169,20 @@ def _node(data: dict[str, Any], name: str) -> Any:
     return data[name]
 
 
-def _matrix(data: dict[str, Any], name: str, shape: tuple[int, int]) -> np.ndarray:
+def _matrix_node(data: dict[str, Any], name: str) -> _Matrix:
     value = _node(data, name)
     if not isinstance(value, _Matrix):
         raise CalibrationError(f"node '{name}' must be an !!opencv-matrix")
+    if value.shape == (0, 0) or "data" not in value.node:
+        raise CalibrationError(
+            f"node '{name}' is an incomplete !!opencv-matrix: it needs rows, cols (positive "
+            "integers), dt and data (is the file truncated?)"
+        )
+    return value
+
+
+def _matrix(data: dict[str, Any], name: str, shape: tuple[int, int]) -> np.ndarray:
+    value = _matrix_node(data, name)
     if value.shape != shape:
         raise CalibrationError(
             f"node '{name}' must be a {shape[0]}x{shape[1]} matrix, got "
@@ -182,9 +192,7 @@ def _matrix(data: dict[str, Any], name: str, shape: tuple[int, int]) -> np.ndarr
 
 
 def _vector(data: dict[str, Any], name: str, length: int | None = None) -> np.ndarray:
-    value = _node(data, name)
-    if not isinstance(value, _Matrix):
-        raise CalibrationError(f"node '{name}' must be an !!opencv-matrix")
+    value = _matrix_node(data, name)
     rows, cols = value.shape
     if min(rows, cols) != 1 or (length is not None and rows * cols != length):
         what = f"{length} values" if length else "values"
