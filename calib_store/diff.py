@@ -147,7 +147,8 @@ def range_changes(
     doc_a: dict[str, Any], doc_b: dict[str, Any], distances_m: Sequence[float]
 ) -> Iterator[RangeChange]:
     """The depth B reads for on-axis points at ``distances_m`` under A (see the module doc)."""
-    f_a, f_b = _camera_matrix(doc_a, "left")[0, 0], _camera_matrix(doc_b, "left")[0, 0]
+    f_a = float(_camera_matrix(doc_a, "left")[0, 0])
+    f_b = float(_camera_matrix(doc_b, "left")[0, 0])
     B_a, B_b = (
         float(np.linalg.norm(_translation(doc_a))),
         float(np.linalg.norm(_translation(doc_b))),
