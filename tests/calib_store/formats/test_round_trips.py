@@ -181,3 +181,14 @@ def test_export_leaves_no_temporary_files(real_calibration, tmp_path: Path) -> N
         export_calibration(doc, fmt, tmp_path / TARGETS[fmt])  # overwrite
     names = sorted(p.name for p in tmp_path.rglob("*"))
     assert names == ["left.yaml", "right.yaml", "ros", "stereo.json", "stereo.yml"]
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_an_imported_document_loads_in_measure(fmt, no_k3_calibration, tmp_path: Path) -> None:
+    """What an import returns is a calibration file ``vergecal measure`` accepts."""
+    from backend.stereo.calib_file import stereo_model_from_dict
+
+    path = tmp_path / TARGETS[fmt]
+    export_calibration(no_k3_calibration, fmt, path)
+    model = stereo_model_from_dict(import_calibration(path))
+    assert model.baseline_m == pytest.approx(no_k3_calibration["baseline_m"], rel=1e-14)
