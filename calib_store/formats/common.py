@@ -48,7 +48,7 @@ def read_text(path: Path) -> str:
     if b"\x00" in raw:
         raise FormatError(f"{path}: not a text file (binary content)")
     try:
-        return raw.decode("utf-8")
+        return raw.decode("utf-8-sig")  # a byte-order mark is dropped
     except UnicodeDecodeError as exc:
         raise FormatError(f"{path}: not a text file (invalid UTF-8 at byte {exc.start})") from None
 

@@ -16,7 +16,10 @@ X_rect_left + t`` gives ``R = R2^T R1`` and ``T = R2^T t``. The per-camera and s
 
 from __future__ import annotations
 
+import os
 import re
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -58,15 +61,30 @@ ORIGIN_ATOL = 1e-9
 
 
 def export(params: StereoParameters, path: Path) -> None:
-    """Write ``path/left.yaml`` and ``path/right.yaml`` (each atomically; the folder is made)."""
+    """Write ``path/left.yaml`` and ``path/right.yaml``.
+
+    A new folder is written beside ``path`` and renamed into place, so it appears with both files
+    or not at all; in an existing folder each file is replaced atomically.
+    """
     require_pinhole(params, "ros", path)
     if path.exists() and not path.is_dir():
         raise FormatError(
             f"cannot export to {path}: the ros format writes a folder, and a file is there"
         )
     texts = {side: dump_yaml(_camera_info(params, side, path)) for side in SIDES}
-    for side, text in texts.items():
-        write_text_atomic(path / FILES[side], text)
+    if path.is_dir():
+        for side, text in texts.items():
+            write_text_atomic(path / FILES[side], text)
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    try:
+        for side, text in texts.items():
+            write_text_atomic(tmp / FILES[side], text)
+        os.rename(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def _camera_info(params: StereoParameters, side: str, path: Path) -> dict[str, Any]:
@@ -169,7 +187,7 @@ def _read_camera(path: Path, side: str) -> dict[str, Any]:
         check_camera_matrix(K, "camera_matrix")
         model = _field(data, "distortion_model")
         lengths = {name: n for n, name in DISTORTION_MODELS.items()}
-        if model not in lengths:
+        if not isinstance(model, str) or model not in lengths:
             raise CalibrationError(
                 f"field 'distortion_model' is {model!r}: vergecal reads "
                 f"{' or '.join(DISTORTION_MODELS.values())} (OpenCV's pinhole distortion)"

@@ -215,6 +215,7 @@ ROS_EDITS: dict[str, tuple[str, Change, tuple[str, ...]]] = {
     "no projection": ("right", delete("projection_matrix"), ("'projection_matrix' is missing",)),
     "sizes differ": ("right", set_item("image_width", 800), ("'image_width'", "one image size")),
     "fisheye": ("left", set_item("distortion_model", "equidistant"), ("'distortion_model'",)),
+    "model a list": ("left", set_item("distortion_model", ["plumb_bob"]), ("'distortion_model'",)),
     "five for rational": (
         "left",
         set_item("distortion_model", "rational_polynomial"),

@@ -192,3 +192,10 @@ def test_an_imported_document_loads_in_measure(fmt, no_k3_calibration, tmp_path:
     export_calibration(no_k3_calibration, fmt, path)
     model = stereo_model_from_dict(import_calibration(path))
     assert model.baseline_m == pytest.approx(no_k3_calibration["baseline_m"], rel=1e-14)
+
+
+def test_a_byte_order_mark_is_accepted(real_calibration, tmp_path: Path) -> None:
+    path = tmp_path / "c.yml"
+    export_calibration(real_calibration, "opencv", path)
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    assert import_calibration(path)["T"] == real_calibration["T"]
