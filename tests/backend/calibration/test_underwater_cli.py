@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -19,9 +18,9 @@ import numpy as np
 import pytest
 
 from backend.calibration.accuracy import surface_range, true_pixels
-from backend.calibration.verged import fit_verged_parameters
-from tests.backend.calibration.test_verged import BOARD, CAMERA, _params
-from tests.backend.calibration.underwater_fixtures import RigState, rig_state, run, underwater
+from tests.backend.calibration.test_verged import write_verged_model
+from tests.backend.calibration.underwater_fixtures import RigState, rig_state, underwater
+from tests.backend.cli_helpers import assert_one_line_error, run_vergecal
 from tests.backend.stereo.helpers import read_image
 
 pytestmark = pytest.mark.slow  # shares the session's renders (about two minutes once)
@@ -99,7 +98,7 @@ def _bar_pixel(state: RigState) -> tuple[str, float]:
 def test_measure_reads_the_file(state: RigState, method: str) -> None:
     pixel, expected = _bar_pixel(state)
     left, right = state.tank.image_paths()
-    done = run(
+    done = run_vergecal(
         "measure",
         "--calib",
         state.files[method],
@@ -165,21 +164,6 @@ def _small_mask(state: RigState, path: Path) -> Path:
     return path
 
 
-def _verged_model(path: Path) -> Path:
-    steps = np.array([-3, -2, -1, 0])
-    model = fit_verged_parameters(
-        list(steps),
-        _params(steps),
-        image_size=(646, 482),
-        medium="air",
-        board=BOARD,
-        left=CAMERA,
-        right=CAMERA,
-    )
-    path.write_text(model.to_json(), encoding="utf-8")
-    return path
-
-
 def _bad(state: RigState, tmp: Path, case: str) -> list[str | Path]:
     air: list[str | Path] = ["--air", state.air_calib]
     pipes: list[str | Path] = [*air, "--method", "maris", "--pairs", state.pipes.folder]
@@ -189,7 +173,7 @@ def _bad(state: RigState, tmp: Path, case: str) -> list[str | Path]:
         (tmp / "air.json").write_text("{", encoding="utf-8")
         return ["--air", tmp / "air.json", "--method", "scale"]
     if case == "air is a verged model":
-        return ["--air", _verged_model(tmp / "model.json"), "--method", "scale"]
+        return ["--air", write_verged_model(tmp / "model.json"), "--method", "scale"]
     if case == "air is a distance curve":
         curve = {"kind": "distance_curve", "model": "z = a * d^b", "a": 13170.0, "b": -1.035}
         (tmp / "curve.json").write_text(json.dumps(curve), encoding="utf-8")
@@ -273,13 +257,5 @@ def test_bad_input_is_one_line_and_writes_nothing(
 ) -> None:
     out = tmp_path / "water.json"
     done = underwater(*_bad(state, tmp_path, case), "--out", out, "--json")
-    _one_line_error(done, message)
+    assert_one_line_error(done, message)
     assert not out.exists() and not list(tmp_path.glob(".water.json*"))
-
-
-def _one_line_error(done: subprocess.CompletedProcess[str], match: str) -> None:
-    assert done.returncode == 2, (done.stdout, done.stderr)
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("vergecal: error: "), done.stderr
-    assert match in lines[0], lines[0]
-    assert "Traceback" not in done.stderr and done.stdout == ""

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,10 +26,8 @@ import pytest
 from bench.underwater_compare import METHODS
 from hw.sim import capture
 from tests.backend.calibration.conftest import SIM_SCALE, SIM_SQUARE_M
+from tests.backend.cli_helpers import run_vergecal
 from tests.backend.stereo.helpers import read_image
-
-VERGECAL = Path(sys.executable).with_name("vergecal")
-"""The installed console script beside this interpreter (the project's virtual environment)."""
 
 SEED = 1
 """The seed of ``conftest.py``'s chessboard captures: the same rig state for every capture."""
@@ -40,16 +37,9 @@ PIPE_PAIRS = 3
 BOARD_ARGS = ("--board", "9x6", "--square", str(SIM_SQUARE_M))
 
 
-def run(*argv: str | Path) -> subprocess.CompletedProcess[str]:
-    """``vergecal ARGV...`` as a subprocess (never raises on a non-zero exit)."""
-    return subprocess.run(
-        [str(VERGECAL), *map(str, argv)], capture_output=True, text=True, check=False
-    )
-
-
 def underwater(*argv: str | Path) -> subprocess.CompletedProcess[str]:
     """``vergecal calibrate underwater ARGV...``."""
-    return run("calibrate", "underwater", *argv)
+    return run_vergecal("calibrate", "underwater", *argv)
 
 
 @dataclass(frozen=True)
@@ -146,12 +136,14 @@ def _calibrate_all(
     state: dict[str, Any], work: Path
 ) -> tuple[Path, dict[str, subprocess.CompletedProcess[str]], dict[str, Path]]:
     air_calib = work / "air.json"
-    air = run("calibrate", "stereo", state["air"].folder, *BOARD_ARGS, "--out", air_calib, "--json")
+    air = run_vergecal(
+        "calibrate", "stereo", state["air"].folder, *BOARD_ARGS, "--out", air_calib, "--json"
+    )
     assert air.returncode == 0, air.stderr
     files = {method: work / f"{method}.json" for method in METHODS}
     pairs = {"maris": state["pipes"].folder, "refractive": state["water"].folder}
     runs = {
-        "chessboard": run(
+        "chessboard": run_vergecal(
             "calibrate",
             "stereo",
             state["water"].folder,
