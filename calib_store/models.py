@@ -183,7 +183,7 @@ class Version(Base):
     )
     state: Mapped[str] = mapped_column(String(10), default="draft")
 
-    rig: Mapped[Rig] = relationship(lazy="joined")
+    rig: Mapped[Rig] = relationship(lazy="joined", innerjoin=True)
     parent: Mapped[Version | None] = relationship(remote_side=[id])
     dataset: Mapped[Dataset | None] = relationship()
 

@@ -224,7 +224,7 @@ def active_version(session: Session, rig: Rig | str, kind: str, medium: str) -> 
             Version.medium == medium,
             Version.state == "active",
         )
-        .with_for_update()
+        .with_for_update(of=Version)
     )
 
 
@@ -419,7 +419,12 @@ def activation_dict(activation: Activation) -> dict[str, Any]:
 
 
 def _make_active(session: Session, version: Version, *, by: str, action: str) -> Activation:
-    """Retire the slot's active version (if any), then activate ``version``; both audited."""
+    """Retire the slot's active version (if any), then activate ``version``; both audited.
+
+    The rig's row is locked first (``SELECT ... FOR UPDATE`` on PostgreSQL; SQLite writers are
+    serialised by ``BEGIN IMMEDIATE``), so two activations in one rig run one after the other.
+    """
+    session.execute(select(Rig.id).where(Rig.id == version.rig_id).with_for_update())
     current = active_version(session, version.rig, version.kind, version.medium)
     if current is not None:
         _set_state(session, current, "retired", by=by, action="version.retire", after_id=version.id)

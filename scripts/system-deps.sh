@@ -8,6 +8,7 @@ set -euo pipefail
 # arduino-*, gcc-avr, avr-libc : compile the firmware sketch for the Nano (hw/firmware)
 # simavr, libsimavr-dev, libelf-dev, pkg-config : run that firmware, UART on a pty (vergecal-avr)
 # g++ : the firmware's protocol core compiled and tested on the host
+# postgresql : the calib_store tests also run on a throwaway PostgreSQL cluster (initdb, pg_ctl)
 # (arduino-mk depends on Debian's Arduino IDE, so the first install also brings a Java runtime:
 #  a few hundred packages, a minute or two)
 PACKAGES=(
@@ -15,6 +16,7 @@ PACKAGES=(
   arduino-mk arduino-core-avr gcc-avr avr-libc
   simavr libsimavr-dev libelf-dev pkg-config
   g++ make
+  postgresql
 )
 
 missing=()

@@ -1,14 +1,11 @@
-"""Shared by the store tests: calibration documents built from known numbers, a store fixture."""
+"""Shared by the store tests: calibration documents built from known numbers."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pytest
 
 from calib_store.db import Store, open_store
 
@@ -52,9 +49,6 @@ def stereo_doc(
     }
 
 
-@pytest.fixture
-def store(tmp_path: Path) -> Iterator[Store]:
-    """A fresh store in ``tmp_path`` (a real SQLite file), closed after the test."""
-    opened = open_store(tmp_path)
-    yield opened
-    opened.close()
+def reopen(store: Store) -> Store:
+    """A second, independent handle on the same store (as another process would open it)."""
+    return open_store(store.data_dir, url=store.engine.url.render_as_string(hide_password=False))

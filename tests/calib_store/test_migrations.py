@@ -11,7 +11,7 @@ from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from alembic.script import ScriptDirectory
 from sqlalchemy import Connection, Engine, inspect, text
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import DBAPIError, IntegrityError
 
 from calib_store.db import DB_FILE, alembic_config, make_engine, open_store, sqlite_url
 from calib_store.models import Base
@@ -130,3 +130,30 @@ def test_a_plain_sqlite_client_sees_the_schema(tmp_path: Path) -> None:
             "SELECT sql FROM sqlite_master WHERE name = 'uq_one_active_version'"
         ).fetchone()[0]
     assert "WHERE state = 'active'" in sql
+
+
+def test_postgresql_migrates_matches_the_models_and_has_the_rules(
+    postgres_url: str, tmp_path: Path
+) -> None:
+    store = open_store(tmp_path, url=postgres_url)
+    with store.engine.connect() as connection:
+        context = MigrationContext.configure(connection, opts={"compare_type": True})
+        assert compare_metadata(context, Base.metadata) == []
+    with store.engine.begin() as connection:
+        connection.execute(
+            text(
+                "INSERT INTO rigs (name, cameras, notes, created_at) "
+                "VALUES ('tank', '{}', '', now())"
+            )
+        )
+        _insert_version(connection, "active")
+        connection.execute(text("UPDATE calibration_versions SET state = 'retired'"))
+        _insert_version(connection, "active")
+    with pytest.raises(IntegrityError), store.engine.begin() as connection:
+        _insert_version(connection, "active")
+    with pytest.raises(DBAPIError, match="immutable"), store.engine.begin() as connection:
+        connection.execute(text("UPDATE calibration_versions SET notes = 'x'"))
+    config = alembic_config(store.engine)
+    command.downgrade(config, "base")
+    command.upgrade(config, "head")
+    store.close()

@@ -10,9 +10,7 @@ import pytest
 from calib_store import blobs, versions
 from calib_store.backup import backup, integrity, is_empty, restore
 from calib_store.db import DB_FILE, Store, StoreError, open_store
-from tests.calib_store.store_docs import stereo_doc, store
-
-__all__ = ["store"]
+from tests.calib_store.store_docs import stereo_doc
 
 
 def _fill(store: Store) -> int:

@@ -12,9 +12,14 @@ from calib_store import blobs, versions
 from calib_store.backup import integrity
 from calib_store.db import Store, StoreError
 from calib_store.models import Blob
-from tests.calib_store.store_docs import stereo_doc, store
+from tests.calib_store.store_docs import stereo_doc
 
-__all__ = ["store"]
+
+@pytest.fixture
+def store(any_store: Store) -> Store:
+    """Every test of this module on SQLite and on PostgreSQL."""
+    return any_store
+
 
 IMAGE = b"\x89PNG fake image bytes" * 100
 

@@ -3,18 +3,21 @@
 from __future__ import annotations
 
 import datetime
-from pathlib import Path
 
 import pytest
 from sqlalchemy import select
 
 from calib_store import audit, versions
-from calib_store.db import Store, StoreError, open_store
+from calib_store.db import Store, StoreError
 from calib_store.models import AuditEntry, User, Version
 from calib_store.users import add_user, authenticate, hash_password, verify_password
-from tests.calib_store.store_docs import stereo_doc, store
+from tests.calib_store.store_docs import reopen, stereo_doc
 
-__all__ = ["store"]
+
+@pytest.fixture
+def store(any_store: Store) -> Store:
+    """Every test of this module on SQLite and on PostgreSQL."""
+    return any_store
 
 
 def _save(store: Store, *, rig: str = "tank", medium: str = "air", **doc: float) -> int:
@@ -237,8 +240,8 @@ def test_passwords_are_scrypt_hashes_never_plain(store: Store) -> None:
         assert session.scalar(select(AuditEntry).where(AuditEntry.action == "user.add"))
 
 
-def test_a_second_process_view_sees_committed_versions_only(store: Store, tmp_path: Path) -> None:
-    other = open_store(tmp_path)
+def test_a_second_handle_sees_committed_versions_only(store: Store) -> None:
+    other = reopen(store)
     with store.transaction() as session:
         versions.save_version(session, "tank", "stereo", "air", stereo_doc(), created_by="a")
         with other.sessions() as reader:
