@@ -127,18 +127,31 @@ def add_parser(commands: Any) -> None:
 
 def _run(args: argparse.Namespace, run: Callable[..., Any]) -> int:
     """Open the store, run the sub-command, print its result; StoreError -> CliError."""
+    from sqlalchemy.exc import DBAPIError, SQLAlchemyError
+
     from calib_store.db import StoreError
 
     data_dir = args.data_dir or Path(os.environ.get("VERGECAL_DATA_DIR") or DEFAULT_DATA_DIR)
     try:
         data, text = run(args, data_dir)
-    except (StoreError, ValueError) as exc:
-        raise CliError(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+    except (StoreError, ValueError) as exc:  # FormatError is a ValueError
+        raise CliError(_first_line(exc)) from None
+    except SQLAlchemyError as exc:
+        cause = exc.orig if isinstance(exc, DBAPIError) and exc.orig is not None else exc
+        raise CliError(f"database error in {data_dir}: {_first_line(cause)}") from None
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        raise CliError(f"{where}{exc.strerror or exc}") from None
     if args.json:
         print(json.dumps(data, allow_nan=False))
     else:
         print(text)
     return 0
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def _open(data_dir: Path) -> Store:
