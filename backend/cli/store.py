@@ -106,7 +106,11 @@ def add_parser(commands: Any) -> None:
     export.add_argument("--format", required=True, choices=FORMATS)
     export.add_argument("--out", required=True, type=Path, help="file (ros: folder) to write")
     imported = command(
-        "import", _import, "validate a calibration file and store it as a draft version", who
+        "import",
+        _import,
+        "validate a calibration file and store it as a draft version (the file itself kept as "
+        "its dataset)",
+        who,
     )
     imported.add_argument("path", type=Path)
     imported.add_argument("--rig", default=DEFAULT_RIG, help=f"default {DEFAULT_RIG}")
@@ -346,8 +350,8 @@ def _export(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
 def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
     from backend.cli.outputs import code_version
-    from calib_store import versions
-    from calib_store.formats import import_calibration
+    from calib_store import blobs, versions
+    from calib_store.formats import import_calibration, ros
 
     doc = import_calibration(args.path, args.format, medium=args.medium)
     provenance = doc.get("provenance")
@@ -355,7 +359,15 @@ def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
         provenance = {}
     metrics = {k: doc[k] for k in METRIC_KEYS if k in doc}
 
-    def work(session: Session, _store: Store) -> dict[str, Any]:
+    if args.path.is_dir():  # a ros export: the two camera_info files, not the rest of the folder
+        sources = [args.path / name for name in ros.FILES.values()]
+    else:
+        sources = [args.path]
+
+    def work(session: Session, store: Store) -> dict[str, Any]:
+        dataset = blobs.put_dataset(
+            session, store.blobs_dir, sources, notes=f"imported file(s) of {args.path.name}"
+        )
         version = versions.save_version(
             session,
             args.rig,
@@ -367,6 +379,7 @@ def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
             notes=args.notes or f"imported from {args.path.name}",
             code_version=str(provenance.get("code_version") or code_version()),
             verge_steps=doc.get("verge_steps"),
+            dataset=dataset,
         )
         return versions.version_dict(version)
 
