@@ -107,9 +107,8 @@ def test_export_each_format_and_import_back(cli: Cli, tmp_path: Path) -> None:
         assert shown["parameters"]["left"]["K"][0][0] == pytest.approx(1610.5)
         assert shown["parameters"]["T"] == pytest.approx([-0.29, 0.0, 0.0])
     assert cli.json("show", "5")["dataset"] is not None  # the imported file kept as a blob
-    assert (
-        cli.json("integrity")["blobs"] == 1 + 1 + 2 + 1 + 1
-    )  # a.json, opencv, ros (2 files), kalibr, json
+    # a.json, then the opencv, ros (2 files), kalibr and json exports
+    assert cli.json("integrity")["blobs"] == 6
     storage = cv2.FileStorage(str(tmp_path / "out-opencv"), cv2.FILE_STORAGE_READ)
     assert storage.getNode("M1").mat()[0, 0] == pytest.approx(1610.5)
     storage.release()
