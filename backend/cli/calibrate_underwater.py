@@ -95,9 +95,6 @@ def run_underwater(args: argparse.Namespace) -> int:
         raise CliError("--mask is for --method maris")
     air, board = _read_air(args.air)
 
-    import cv2
-
-    cv2.setLogLevel(0)  # silent: OpenCV's own lines about a corrupt image would break the one line
     from backend.calibration.underwater import scale_to_water
 
     if args.method == "scale":
@@ -119,8 +116,11 @@ def run_underwater(args: argparse.Namespace) -> int:
     data = {
         **stereo_model_to_dict(model),
         "underwater": details,
-        "air_calibration": str(Path(args.air).resolve()),
-        **run_record(),
+        "provenance": {
+            "air_calibration": str(Path(args.air).resolve()),
+            **({"pairs_folder": str(Path(args.pairs).resolve())} if args.pairs else {}),
+            **run_record(),
+        },
     }
     if emit(args, json.dumps(data, indent=2, allow_nan=False), data):
         rect = rectification(model)

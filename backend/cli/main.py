@@ -10,6 +10,7 @@ see ``CliError``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -39,6 +40,9 @@ def build_parser() -> OneLineParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``vergecal`` console script; returns the process exit code."""
+    # OpenCV's own log lines (a corrupt image, a codec warning) would break the one-line errors;
+    # read by OpenCV when it is first imported, which happens after this
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")
     args = build_parser().parse_args(argv)
     run: Runner = args.run
     try:

@@ -46,7 +46,7 @@ def test_json_and_out(state: RigState, method: str) -> None:
     assert data["model"] == MODEL[method]
     assert data["image_size"] == state.air.truth["left"]["image_size"]
     assert data["underwater"]["method"] == method
-    assert data["air_calibration"] == str(state.air_calib.resolve())
+    assert data["provenance"]["air_calibration"] == str(state.air_calib.resolve())
     assert data["argv"][:4] == ["vergecal", "calibrate", "underwater", "--air"]
     air = json.loads(state.air_calib.read_text(encoding="utf-8"))
     assert data["T"] == pytest.approx(air["T"], abs=1e-12)  # every method keeps the extrinsics
