@@ -25,7 +25,7 @@ from typing import Any
 
 from sqlalchemy import exists, func, select
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, defer
 
 from calib_store import audit
 from calib_store.db import StoreError
@@ -360,7 +360,12 @@ def list_versions(
     Raises:
         StoreError: a filter value outside its closed set, or an unknown rig.
     """
-    query = select(Version).order_by(Version.id)
+    # The documents stay in the database until a caller reads one (lists of years of versions).
+    query = (
+        select(Version)
+        .options(defer(Version.parameters), defer(Version.metrics))
+        .order_by(Version.id)
+    )
     for name, value, allowed in (("kind", kind, KINDS), ("medium", medium, MEDIA)):
         if value is not None:
             if value not in allowed:
