@@ -1,6 +1,6 @@
 """Online backup, restore and the integrity check of a SQLite store.
 
-A backup is a folder: ``store.sqlite`` (SQLite's online backup API, consistent while others
+A backup is a folder: ``vergecal.db`` (SQLite's online backup API, consistent while others
 write), ``blobs/`` (the blobs that copy lists, each checked against its hash) and
 ``backup.json`` (what it holds). It is built in a hidden temporary folder beside the target and
 renamed into place, so a failed backup leaves nothing. Restore refuses a store that holds

@@ -1,6 +1,6 @@
 """The store's database: an engine from a data directory or a URL, sessions, migrations to head.
 
-SQLite is the embedded default: ``DATA_DIR/store.sqlite``, every connection in WAL mode with a busy
+SQLite is the embedded default: ``DATA_DIR/vergecal.db``, every connection in WAL mode with a busy
 timeout and foreign keys on (set by a ``connect`` listener). A writer's transaction
 (``Store.transaction``) opens with ``BEGIN IMMEDIATE``, so two writers queue on the busy timeout
 instead of failing when a read turns into a write; readers (``Store.sessions``) use a plain
@@ -23,7 +23,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 log = logging.getLogger(__name__)
 
-DB_FILE = "store.sqlite"
+DB_FILE = "vergecal.db"
 """Name of the SQLite database file under the data directory."""
 
 BLOBS_DIR = "blobs"
@@ -86,7 +86,7 @@ class Store:
         engine: the SQLAlchemy engine (migrated to head).
         sessions: the session factory for readers.
         writers: the session factory for writers (``transaction``).
-        data_dir: the folder holding ``store.sqlite`` (when SQLite) and ``blobs/``.
+        data_dir: the folder holding ``vergecal.db`` (when SQLite) and ``blobs/``.
     """
 
     engine: Engine
@@ -121,7 +121,7 @@ def open_store(data_dir: str | Path, *, url: str | None = None, migrate: bool = 
     """Open (creating if needed) the store under ``data_dir`` and migrate it to head.
 
     Args:
-        data_dir: folder for ``store.sqlite`` and ``blobs/``; created if missing.
+        data_dir: folder for ``vergecal.db`` and ``blobs/``; created if missing.
         url: a database URL instead of the SQLite file (blobs stay under ``data_dir``).
         migrate: run the Alembic migrations up to head (the default).
 

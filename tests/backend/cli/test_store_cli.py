@@ -159,7 +159,7 @@ def test_data_dir_comes_from_the_environment(tmp_path: Path) -> None:
     )
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout) == []
-    assert (data / "store.sqlite").is_file()
+    assert (data / "vergecal.db").is_file()
 
 
 def test_a_damaged_database_or_an_unwritable_path_is_one_line(cli: Cli, tmp_path: Path) -> None:
@@ -168,7 +168,7 @@ def test_a_damaged_database_or_an_unwritable_path_is_one_line(cli: Cli, tmp_path
     blocker.write_text("x")
     assert "file" in cli.fails("export", "1", "--format", "json", "--out", str(blocker / "a.json"))
     cli.fails("backup", str(blocker / "bk"))
-    (cli.data_dir / "store.sqlite").write_bytes(b"this is not a database" * 1000)
-    for name in ("store.sqlite-wal", "store.sqlite-shm"):
+    (cli.data_dir / "vergecal.db").write_bytes(b"this is not a database" * 1000)
+    for name in ("vergecal.db-wal", "vergecal.db-shm"):
         (cli.data_dir / name).unlink(missing_ok=True)
     assert "database error" in cli.fails("list")
