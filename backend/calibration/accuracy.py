@@ -5,7 +5,7 @@ reference point (``position_m``, on its axis at camera height, near the image ce
 objects with an axis (bars, pipes), the point of the axis nearest to the top or bottom border that
 both cameras still see (``edge``), where an approximate lens or port model errs most. Each point is
 measured like ``vergecal measure`` does (SGBM window median), and compared with the true range to
-the object's surface facing the cameras.
+the object's surface facing the cameras (exact ray intersections for pipes and cones).
 
 The true pixels of a point come from the true in-air intrinsics, extrinsics and, in water, the
 true flat port (``backend.stereo.refraction``), all read from the truth.
@@ -86,17 +86,55 @@ def true_pixels(truth: dict[str, Any], side: str, points_left: np.ndarray) -> np
 
 
 def surface_range(obj: dict[str, Any], point: np.ndarray) -> float:
-    """True range to the object's surface facing the cameras on the ray through axis ``point``.
+    """True range to the object's surface facing the cameras, on the ray through axis ``point``.
 
-    The bars' front face is half a width nearer in depth; a round object's surface is one radius
-    nearer along the ray (the cone's radius at its centroid, a quarter of its height above the
-    base, is 3/4 of the base radius).
+    Pipes and cones: the exact intersection of the ray from the left camera centre with the
+    cylinder or the cone's lateral surface (the nearer root). Bars: their front face, half a width
+    nearer in depth than the axis (the face is square to the left camera's axis at verge 0).
     """
     distance = float(np.linalg.norm(point))
     if obj["kind"] == "bar":
         return distance * (point[2] - obj["width_m"] / 2) / point[2]
-    radius = obj["radius_m"] * (0.75 if obj["kind"] == "cone" else 1.0)
-    return distance - radius
+    u = np.asarray(point, dtype=np.float64) / distance
+    axis = np.asarray(obj["axis_direction"], dtype=np.float64)
+    axis /= np.linalg.norm(axis)
+    if obj["kind"] == "cone":
+        # apex A, half-angle tan = r / h; |w|^2 = (1 + k) (w.a)^2 on the surface, w = t u - A
+        apex = np.asarray(obj["centre_m"]) + obj["length_m"] * axis
+        k = (obj["radius_m"] / obj["length_m"]) ** 2
+        ua, aa = float(u @ axis), float(apex @ axis)
+        roots = _roots(
+            1.0 - (1.0 + k) * ua * ua,
+            -2.0 * float(u @ apex) + 2.0 * (1.0 + k) * ua * aa,
+            float(apex @ apex) - (1.0 + k) * aa * aa,
+        )
+        along = [aa - t * ua for t in roots]  # distance from the apex toward the base
+        hits = [t for t, s in zip(roots, along, strict=True) if 0.0 <= s <= obj["length_m"]]
+    else:
+        # cylinder through the axis point: |w - (w.a) a| = r, w = t u - C
+        centre = np.asarray(point, dtype=np.float64)
+        u_perp = u - (u @ axis) * axis
+        c_perp = centre - (centre @ axis) * axis
+        hits = _roots(
+            float(u_perp @ u_perp),
+            -2.0 * float(u_perp @ c_perp),
+            float(c_perp @ c_perp) - obj["radius_m"] ** 2,
+        )
+    positive = [t for t in hits if t > 0]
+    if not positive:
+        raise ValueError(f"the ray through {obj['name']}'s axis point misses its surface")
+    return float(min(positive))
+
+
+def _roots(a: float, b: float, c: float) -> list[float]:
+    """Real roots of a t^2 + b t + c = 0."""
+    if abs(a) < 1e-15:
+        return [-c / b] if b else []
+    disc = b * b - 4.0 * a * c
+    if disc < 0:
+        return []
+    root = np.sqrt(disc)
+    return [(-b - root) / (2.0 * a), (-b + root) / (2.0 * a)]
 
 
 def edge_point(truth: dict[str, Any], obj: dict[str, Any]) -> np.ndarray | None:

@@ -3,11 +3,13 @@
 Each camera looks into water through a flat port perpendicular to its optical axis
 (``backend.stereo.refraction``). The glass thickness and both refractive indices are known (the
 port's drawing, the water); the distance from the optical centre to the glass is what a drawing
-does not give precisely, so it is estimated per camera from in-water chessboard views: the port
-distance and every view's board pose minimise the reprojection error of the exact refractive
-projection (Levenberg-Marquardt, ``scipy.optimize.least_squares``), with the in-air ``K``, ``dist``
-and the in-air extrinsics ``R``, ``T`` held fixed. The result is a ``StereoModel`` with ports, which
-``backend.stereo`` rectifies and triangulates with the exact rays.
+does not give precisely, so it is estimated per camera from in-water chessboard views: the two
+port distance of a camera and every view's board pose minimise the reprojection error of the
+exact refractive projection in that camera (trust-region least squares,
+``scipy.optimize.least_squares``); the in-air ``K``, ``dist``, ``R``, ``T`` are held fixed, and the
+board poses the two cameras find separately, mapped through ``R``, ``T``, check the
+extrinsics. The result is a ``StereoModel`` with ports, which ``backend.stereo`` rectifies and
+triangulates with exact rays.
 """
 
 from __future__ import annotations
@@ -27,14 +29,15 @@ from backend.stereo.model import CameraIntrinsics, FlatPort, StereoModel
 from backend.stereo.refraction import pixel_rays, project_through_port
 
 DEFAULT_PORT = FlatPort(distance_m=0.03, thickness_m=0.008, n_glass=1.49, n_water=1.333)
-"""Start value and known constants of the tank rig's ports (ARCHITECTURE.md)."""
+"""Start value and known constants of the ports: the simulated tank rig's (ARCHITECTURE.md's rig
+description); a real port's thickness and glass come from its drawing."""
 
 DISTANCE_BOUNDS_M = (0.0, 0.3)
 """Port distances searched, metres."""
 
 MIN_VIEWS = 3
 MAX_EVALUATIONS = 200
-"""Cap of least-squares iterations per camera (it converges in 10-20)."""
+"""Cap of least-squares evaluations of a port fit (with Jacobian scaling it needs about 10)."""
 
 
 class RefractiveError(ValueError):
@@ -47,7 +50,8 @@ class PortFit:
 
     Attributes:
         distance_m: optical centre to the inner glass face, metres.
-        distance_sigma_m: its 1-sigma standard deviation (from the Jacobian and the residual RMS).
+        distance_sigma_m: its 1-sigma standard deviation (from the Jacobian and the residual RMS;
+            the in-air intrinsics' own uncertainty is not in it).
         rms_px: reprojection RMS of the refractive model over the views used, pixels.
         pinhole_rms_px: reprojection RMS of the paraxial pinhole (focal x n_water, the `scale`
             approximation) on the same views, poses refitted, pixels: what refraction explains.
@@ -57,7 +61,7 @@ class PortFit:
     distance_m: float
     distance_sigma_m: float
     rms_px: float
-    pinhole_rms_px: float
+    pinhole_rms_px: float | None
     per_view_rms_px: dict[str, float]
 
     def to_dict(self) -> dict[str, object]:
@@ -74,9 +78,9 @@ class RefractiveCalibration:
         left: the left camera's port fit.
         right: the right camera's port fit.
         views_used: names of the views seen whole by both cameras and used.
-        stereo_residual_mm: median distance between each view's board origin seen by the left
-            camera and by the right camera mapped through the in-air extrinsics, millimetres: how
-            well the kept extrinsics agree with the water views.
+        stereo_residual_mm: median distance between each view's board origin fitted by the left
+            camera and by the right camera, mapped through the in-air extrinsics,
+            millimetres: how well the kept extrinsics agree with the water views.
         stereo_residual_deg: the same for the board orientation, degrees.
     """
 
@@ -135,21 +139,31 @@ def calibrate_refractive(
         )
     names = tuple(v.name for v in usable)
     objects = board.object_points().astype(np.float64)
-    fits, poses = [], []
-    for camera, side in ((air.left, "left"), (air.right, "right")):
-        corners = [
-            np.asarray(getattr(v, side).corners, dtype=np.float64).reshape(-1, 2) for v in usable
-        ]
-        fit, camera_poses = _fit_port(camera, corners, objects, names, port)
-        fits.append(fit)
-        poses.append(camera_poses)
+    identity, zero = np.eye(3), np.zeros(3)
+    observers = [
+        _Observer(
+            camera,
+            [np.asarray(getattr(v, side).corners, np.float64).reshape(-1, 2) for v in usable],
+            identity,
+            zero,
+        )
+        for camera, side in ((air.left, "left"), (air.right, "right"))
+    ]
+    # each camera on its own, with its own board poses: fitted together through the in-air R, T,
+    # the port distances would absorb the extrinsics' error (see docs/calibration.md)
+    solutions = [_solve([o], objects, port) for o in observers]
+    fits = [
+        _port_fit(o, sol.distances_m[0], sol.sigmas_m[0], sol.residuals_px[0], names, port,
+                  objects)
+        for o, sol in zip(observers, solutions, strict=True)
+    ]  # fmt: skip
     model = dataclasses.replace(
         air,
         medium="water",
         left=_with_port(air.left, port, fits[0].distance_m),
         right=_with_port(air.right, port, fits[1].distance_m),
     )
-    residual_mm, residual_deg = _stereo_residual(air, poses[0], poses[1])
+    residual_mm, residual_deg = _stereo_residual(air, solutions[0].poses, solutions[1].poses)
     return RefractiveCalibration(
         model=model,
         left=fits[0],
@@ -174,7 +188,12 @@ def with_ports(air: StereoModel, ports: StereoModel) -> StereoModel:
         raise RefractiveError("give an in-air calibration and a refractive one to take ports from")
     for side in ("left", "right"):
         a, p = getattr(air, side), getattr(ports, side)
-        if a.K != p.K or a.dist != p.dist or air.image_size != ports.image_size:
+        if air.image_size != ports.image_size:
+            raise RefractiveError(
+                f"the image sizes differ ({air.image_size} and {ports.image_size}): the ports "
+                f"were fitted for other cameras"
+            )
+        if a.K != p.K or a.dist != p.dist:
             raise RefractiveError(
                 f"the {side} camera's intrinsics differ between the two calibrations: the ports "
                 f"were fitted for other intrinsics"
@@ -196,68 +215,111 @@ Pose = tuple[np.ndarray, np.ndarray]
 """(rvec (3,), tvec (3,)) of the board in a camera frame, metres."""
 
 
-def _fit_port(
-    camera: CameraIntrinsics,
-    corners: list[np.ndarray],
-    objects: np.ndarray,
-    names: tuple[str, ...],
-    port: FlatPort,
-) -> tuple[PortFit, list[Pose]]:
-    """Port distance + board poses of one camera by least squares on the refractive reprojection."""
-    start = _with_port(camera, port, port.distance_m)
-    initial = [_central_pose(start, c, objects) for c in corners]
-    n_views, n_points = len(corners), len(objects)
-    observed = np.concatenate(corners).ravel()
+@dataclass(frozen=True)
+class _Observer:
+    """One camera in a port fit: its corners per view and its pose in the fit's reference frame."""
+
+    camera: CameraIntrinsics
+    corners: list[np.ndarray]
+    R_cam_ref: np.ndarray
+    T_cam_ref: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Solution:
+    distances_m: np.ndarray
+    sigmas_m: np.ndarray
+    residuals_px: list[np.ndarray]  # per observer: (V, N, 2)
+    poses: list[Pose]  # board -> reference frame, per view
+
+
+def _solve(observers: list[_Observer], objects: np.ndarray, port: FlatPort) -> _Solution:
+    """Port distances of the observers and one board pose per view, by least squares.
+
+    The unknowns are each observer's port distance and, per view, the board's pose in the
+    reference frame (the first observer's camera frame); observer ``c`` sees the board at
+    ``R_cam_ref (R_v X + t_v) + T_cam_ref``. The residuals are the reprojection errors of the exact
+    refractive projection, pixels. Parameters are scaled by the Jacobian's columns (metres and
+    radians differ by orders of magnitude in their effect), and a fit that stops without
+    converging raises ``RefractiveError``.
+    """
+    first = observers[0]
+    initial = [
+        _central_pose(_with_port(first.camera, port, port.distance_m), c, objects)
+        for c in first.corners
+    ]
+    n_obs, n_views, n_points = len(observers), len(first.corners), len(objects)
+    observed = [np.concatenate(o.corners).ravel() for o in observers]
+    block = 2 * n_views * n_points
 
     def residuals(x: np.ndarray) -> np.ndarray:
-        cam = _with_port(camera, port, float(x[0]))
-        poses = x[1:].reshape(n_views, 6)
+        poses = x[n_obs:].reshape(n_views, 6)
         rotations = np.stack([np.asarray(cv2.Rodrigues(p[:3])[0], np.float64) for p in poses])
-        points = np.einsum("vij,nj->vni", rotations, objects) + poses[:, None, 3:]
-        projected = project_through_port(cam, points.reshape(-1, 3)).ravel()
-        return np.nan_to_num(projected - observed, nan=1e3)
+        reference = np.einsum("vij,nj->vni", rotations, objects) + poses[:, None, 3:]
+        out = np.empty(n_obs * block)
+        for j, o in enumerate(observers):
+            points = reference.reshape(-1, 3) @ o.R_cam_ref.T + o.T_cam_ref
+            cam = _with_port(o.camera, port, float(x[j]))
+            projected = project_through_port(cam, points).ravel()
+            out[j * block : (j + 1) * block] = projected - observed[j]
+        return np.nan_to_num(out, nan=1e3)
 
-    sparsity = lil_matrix((2 * n_views * n_points, 1 + 6 * n_views), dtype=int)
-    sparsity[:, 0] = 1
-    for k in range(n_views):
-        sparsity[2 * k * n_points : 2 * (k + 1) * n_points, 1 + 6 * k : 7 + 6 * k] = 1
-    x0 = np.concatenate([[port.distance_m], *[np.concatenate(p) for p in initial]])
+    sparsity = lil_matrix((n_obs * block, n_obs + 6 * n_views), dtype=int)
+    for j in range(n_obs):
+        sparsity[j * block : (j + 1) * block, j] = 1
+        for k in range(n_views):
+            rows = slice(j * block + 2 * k * n_points, j * block + 2 * (k + 1) * n_points)
+            sparsity[rows, n_obs + 6 * k : n_obs + 6 * k + 6] = 1
+    x0 = np.concatenate([[port.distance_m] * n_obs, *[np.concatenate(p) for p in initial]])
     lower = np.full_like(x0, -np.inf)
     upper = np.full_like(x0, np.inf)
-    lower[0], upper[0] = DISTANCE_BOUNDS_M
-    x0[0] = np.clip(x0[0], *DISTANCE_BOUNDS_M)
+    lower[:n_obs], upper[:n_obs] = DISTANCE_BOUNDS_M
+    x0[:n_obs] = np.clip(x0[:n_obs], *DISTANCE_BOUNDS_M)
     solution = least_squares(
         residuals,
         x0,
         jac_sparsity=sparsity,
         bounds=(lower, upper),
         method="trf",
-        ftol=1e-10,
-        xtol=1e-10,
+        x_scale="jac",
         max_nfev=MAX_EVALUATIONS,
     )
-    r = solution.fun.reshape(n_views, n_points, 2)
-    per_view = np.sqrt(np.mean(np.sum(r * r, axis=2), axis=1))
-    dof = max(r.size - len(x0), 1)
-    sigma2 = float(np.sum(r * r)) / dof
+    if solution.status <= 0:
+        raise RefractiveError(f"the port fit did not converge: {solution.message}")
+    r = solution.fun
+    sigma2 = float(r @ r) / max(r.size - len(x0), 1)
     jac = solution.jac.toarray() if hasattr(solution.jac, "toarray") else solution.jac
-    try:
-        covariance = np.linalg.inv(jac.T @ jac) * sigma2
-        distance_sigma = float(np.sqrt(max(covariance[0, 0], 0.0)))
-    except np.linalg.LinAlgError:
-        distance_sigma = float("inf")
-    fit = PortFit(
-        distance_m=float(solution.x[0]),
-        distance_sigma_m=distance_sigma,
-        rms_px=float(np.sqrt(np.mean(np.sum(r * r, axis=2)))),
-        pinhole_rms_px=_paraxial_pinhole_rms(camera, port, corners, objects),
+    covariance = np.linalg.pinv(jac.T @ jac) * sigma2
+    return _Solution(
+        distances_m=solution.x[:n_obs].copy(),
+        sigmas_m=np.sqrt(np.clip(np.diag(covariance)[:n_obs], 0.0, None)),
+        residuals_px=[r[j * block : (j + 1) * block].reshape(n_views, n_points, 2)
+                      for j in range(n_obs)],
+        poses=[
+            (solution.x[n_obs + 6 * k : n_obs + 6 * k + 3].copy(),
+             solution.x[n_obs + 6 * k + 3 : n_obs + 6 * k + 6].copy())
+            for k in range(n_views)
+        ],
+    )  # fmt: skip
+
+
+def _port_fit(
+    observer: _Observer,
+    distance_m: float,
+    sigma_m: float,
+    residuals: np.ndarray,
+    names: tuple[str, ...],
+    port: FlatPort,
+    objects: np.ndarray,
+) -> PortFit:
+    per_view = np.sqrt(np.mean(np.sum(residuals * residuals, axis=2), axis=1))
+    return PortFit(
+        distance_m=float(distance_m),
+        distance_sigma_m=float(sigma_m),
+        rms_px=float(np.sqrt(np.mean(np.sum(residuals * residuals, axis=2)))),
+        pinhole_rms_px=_paraxial_pinhole_rms(observer.camera, port, observer.corners, objects),
         per_view_rms_px={n: float(v) for n, v in zip(names, per_view, strict=True)},
     )
-    poses = [
-        (solution.x[1 + 6 * k : 4 + 6 * k].copy(), solution.x[4 + 6 * k : 7 + 6 * k].copy())
-        for k in range(n_views)
-    ]
-    return fit, poses
 
 
 def _central_pose(camera: CameraIntrinsics, corners: np.ndarray, objects: np.ndarray) -> Pose:
@@ -274,7 +336,7 @@ def _central_pose(camera: CameraIntrinsics, corners: np.ndarray, objects: np.nda
 
 def _paraxial_pinhole_rms(
     camera: CameraIntrinsics, port: FlatPort, corners: list[np.ndarray], objects: np.ndarray
-) -> float:
+) -> float | None:
     """Reprojection RMS of the in-air camera with its focal length x n_water (poses refitted)."""
     K = camera.K_array.copy()
     K[:2, :2] *= port.n_water
@@ -285,7 +347,7 @@ def _paraxial_pinhole_rms(
             continue
         projected, _ = cv2.projectPoints(objects, rvec, tvec, K, camera.dist_array)
         squares.append(np.sum((projected.reshape(-1, 2) - c) ** 2, axis=1))
-    return float(np.sqrt(np.mean(np.concatenate(squares)))) if squares else float("nan")
+    return float(np.sqrt(np.mean(np.concatenate(squares)))) if squares else None
 
 
 def _stereo_residual(air: StereoModel, left: list[Pose], right: list[Pose]) -> tuple[float, float]:

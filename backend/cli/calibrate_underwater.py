@@ -83,12 +83,18 @@ def run_underwater(args: argparse.Namespace) -> int:
     """Check the arguments, run the method, report and (with ``--out``) write the calibration."""
     if args.out and not Path(args.out).resolve().parent.is_dir():
         raise CliError(f"--out: no such folder {Path(args.out).resolve().parent}")
-    if not 1.0 <= args.n_water < 2.0:
-        raise CliError(f"--n-water must be in [1, 2), got {args.n_water}")
+    if not 1.0 < args.n_water < 2.0:
+        raise CliError(f"--n-water must be in (1, 2), got {args.n_water}")
     if args.method == "scale" and (args.pairs or args.mask):
         raise CliError("--method scale takes no --pairs or --mask")
     if args.port_from and (args.method != "refractive" or args.pairs):
         raise CliError("--port-from is for --method refractive, instead of --pairs")
+    ignored = _options_ignored(args)
+    if ignored:
+        raise CliError(
+            f"{', '.join(ignored)} {'does' if len(ignored) == 1 else 'do'} not apply to "
+            f"--method {args.method}{' with --port-from' if args.port_from else ''}"
+        )
     if args.method != "scale" and not (args.pairs or args.port_from):
         raise CliError(f"--method {args.method} needs --pairs DIR")
     if args.method != "maris" and args.mask:
@@ -98,7 +104,7 @@ def run_underwater(args: argparse.Namespace) -> int:
     from backend.calibration.underwater import scale_to_water
 
     if args.method == "scale":
-        model = scale_to_water(air, n_water=args.n_water)
+        model = scale_to_water(air, n_water=args.n_water)  # n_water checked above
         details: dict[str, Any] = {"method": "scale", "n_water": args.n_water}
     elif args.method == "maris":
         model, details = _maris(args, air)
@@ -133,6 +139,32 @@ def run_underwater(args: argparse.Namespace) -> int:
         if args.out:
             print(f"wrote {args.out}")
     return 0
+
+
+MARIS_OPTIONS = {"search": "fast", "dk_max": 0.3, "dk_step": 0.006, "range": "1,6"}
+REFRACTIVE_OPTIONS = {
+    "board": None,
+    "square": None,
+    "port_thickness": 0.008,
+    "n_glass": 1.49,
+    "port_distance": 0.03,
+    "window": 5,
+    "cache": None,
+}
+
+
+def _options_ignored(args: argparse.Namespace) -> list[str]:
+    """The method-specific options given a non-default value that the chosen method would ignore."""
+    unused = dict(MARIS_OPTIONS) if args.method != "maris" else {}
+    if args.method != "refractive" or args.port_from:
+        unused.update(REFRACTIVE_OPTIONS)
+    if args.port_from:
+        unused["n_water"] = 1.333  # the ports carry their own water index
+    return [
+        "--" + name.replace("_", "-")
+        for name, default in unused.items()
+        if getattr(args, name) != default
+    ]
 
 
 def _read_air(path: str) -> tuple[Any, Any]:
@@ -243,7 +275,11 @@ def _refractive(args: argparse.Namespace, air: Any, board: Any) -> tuple[Any, di
             raise CliError(f"--port-from: {exc}") from exc
         except RefractiveError as exc:
             raise CliError(f"--port-from {args.port_from}: {exc}") from exc
-        return model, {"method": "refractive", "ports_from": str(Path(args.port_from).resolve())}
+        return model, {
+            "method": "refractive",
+            "ports_from": str(Path(args.port_from).resolve()),
+            "n_water": model.left.port.n_water if model.left.port else None,
+        }
 
     if (args.board is None) != (args.square is None):
         raise CliError("give --board and --square together (or neither: the air board)")
@@ -294,10 +330,11 @@ def _summary(details: dict[str, Any]) -> list[str]:
     lines = []
     for side in ("left", "right"):
         fit = details[side]
+        pinhole = fit["pinhole_rms_px"]
         lines.append(
             f"{side} port distance {1000 * fit['distance_m']:.2f} +- "
             f"{1000 * fit['distance_sigma_m']:.2f} mm, reprojection {fit['rms_px']:.3f} px "
-            f"(paraxial pinhole {fit['pinhole_rms_px']:.3f} px)"
+            f"(paraxial pinhole {'n/a' if pinhole is None else f'{pinhole:.3f}'} px)"
         )
     lines.append(
         f"{len(details['views_used'])} views; in-air extrinsics vs water views: "

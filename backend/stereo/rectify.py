@@ -97,6 +97,7 @@ def _cached_rectification(model: StereoModel) -> Rectification:
         R1, R2, *_ = cv2.stereoRectify(
             K1, np.zeros(5), K2, np.zeros(5), size, R, T, flags=cv2.CALIB_ZERO_DISPARITY
         )
+        _require_horizontal(R2 @ T)
         P1, P2 = _refractive_projections(model, R1, R2, T)
         maps = [
             _refractive_map(c, Rr, P, size)
@@ -122,9 +123,7 @@ def _cached_rectification(model: StereoModel) -> Rectification:
     for a in (R1, R2, P1, P2):
         a.setflags(write=False)
     if P2[1, 3] != 0.0 or P2[0, 3] >= 0.0:
-        raise ValueError(
-            "the right camera must sit to the right of the left one (a horizontal pair, T along -x)"
-        )
+        _require_horizontal(np.zeros(3))
     return Rectification(
         R1=R1,
         R2=R2,
@@ -155,6 +154,23 @@ def rectify_pair(
     for image, (mx, my) in ((left, rect.map_left), (right, rect.map_right)):
         out.append(cv2.remap(image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT))
     return out[0], out[1]
+
+
+HORIZONTAL_TOLERANCE = 1e-3
+"""Largest share of the rectified baseline allowed off the x axis."""
+
+
+def _require_horizontal(T_rect: np.ndarray) -> None:
+    """Refuse a pair whose rectified baseline ``T_rect`` (3,) is not along -x."""
+    length = float(np.linalg.norm(T_rect))
+    if (
+        length == 0.0
+        or T_rect[0] >= 0.0
+        or np.hypot(T_rect[1], T_rect[2]) > (HORIZONTAL_TOLERANCE * length)
+    ):
+        raise ValueError(
+            "the right camera must sit to the right of the left one (a horizontal pair, T along -x)"
+        )
 
 
 def _project(points: np.ndarray, P: np.ndarray) -> np.ndarray:

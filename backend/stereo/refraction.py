@@ -84,6 +84,8 @@ def pixel_rays(camera: CameraIntrinsics, pixels: np.ndarray) -> tuple[np.ndarray
         unit directions, camera frame, metres.
     """
     pts = np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
+    if len(pts) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3))
     norm = cv2.undistortPointsIter(
         pts, camera.K_array, camera.dist_array, np.eye(3), np.eye(3), UNDISTORT_CRITERIA
     ).reshape(-1, 2)

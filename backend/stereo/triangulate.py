@@ -49,16 +49,20 @@ def triangulate_rectified(
         disparity: (N,) positive disparities, rectified pixels.
 
     Returns:
-        (N, 3) float64 points in the left camera frame, metres (NaN where a ray has no solution).
+        (N, 3) float64 points in the left camera frame, metres; NaN where the disparity is not
+        positive, the rays do not meet, or they meet behind the cameras.
     """
     rect = rectification(model)
-    x, y, d = (np.asarray(a, dtype=np.float64).ravel() for a in (x, y, disparity))
+    x, y, raw = (np.asarray(a, dtype=np.float64).ravel() for a in (x, y, disparity))
+    d = np.where(raw > 0, raw, np.nan)
     f, cx, cy = rect.focal_px, float(rect.P1[0, 2]), float(rect.P1[1, 2])
     if not model.refractive:
         z = f * rect.baseline_m / d
         rectified = np.stack([(x - cx) * z / f, (y - cy) * z / f, z])
         return np.asarray((rect.R1.T @ rectified).T)
-    return _refractive_points(model, rect, x, y, d)
+    points = _refractive_points(model, rect, x, y, d)
+    points[~(points[:, 2] > 0)] = np.nan
+    return points
 
 
 def _refractive_points(
