@@ -286,6 +286,13 @@ def _solve(observers: list[_Observer], objects: np.ndarray, port: FlatPort) -> _
     )
     if solution.status <= 0:
         raise RefractiveError(f"the port fit did not converge: {solution.message}")
+    at_bound = [d for d in solution.x[:n_obs] if min(abs(d - b) for b in DISTANCE_BOUNDS_M) < 1e-4]
+    if at_bound:
+        raise RefractiveError(
+            f"the port distance ran to the edge of its range {DISTANCE_BOUNDS_M} m "
+            f"({1000 * at_bound[0]:.1f} mm): are these in-water views of this rig, taken without "
+            f"moving the cameras since the air calibration?"
+        )
     r = solution.fun
     sigma2 = float(r @ r) / max(r.size - len(x0), 1)
     jac = solution.jac.toarray() if hasattr(solution.jac, "toarray") else solution.jac

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from backend.cli import calibrate_curve, calibrate_underwater
-from backend.cli.errors import CliError, board_size
+from backend.cli.errors import CliError, board_size, square_size, subpix_window
 from backend.cli.inputs import detect, pair_listing
 from backend.cli.outputs import emit, run_record
 
@@ -104,10 +104,8 @@ def _read_calibration(path: str) -> Any:
 def run_stereo(args: argparse.Namespace) -> int:
     """Detect, solve, report and (with ``--out``) write a stereo calibration."""
     cols, rows = board_size(args.board)
-    if not args.square > 0:
-        raise CliError(f"--square must be a positive length in metres, got {args.square}")
-    if args.window < 1:
-        raise CliError(f"--window must be at least 1, got {args.window}")
+    square_size(args.square)
+    subpix_window(args.window)
     if args.out and not Path(args.out).resolve().parent.is_dir():
         raise CliError(f"--out: no such folder {Path(args.out).resolve().parent}")
 
@@ -224,10 +222,8 @@ def _fit_verged(args: argparse.Namespace) -> int:
     positions = _positions(args.position)
     if args.board is not None:
         cols, rows = board_size(args.board)
-        if not args.square > 0:
-            raise CliError(f"--square must be a positive length in metres, got {args.square}")
-    if args.window < 1:
-        raise CliError(f"--window must be at least 1, got {args.window}")
+        square_size(args.square)
+    subpix_window(args.window)
     intrinsics = _read_calibration(args.intrinsics)
     listings = [(steps, folder, pair_listing(folder)) for steps, folder in positions]
 

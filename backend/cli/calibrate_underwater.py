@@ -11,11 +11,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
-from backend.cli.errors import CliError, board_size
+from backend.cli.errors import CliError, board_size, square_size, subpix_window
 from backend.cli.inputs import detect, pair_listing
 from backend.cli.outputs import emit, run_record
 
@@ -113,12 +112,7 @@ def run_underwater(args: argparse.Namespace) -> int:
 
     from backend.stereo import rectification, stereo_model_to_dict
 
-    if details.get("on_boundary"):
-        print(
-            f"vergecal: warning: the maris minimum lies on the edge of the search range "
-            f"({', '.join(details['boundary'])}): widen --dk-max",
-            file=sys.stderr,
-        )
+    # maris logs its own warning when the minimum lies on the search range's edge
     data = {
         **stereo_model_to_dict(model),
         "underwater": details,
@@ -285,8 +279,7 @@ def _refractive(args: argparse.Namespace, air: Any, board: Any) -> tuple[Any, di
         raise CliError("give --board and --square together (or neither: the air board)")
     if args.board is not None:
         cols, rows = board_size(args.board)
-        if not args.square > 0:
-            raise CliError(f"--square must be a positive length in metres, got {args.square}")
+        square_size(args.square)
         board = ChessBoard(cols, rows, args.square)
     if board is None:
         raise CliError(f"{args.air} names no chessboard: give --board and --square")
@@ -294,8 +287,7 @@ def _refractive(args: argparse.Namespace, air: Any, board: Any) -> tuple[Any, di
         raise CliError("--port-thickness must be in (0, 0.2) m and --n-glass in [1, 4)")
     if not 0 <= args.port_distance < 0.3:
         raise CliError(f"--port-distance must be in [0, 0.3) m, got {args.port_distance}")
-    if args.window < 1:
-        raise CliError(f"--window must be at least 1, got {args.window}")
+    subpix_window(args.window)
     port = FlatPort(args.port_distance, args.port_thickness, args.n_glass, args.n_water)
     pairs = pair_listing(args.pairs)
     run = detect(args.pairs, pairs, board, window=args.window, cache_dir=args.cache)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from typing import NoReturn
 
 EXIT_BAD_INPUT = 2
@@ -32,3 +33,35 @@ def board_size(text: str) -> tuple[int, int]:
     if cols < 2 or rows < 2:
         raise CliError(f"--board needs at least 2x2 inner corners, got {text!r}")
     return cols, rows
+
+
+MAX_SQUARE = 10.0
+"""Largest ``--square`` accepted, in the unit of the board (metres, or 1.0 for unit squares)."""
+
+MAX_SUBPIX_WINDOW = 50
+"""Largest cornerSubPix half window, pixels (beyond it the refinement mixes neighbouring corners
+and OpenCV rejects windows larger than the image)."""
+
+
+def square_size(value: float) -> float:
+    """``--square``: a finite positive length of at most ``MAX_SQUARE``.
+
+    Raises:
+        CliError: zero, negative, NaN, infinite or absurdly large.
+    """
+    if not (math.isfinite(value) and 0.0 < value <= MAX_SQUARE):
+        raise CliError(
+            f"--square must be a positive length in metres (at most {MAX_SQUARE:g}), got {value}"
+        )
+    return value
+
+
+def subpix_window(value: int) -> int:
+    """``--window``: the cornerSubPix half window, 1 to ``MAX_SUBPIX_WINDOW`` pixels.
+
+    Raises:
+        CliError: out of that range.
+    """
+    if not 1 <= value <= MAX_SUBPIX_WINDOW:
+        raise CliError(f"--window must be 1 to {MAX_SUBPIX_WINDOW} pixels, got {value}")
+    return value

@@ -46,6 +46,10 @@ def add_parser(commands: Any) -> None:
     parser.set_defaults(run=run_sensitivity)
 
 
+MAX_DISTANCE_M = 1000.0
+"""Farthest distance accepted: beyond it a stereo rig has nothing to say."""
+
+
 def _distances(text: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",")]
@@ -54,9 +58,12 @@ def _distances(text: str) -> list[float]:
             f"--distances must be comma-separated metres, e.g. {DEFAULT_DISTANCES}, got {text!r}"
         ) from None
     for z in values:
-        if not (math.isfinite(z) and z > 0.0):
-            raise CliError(f"--distances must all be positive numbers of metres, got {text!r}")
-    return values
+        if not (math.isfinite(z) and 0.0 < z <= MAX_DISTANCE_M):
+            raise CliError(
+                f"--distances must all be positive numbers of metres, at most "
+                f"{MAX_DISTANCE_M:g}, got {text!r}"
+            )
+    return sorted(set(values))
 
 
 def run_sensitivity(args: argparse.Namespace) -> int:

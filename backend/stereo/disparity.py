@@ -200,7 +200,8 @@ def rectified_disparity(
 
     Raises:
         ValueError: an image of another size than the calibration's, a model that does not
-            rectify to a horizontal pair, or a bad working range (one line each).
+            rectify to a horizontal pair, or a bad working range, e.g. one so near that its
+            disparities would not fit in the image (one line each).
     """
     width, height = model.image_size
     for side, image in (("left", left), ("right", right)):
@@ -211,6 +212,12 @@ def rectified_disparity(
             )
     rect = rectification(model)
     search = disparity_search(rect.focal_px, rect.baseline_m, range_m)
+    if search.min_disparity + search.num_disparities > width:
+        raise ValueError(
+            f"the working range {range_m[0]:g}-{range_m[1]:g} m needs disparities up to "
+            f"{search.min_disparity + search.num_disparities} px, more than the image's {width} "
+            f"px: raise the minimum depth"
+        )
     left_r, right_r = rectify_pair(model, left, right)
     disparity = compute_disparity(left_r, right_r, search=search, settings=settings)
     return RectifiedDisparity(rect=rect, disparity=disparity, search=search)
