@@ -19,7 +19,10 @@ from backend.cli.outputs import emit, run_record
 
 def add_parser(commands: Any) -> None:
     """Add ``calibrate`` and its sub-commands to the top-level sub-parser action ``commands``."""
-    calibrate = commands.add_parser("calibrate", help="calibrate the rig from chessboard views")
+    calibrate = commands.add_parser(
+        "calibrate",
+        help="calibrate the rig: chessboard stereo, verged model, underwater, distance curve",
+    )
     actions = calibrate.add_subparsers(dest="calibrate_command", metavar="CALIBRATE_COMMAND")
     actions.required = True
     stereo = actions.add_parser(
@@ -33,7 +36,10 @@ def add_parser(commands: Any) -> None:
         "--square", type=float, required=True, help="square size, metres (every output length)"
     )
     stereo.add_argument(
-        "--medium", choices=["air", "water"], default="air", help="what the views were taken in"
+        "--medium",
+        choices=["air", "water"],
+        default="air",
+        help="what the views were taken in (default air)",
     )
     stereo.add_argument("--out", help="write the calibration JSON file here (atomically)")
     stereo.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -155,21 +161,22 @@ def _print_summary(result: Any, out: str | None) -> None:
     print(
         f"{result.medium}: {len(result.views_used)} views, stereo RMS {result.rms_px:.3f} px "
         f"(left {result.left.rms_px:.3f}, right {result.right.rms_px:.3f}), baseline "
-        f"{result.baseline:.4f}, epipolar RMS {result.epipolar_rms_px:.3f} px "
+        f"{result.baseline:.4f} m, epipolar RMS {result.epipolar_rms_px:.3f} px "
         f"(mean |dy| {result.epipolar_mean_abs_px:.3f}); rejected: {rejected}"
     )
     if result.views_without_board:
         print(f"board not found in both images of: {', '.join(result.views_without_board)}")
     for side, cov in result.coverage.items():
-        low = f" (low: {', '.join(cov.low)})" if cov.low else ""
+        low = f" (too little spread in {', '.join(cov.low)}: add such poses)" if cov.low else ""
         print(
             f"coverage {side}: x {cov.x:.2f} y {cov.y:.2f} size {cov.size:.2f} "
             f"skew {cov.skew:.2f}{low}"
         )
     errors = ", ".join(
-        f"{r.distance:g}: {r.sigma:.3g} ({r.percent:.2f}%)" for r in result.uncertainty.range_error
+        f"{r.distance:g} m: {1000 * r.sigma:.3g} mm ({r.percent:.2f} %)"
+        for r in result.uncertainty.range_error
     )
-    print(f"expected range error (1 sigma) at distance: {errors}")
+    print(f"expected range error (1 sigma): {errors}")
     if result.water_air_focal_ratio is not None:
         print(f"water/air focal ratio {result.water_air_focal_ratio:.4f}")
     if out:

@@ -65,7 +65,10 @@ def add_parser(actions: Any) -> None:
         "--n-glass", type=float, default=1.49, help="refractive index of the glass (1.49)"
     )
     refractive.add_argument(
-        "--port-distance", type=float, default=0.03, help="start value of the port distance, m"
+        "--port-distance",
+        type=float,
+        default=0.03,
+        help="start value of the port distance, m (0.03)",
     )
     refractive.add_argument(
         "--port-from",
