@@ -47,7 +47,7 @@ def test_json_and_out(state: RigState, method: str) -> None:
     assert data["image_size"] == state.air.truth["left"]["image_size"]
     assert data["underwater"]["method"] == method
     assert data["provenance"]["air_calibration"] == str(state.air_calib.resolve())
-    assert data["argv"][:4] == ["vergecal", "calibrate", "underwater", "--air"]
+    assert data["provenance"]["argv"][:4] == ["vergecal", "calibrate", "underwater", "--air"]
     air = json.loads(state.air_calib.read_text(encoding="utf-8"))
     assert data["T"] == pytest.approx(air["T"], abs=1e-12)  # every method keeps the extrinsics
     assert data["baseline_m"] == pytest.approx(air["baseline_m"], abs=1e-12)
@@ -247,7 +247,7 @@ def _bad(state: RigState, tmp: Path, case: str) -> list[str | Path]:
         ("board never found", "need 3 or more"),
         ("mask of the wrong size", "is 320x240, the calibration is 646x482"),
         ("pair mask of the wrong size", "is 320x240, the calibration is 646x482"),
-        ("n-water 3", "--n-water must be in [1, 2)"),
+        ("n-water 3", "--n-water must be in (1, 2)"),
         ("range 5,1", "--range must be 0 < MIN < MAX"),
         ("board without square", "give --board and --square together"),
     ],
