@@ -16,6 +16,7 @@ from sqlalchemy import (
     JSON,
     CheckConstraint,
     DateTime,
+    Float,
     ForeignKey,
     Index,
     Integer,
@@ -248,3 +249,73 @@ def _refuse_changes(_mapper: Any, _connection: Any, version: Version) -> None:
             f"version {version.id} is immutable (tried to change {', '.join(changed)}): "
             "derive a new version instead"
         )
+
+
+LEVELS = ("warning", "critical")
+
+
+class TelemetrySample(Base):
+    """One telemetry reading: UTC time in float seconds since the epoch, source, channel, value.
+
+    Time is a float (seconds, UTC epoch), not a timestamp: the chart query buckets it with plain
+    arithmetic in SQL on SQLite and PostgreSQL alike, it is 8 bytes, compares fast in the index,
+    and costs no datetime conversion per row on write or read (hundreds of thousands per query).
+    """
+
+    __tablename__ = "telemetry_samples"
+    __table_args__ = (Index("ix_telemetry_samples_series", "source", "channel", "time"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    time: Mapped[float] = mapped_column(Float)
+    source: Mapped[str] = mapped_column(String(60))
+    channel: Mapped[str] = mapped_column(String(60))
+    value: Mapped[float] = mapped_column(Float)
+
+
+class Dive(Base):
+    """A dive of a rig: start, end (None while running), the active calibration at its start."""
+
+    __tablename__ = "dives"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    rig_id: Mapped[int] = mapped_column(ForeignKey("rigs.id"), index=True)
+    started_at: Mapped[datetime.datetime] = mapped_column(UTCDateTime)
+    ended_at: Mapped[datetime.datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    calibration_version_id: Mapped[int | None] = mapped_column(
+        ForeignKey("calibration_versions.id"), nullable=True
+    )
+    notes: Mapped[str] = mapped_column(Text, default="")
+    created_by: Mapped[str] = mapped_column(String(120))
+
+    rig: Mapped[Rig] = relationship(lazy="joined", innerjoin=True)
+
+
+class DiveEvent(Base):
+    """A line of a dive's log: when, what kind (``note``, ``verge``, ``alarm`` ...), text, who."""
+
+    __tablename__ = "dive_events"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    dive_id: Mapped[int] = mapped_column(ForeignKey("dives.id"), index=True)
+    at: Mapped[datetime.datetime] = mapped_column(UTCDateTime)
+    kind: Mapped[str] = mapped_column(String(40))
+    text: Mapped[str] = mapped_column(Text, default="")
+    by: Mapped[str] = mapped_column(String(120))
+
+
+class Alarm(Base):
+    """An alarm: raised by a rule at a level with a value, acknowledged (by whom), cleared."""
+
+    __tablename__ = "alarms"
+    __table_args__ = (CheckConstraint(_one_of("level", LEVELS), name="level"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    rule: Mapped[str] = mapped_column(String(120), index=True)
+    level: Mapped[str] = mapped_column(String(10))
+    value: Mapped[float | None] = mapped_column(Float, nullable=True)
+    message: Mapped[str] = mapped_column(Text, default="")
+    dive_id: Mapped[int | None] = mapped_column(ForeignKey("dives.id"), nullable=True, index=True)
+    raised_at: Mapped[datetime.datetime] = mapped_column(UTCDateTime)
+    acknowledged_by: Mapped[str | None] = mapped_column(String(120), nullable=True)
+    acknowledged_at: Mapped[datetime.datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    cleared_at: Mapped[datetime.datetime | None] = mapped_column(UTCDateTime, nullable=True)
