@@ -17,7 +17,6 @@ import json
 import os
 import shutil
 import sqlite3
-import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +25,7 @@ from sqlalchemy import func, select
 
 from calib_store import blobs
 from calib_store.db import BLOBS_DIR, DB_FILE, Store, StoreError, open_store
+from calib_store.formats.common import make_temp_folder, umask_mode
 from calib_store.models import Blob, Dataset, Rig, User, Version
 
 MANIFEST = "backup.json"
@@ -54,16 +54,21 @@ class IntegrityReport:
 def backup(store: Store, dest: str | Path) -> BackupReport:
     """Write a consistent copy of the store (database and blobs) to the new folder ``dest``.
 
+    The parent of ``dest`` must exist (it is not created); files and folders get the umask's
+    modes.
+
     Raises:
-        StoreError: not a SQLite store, ``dest`` exists and is not empty, or a write fails.
+        StoreError: not a SQLite store, ``dest`` exists and is not empty, its parent is missing,
+            or a write fails.
     """
     source = _sqlite_path(store)
     dest = Path(dest)
     if dest.exists() and (not dest.is_dir() or any(dest.iterdir())):
         raise StoreError(f"backup target {dest} exists and is not empty")
+    if not dest.resolve().parent.is_dir():
+        raise StoreError(f"cannot write the backup {dest}: no such folder {dest.resolve().parent}")
     try:
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(dir=dest.parent, prefix=f".{dest.name}.partial-"))
+        tmp = make_temp_folder(dest.parent, prefix=f".{dest.name}.partial-")
     except OSError as exc:
         raise StoreError(f"cannot write the backup {dest}: {exc.strerror or exc}") from None
     try:
@@ -83,6 +88,7 @@ def backup(store: Store, dest: str | Path) -> BackupReport:
             + "\n",
             encoding="utf-8",
         )
+        _follow_umask(tmp)
         if dest.exists():
             dest.rmdir()
         os.replace(tmp, dest)
@@ -156,6 +162,19 @@ def integrity(store: Store) -> IntegrityReport:
     return IntegrityReport(
         ok=not problems, problems=tuple(problems), versions=versions, blobs=count
     )
+
+
+def _follow_umask(folder: Path) -> None:
+    """Give the files (0o666) and folders (0o777) under ``folder`` the umask's modes.
+
+    The blobs are written with ``mkstemp`` (0o600); a backup is read by whoever restores it.
+    """
+    file_mode, folder_mode = umask_mode(), umask_mode(folder=True)
+    for root, folders, files in os.walk(folder):
+        for name in folders:
+            Path(root, name).chmod(folder_mode)
+        for name in files:
+            Path(root, name).chmod(file_mode)
 
 
 def _sqlite_path(store: Store) -> Path:

@@ -67,10 +67,13 @@ class VersionDiff:
     parameters: tuple[Change, ...]
     metrics: tuple[Change, ...]
     range_changes: tuple[RangeChange, ...]
+    warnings: tuple[str, ...] = ()
+    """Why the range changes mislead (different media, a refractive model), one line each."""
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON object: ``parameters``, ``metrics``, ``range_changes`` lists."""
+        """A JSON object: ``warnings``, ``parameters``, ``metrics``, ``range_changes`` lists."""
         return {
+            "warnings": list(self.warnings),
             "parameters": [asdict(c) for c in self.parameters],
             "metrics": [asdict(c) for c in self.metrics],
             "range_changes": [asdict(c) for c in self.range_changes],
@@ -97,9 +100,11 @@ def diff_versions(
     Raises:
         StoreError: a stereo document lacks K, R or T in the expected shape.
     """
+    warnings: tuple[str, ...] = ()
     if _is_stereo(doc_a) and _is_stereo(doc_b):
         parameters = tuple(stereo_parameter_changes(doc_a, doc_b))
         ranges = tuple(range_changes(doc_a, doc_b, distances_m))
+        warnings = range_warnings(doc_a, doc_b)
     else:
         parameters = tuple(_leaf_changes(doc_a, doc_b))
         ranges = ()
@@ -107,7 +112,35 @@ def diff_versions(
         parameters=parameters,
         metrics=tuple(_leaf_changes(metrics_a or {}, metrics_b or {})),
         range_changes=ranges,
+        warnings=warnings,
     )
+
+
+def range_warnings(doc_a: dict[str, Any], doc_b: dict[str, Any]) -> tuple[str, ...]:
+    """Why the range changes of two stereo documents mislead, one line each (none: they don't).
+
+    The range model compares pinhole cameras in one medium: versions of different media (air vs
+    water) differ by the refraction, not by a calibration error, and a refractive model's ``K`` is
+    the in-air one (the flat port is left out of the model).
+    """
+    warnings = []
+    if doc_a.get("medium") != doc_b.get("medium"):
+        warnings.append(
+            f"A is {doc_a.get('medium')}, B is {doc_b.get('medium')}: "
+            "the range change compares different media"
+        )
+    refractive = [name for name, doc in (("A", doc_a), ("B", doc_b)) if _is_refractive(doc)]
+    if len(refractive) == 1:
+        warnings.append(
+            f"{refractive[0]} is refractive: its K is the in-air one, "
+            "the range model here ignores the port"
+        )
+    elif refractive:
+        warnings.append(
+            "A and B are refractive: their K is the in-air one, "
+            "the range model here ignores the port"
+        )
+    return tuple(warnings)
 
 
 def ypr_deg(R: np.ndarray) -> tuple[float, float, float]:
@@ -159,6 +192,10 @@ def range_changes(
         denominator = disparity + f_b * yaw_b
         z_b = f_b * B_b / denominator if denominator > 0 else math.inf
         yield RangeChange(distance_m=z, z_b_m=z_b, change_m=z_b - z, percent=100.0 * (z_b - z) / z)
+
+
+def _is_refractive(doc: dict[str, Any]) -> bool:
+    return doc.get("model") == "refractive"
 
 
 def _is_stereo(doc: dict[str, Any]) -> bool:

@@ -48,16 +48,16 @@ def add_parser(commands: Any) -> None:
         "store",
         help="calibration versions: list, diff, activate, roll back, export, import, back up",
         description="Manage the calibration versions of the service's data directory.",
+        parents=[_data_dir_parser(default=None)],
     )
-    common = argparse.ArgumentParser(add_help=False)
-    common.add_argument(
-        "--data-dir",
-        type=Path,
-        help=f"data directory (default: $VERGECAL_DATA_DIR, else {DEFAULT_DATA_DIR})",
-    )
+    # The sub-commands' own --data-dir leaves the namespace alone unless given (SUPPRESS), so
+    # ``store --data-dir D list`` keeps D and ``store list --data-dir D`` works as before.
+    common = _data_dir_parser(default=argparse.SUPPRESS)
     common.add_argument("--json", action="store_true", help="print the result as JSON")
     who = argparse.ArgumentParser(add_help=False)
-    who.add_argument("--by", help="user name recorded in the audit log (default: login name)")
+    who.add_argument(
+        "--by", type=_user_name, help="user name recorded in the audit log (default: login name)"
+    )
     slot = argparse.ArgumentParser(add_help=False)
     slot.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name (default {DEFAULT_RIG})")
     slot.add_argument("--kind", default="stereo", choices=KINDS, help="default stereo")
@@ -129,6 +129,56 @@ def add_parser(commands: Any) -> None:
     command("gc", _gc, "remove blobs no dataset uses")
 
 
+def _data_dir_parser(*, default: Any) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument(
+        "--data-dir",
+        type=Path,
+        default=default,
+        help=f"data directory (default: $VERGECAL_DATA_DIR, else {DEFAULT_DATA_DIR})",
+    )
+    return parser
+
+
+def _user_name(text: str) -> str:
+    """``--by``: a user name that is not blank."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("the user name must not be blank")
+    return text
+
+
+CREATES_STORE = ("import", "restore")
+"""The sub-commands that may create the store (in an existing parent folder); the others refuse
+a data directory without one, so a mistyped ``--data-dir`` creates nothing."""
+
+
+def _check_data_dir(data_dir: Path, command: str) -> None:
+    """Refuse a data directory that holds no store (or, for import/restore, has no parent)."""
+    from calib_store.db import BLOBS_DIR, DB_FILE
+
+    if os.environ.get("VERGECAL_DATABASE_URL"):
+        present = (data_dir / BLOBS_DIR).is_dir()  # the database is elsewhere: the blobs are here
+    else:
+        present = (data_dir / DB_FILE).is_file()
+    if present:
+        return
+    if command not in CREATES_STORE:
+        raise CliError(
+            f"no store at {data_dir}: check --data-dir / $VERGECAL_DATA_DIR "
+            "(`vergecal store import` or `restore` creates one)"
+        )
+    parent = data_dir.resolve().parent
+    if not parent.is_dir():
+        raise CliError(f"--data-dir: no such folder {parent} (the store's folder is not created)")
+
+
+def _existing_parent(path: Path, option: str) -> None:
+    """Refuse an output path whose folder does not exist (it is not created)."""
+    parent = path.resolve().parent
+    if not parent.is_dir():
+        raise CliError(f"{option}: no such folder {parent}")
+
+
 def _run(args: argparse.Namespace, run: Callable[..., Any]) -> int:
     """Open the store, run the sub-command, print its result; StoreError -> CliError."""
     from sqlalchemy.exc import DBAPIError, SQLAlchemyError
@@ -136,6 +186,7 @@ def _run(args: argparse.Namespace, run: Callable[..., Any]) -> int:
     from calib_store.db import StoreError
 
     data_dir = args.data_dir or Path(os.environ.get("VERGECAL_DATA_DIR") or DEFAULT_DATA_DIR)
+    _check_data_dir(data_dir, args.store_command)
     try:
         data, text = run(args, data_dir)
     except (StoreError, ValueError) as exc:  # FormatError is a ValueError
@@ -174,7 +225,7 @@ def _in_transaction(data_dir: Path, work: Callable[[Session, Store], Any]) -> An
 
 
 def _by(args: argparse.Namespace) -> str:
-    if args.by:
+    if args.by is not None:
         return str(args.by)
     try:
         return getpass.getuser()
@@ -213,7 +264,50 @@ def _show(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
         return data
 
     data = _in_transaction(data_dir, work)
-    return data, json.dumps(data, indent=2)
+    return data, _summary(data)
+
+
+def _summary(version: dict[str, Any]) -> str:
+    """The lines ``show`` prints without ``--json``: who, what, and the main numbers."""
+    params = version.get("parameters") or {}
+    metrics = version.get("metrics") or {}
+    parent = version["parent"] if version["parent"] is not None else "-"
+    lines = [
+        f"version {version['id']}: {version['rig']} {version['kind']} {version['medium']} "
+        f"{version['state']} (parent {parent})",
+        f"created {version['created_at']} by {version['created_by']}",
+    ]
+    size = params.get("image_size")
+    if isinstance(size, list) and len(size) == 2:
+        lines.append(f"image size {size[0]}x{size[1]} px")
+    focal = [
+        f"{side} {_num(params[side]['K'][0][0])} px"
+        for side in ("left", "right")
+        if isinstance(params.get(side), dict) and _has_fx(params[side])
+    ]
+    if focal:
+        lines.append("fx " + ", ".join(focal))
+    baseline = params.get("baseline_m")
+    if isinstance(baseline, int | float):
+        lines.append(f"baseline {baseline * 1000:.2f} mm")
+    rms = metrics.get("rms_px", params.get("rms_px"))
+    if isinstance(rms, int | float):
+        lines.append(f"RMS {_num(rms)} px")
+    if version.get("notes"):
+        lines.append(f"notes: {version['notes']}")
+    lines.append("(--json prints the whole document)")
+    return "\n".join(lines)
+
+
+def _has_fx(camera: dict[str, Any]) -> bool:
+    K = camera.get("K")
+    return (
+        isinstance(K, list)
+        and bool(K)
+        and isinstance(K[0], list)
+        and bool(K[0])
+        and isinstance(K[0][0], int | float)
+    )
 
 
 def _diff(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
@@ -225,7 +319,8 @@ def _diff(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
         return {"a": a.id, "b": b.id, **result.to_dict()}
 
     data = _in_transaction(data_dir, work)
-    lines = [f"version {data['a']} -> {data['b']}"]
+    lines = [f"warning: {w}" for w in data["warnings"]]
+    lines.append(f"version {data['a']} -> {data['b']}")
     for section in ("parameters", "metrics"):
         for c in data[section]:
             if c["delta"] == 0.0:
@@ -334,6 +429,8 @@ def _export(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
     from calib_store import versions
     from calib_store.formats import export_calibration
 
+    _existing_parent(args.out, "--out")
+
     def work(session: Session, _store: Store) -> dict[str, Any]:
         version = versions.get_version(session, args.id)
         if version.kind != "stereo":
@@ -390,6 +487,7 @@ def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 def _backup(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
     from calib_store import backup
 
+    _existing_parent(args.path, "backup PATH")
     store = _open(data_dir)
     try:
         report = backup.backup(store, args.path)

@@ -73,12 +73,33 @@ def mapping(value: Any, path: Path, name: str | None = None) -> dict[str, Any]:
     return value
 
 
+def umask_mode(*, folder: bool = False) -> int:
+    """The mode ``open``/``mkdir`` would give a new file (0o666) or folder (0o777) under the umask.
+
+    ``mkstemp``/``mkdtemp`` create 0o600/0o700 whatever the umask; chmod their result to this.
+    """
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return (0o777 if folder else 0o666) & ~mask
+
+
+def make_temp_folder(parent: Path, *, prefix: str, suffix: str = "") -> Path:
+    """A new temporary folder in ``parent`` with the umask's mode (not ``mkdtemp``'s 0o700)."""
+    tmp = Path(tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=parent))
+    tmp.chmod(umask_mode(folder=True))
+    return tmp
+
+
 def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder, fsync, rename."""
+    """Write ``text`` to ``path`` through a temporary file in the same folder, fsync, rename.
+
+    The file gets the umask's mode (0o666 & ~umask), as ``open`` would give it.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as out:
+            os.fchmod(out.fileno(), umask_mode())
             out.write(text)
             out.flush()
             os.fsync(out.fileno())

@@ -19,7 +19,6 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +41,7 @@ from calib_store.formats.common import (
     check_projection,
     dump_yaml,
     load_yaml,
+    make_temp_folder,
     mapping,
     projection_translation,
     read_text,
@@ -77,7 +77,7 @@ def export(params: StereoParameters, path: Path) -> None:
             write_text_atomic(path / FILES[side], text)
         return
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    tmp = make_temp_folder(path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         for side, text in texts.items():
             write_text_atomic(tmp / FILES[side], text)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -47,9 +49,9 @@ def cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Cli:
     return Cli(tmp_path / "var", capsys)
 
 
-def _doc_file(folder: Path, name: str, **changes: float) -> Path:
+def _doc_file(folder: Path, name: str, **changes: Any) -> Path:
     path = folder / name
-    path.write_text(json.dumps(stereo_doc(**changes)), encoding="utf-8")  # type: ignore[arg-type]
+    path.write_text(json.dumps(stereo_doc(**changes)), encoding="utf-8")
     return path
 
 
@@ -135,11 +137,11 @@ def test_bad_input_is_one_line_exit_2_and_stores_nothing(cli: Cli, tmp_path: Pat
     bad.write_text(json.dumps(wrong), encoding="utf-8")
     assert "R" in cli.fails("import", str(bad))
     cli.fails("import", str(tmp_path / "missing.json"))
-    assert cli.json("list") == []
+    assert not cli.data_dir.exists()  # a refused import creates no store
+    cli.json("import", str(_doc_file(tmp_path, "a.json")))
     assert "no calibration version 7" in cli.fails("show", "7")
     assert "no calibration version" in cli.fails("activate", "7")
     cli.fails("diff", "1", "2")
-    cli.json("import", str(_doc_file(tmp_path, "a.json")))
     out = tmp_path / "x.yml"
     cli.fails("export", "9", "--format", "opencv", "--out", str(out))
     assert not out.exists()
@@ -149,17 +151,24 @@ def test_bad_input_is_one_line_exit_2_and_stores_nothing(cli: Cli, tmp_path: Pat
 
 def test_data_dir_comes_from_the_environment(tmp_path: Path) -> None:
     data = tmp_path / "from-env"
-    result = subprocess.run(
-        [sys.executable, "-m", "backend.cli.main", "store", "list", "--json"],
-        capture_output=True,
-        text=True,
-        env={"VERGECAL_DATA_DIR": str(data), "PATH": "/usr/bin:/bin"},
-        cwd=Path(__file__).resolve().parents[3],
-        check=False,
-    )
+
+    def store(*argv: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [sys.executable, "-m", "backend.cli.main", "store", *argv, "--json"],
+            capture_output=True,
+            text=True,
+            env={"VERGECAL_DATA_DIR": str(data), "PATH": "/usr/bin:/bin"},
+            cwd=Path(__file__).resolve().parents[3],
+            check=False,
+        )
+
+    listed = store("list")
+    assert listed.returncode == 2 and f"no store at {data}" in listed.stderr
+    assert not data.exists()
+    result = store("import", str(_doc_file(tmp_path, "a.json")))
     assert result.returncode == 0, result.stderr
-    assert json.loads(result.stdout) == []
     assert (data / "vergecal.db").is_file()
+    assert [v["id"] for v in json.loads(store("list").stdout)] == [1]
 
 
 def test_a_damaged_database_or_an_unwritable_path_is_one_line(cli: Cli, tmp_path: Path) -> None:
@@ -172,3 +181,140 @@ def test_a_damaged_database_or_an_unwritable_path_is_one_line(cli: Cli, tmp_path
     for name in ("vergecal.db-wal", "vergecal.db-shm"):
         (cli.data_dir / name).unlink(missing_ok=True)
     assert "database error" in cli.fails("list")
+
+
+def test_a_data_dir_without_a_store_is_refused_and_not_created(
+    cli: Cli, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    deep = Cli(tmp_path / "nonexistent" / "deep" / "dir", capsys)
+    for argv in (
+        ("list",),
+        ("show", "1"),
+        ("diff", "1", "2"),
+        ("activate", "1"),
+        ("rollback",),
+        ("history",),
+        ("export", "1", "--format", "json", "--out", str(tmp_path / "x.json")),
+        ("backup", str(tmp_path / "bk")),
+        ("integrity",),
+        ("gc",),
+    ):
+        assert f"no store at {deep.data_dir}" in deep.fails(*argv)
+    assert "--data-dir: no such folder" in deep.fails("import", str(_doc_file(tmp_path, "a.json")))
+    assert "--data-dir: no such folder" in deep.fails("restore", str(tmp_path / "bk"))
+    assert not (tmp_path / "nonexistent").exists()
+    assert not (tmp_path / "x.json").exists() and not (tmp_path / "bk").exists()
+    empty = Cli(tmp_path / "empty", capsys)
+    empty.data_dir.mkdir()
+    assert "no store at" in empty.fails("list")
+    assert list(empty.data_dir.iterdir()) == []
+
+
+def test_outputs_in_a_missing_folder_are_refused(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", str(_doc_file(tmp_path, "a.json")))
+    missing = tmp_path / "nonexistent"
+    for fmt in ("json", "ros"):
+        err = cli.fails("export", "1", "--format", fmt, "--out", str(missing / "x"))
+        assert f"--out: no such folder {missing}" in err
+    assert f"no such folder {missing}" in cli.fails("backup", str(missing / "bk"))
+    assert not missing.exists()
+
+
+def test_exports_and_backups_follow_the_umask(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", str(_doc_file(tmp_path, "a.json")))
+    old = os.umask(0o027)
+    try:
+        cli.json("export", "1", "--format", "json", "--out", str(tmp_path / "a-out.json"))
+        cli.json("export", "1", "--format", "ros", "--out", str(tmp_path / "ros"))
+        cli.json("export", "1", "--format", "opencv", "--out", str(tmp_path / "ros" / "c.yml"))
+        cli.json("backup", str(tmp_path / "bk"))
+    finally:
+        os.umask(old)
+
+    def mode(path: Path) -> int:
+        return stat.S_IMODE(path.stat().st_mode)
+
+    assert mode(tmp_path / "a-out.json") == 0o640
+    assert mode(tmp_path / "ros") == 0o750
+    assert {mode(f) for f in (tmp_path / "ros").iterdir()} == {0o640}
+    backup = tmp_path / "bk"
+    assert mode(backup) == 0o750
+    folders = [p for p in backup.rglob("*") if p.is_dir()]
+    files = [p for p in backup.rglob("*") if p.is_file()]
+    assert folders and {mode(p) for p in folders} == {0o750}
+    assert len(files) >= 3 and {mode(p) for p in files} == {0o640}
+
+
+def test_blank_user_names_are_refused(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", str(_doc_file(tmp_path, "a.json")))
+    for argv in (("activate", "1"), ("approve", "1"), ("retire", "1"), ("rollback",)):
+        for blank in ("", "  "):
+            assert "must not be blank" in cli.fails(*argv, "--by", blank)
+    assert "must not be blank" in cli.fails("import", str(tmp_path / "a.json"), "--by", "")
+    assert [(v["id"], v["state"]) for v in cli.json("list")] == [(1, "draft")]
+    assert cli.json("history") == []
+
+
+def test_data_dir_before_the_sub_command(
+    cli: Cli, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cli.json("import", str(_doc_file(tmp_path, "a.json")))
+    assert main(["store", "--data-dir", str(cli.data_dir), "list", "--json"]) == 0
+    assert [v["id"] for v in json.loads(capsys.readouterr().out)] == [1]
+    other = tmp_path / "other"  # the sub-command's own option wins
+    assert main(["store", "--data-dir", str(other), "list", "--data-dir", str(cli.data_dir)]) == 0
+    assert "stereo" in capsys.readouterr().out
+    assert not other.exists()
+
+
+def test_diff_warns_of_different_media_and_refractive_models(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", str(_doc_file(tmp_path, "a.json")))
+    cli.json("import", str(_doc_file(tmp_path, "w.json", medium="water")))
+    refractive = stereo_doc()
+    for side in ("left", "right"):
+        refractive[side]["port"] = {
+            "distance_m": 0.01,
+            "thickness_m": 0.008,
+            "n_glass": 1.49,
+            "n_water": 1.333,
+        }
+    path = tmp_path / "r.json"
+    refractive.update(model="refractive", medium="water")
+    path.write_text(json.dumps(refractive), encoding="utf-8")
+    cli.json("import", str(path))
+
+    media = cli.json("diff", "1", "2")
+    assert media["warnings"] == ["A is air, B is water: the range change compares different media"]
+    code, out, _ = cli.run("diff", "1", "2")
+    assert code == 0
+    assert out.splitlines()[0] == (
+        "warning: A is air, B is water: the range change compares different media"
+    )
+    assert cli.json("diff", "2", "3")["warnings"] == [
+        "B is refractive: its K is the in-air one, the range model here ignores the port"
+    ]
+    assert len(cli.json("diff", "3", "1")["warnings"]) == 2
+    assert cli.json("diff", "3", "3")["warnings"][0].startswith("A and B are refractive")
+    assert cli.json("diff", "1", "1")["warnings"] == []
+    assert cli.run("diff", "1", "1")[1].startswith("version 1 -> 1")
+
+
+def test_show_prints_a_summary_and_json_the_whole_document(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", str(_doc_file(tmp_path, "a.json", fx=1610.5)), "--notes", "tank test")
+    code, out, _ = cli.run("show", "1")
+    assert code == 0
+    assert out.splitlines()[:2] == [
+        "version 1: default stereo air draft (parent -)",
+        f"created {cli.json('show', '1')['created_at']} by {cli.json('show', '1')['created_by']}",
+    ]
+    for text in (
+        "image size 1292x964 px",
+        "fx left 1610.5 px, right 1610.5 px",
+        "baseline 290.00 mm",
+        "RMS 0.2 px",
+        "notes: tank test",
+    ):
+        assert text in out
+    assert '"K"' not in out and len(out.splitlines()) < 12
+    full = cli.json("show", "1")
+    assert full["parameters"]["left"]["K"][0][0] == 1610.5 and full["lineage"] == [1]
