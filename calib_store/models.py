@@ -260,10 +260,11 @@ class TelemetrySample(Base):
     Time is a float (seconds, UTC epoch), not a timestamp: the chart query buckets it with plain
     arithmetic in SQL on SQLite and PostgreSQL alike, it is 8 bytes, compares fast in the index,
     and costs no datetime conversion per row on write or read (hundreds of thousands per query).
+    The series index ends with ``value``, so the chart query reads the index only (covering).
     """
 
     __tablename__ = "telemetry_samples"
-    __table_args__ = (Index("ix_telemetry_samples_series", "source", "channel", "time"),)
+    __table_args__ = (Index("ix_telemetry_samples_series", "source", "channel", "time", "value"),)
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     time: Mapped[float] = mapped_column(Float)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from sqlalchemy import ColumnElement, Integer, case, cast, delete, func, insert, select
+from sqlalchemy import ColumnElement, Integer, case, cast, delete, func, select
 
 from calib_store.db import Store, StoreError
 from calib_store.models import TelemetrySample
@@ -27,6 +27,8 @@ BATCH_ROWS = 10_000
 
 RETENTION_CHUNK = 20_000
 """Samples deleted per transaction in ``apply_retention`` (short locks for live writers)."""
+
+INSERT_SQL = "INSERT INTO telemetry_samples (time, source, channel, value) VALUES"
 
 Row = tuple[float | datetime.datetime, str, str, float]
 """A sample to write: (time, source, channel, value)."""
@@ -87,7 +89,7 @@ def write_samples(store: Store, rows: Iterable[Row], *, batch_rows: int = BATCH_
             (nothing of that batch is written).
     """
     written = 0
-    batch: list[dict[str, object]] = []
+    batch: list[tuple[float, str, str, float]] = []
     for time, source, channel, value in rows:
         batch.append(_sample(time, source, channel, value))
         if len(batch) >= batch_rows:
@@ -230,18 +232,22 @@ def apply_retention(
 
 def _sample(
     time: float | datetime.datetime, source: str, channel: str, value: float
-) -> dict[str, object]:
+) -> tuple[float, str, str, float]:
     if not source or not channel:
         raise StoreError("a telemetry sample needs a non-empty source and channel")
     number = float(value)
     if not math.isfinite(number):
         raise StoreError(f"telemetry value of {source}/{channel} must be finite, got {value!r}")
-    return {"time": to_seconds(time), "source": source, "channel": channel, "value": number}
+    return (to_seconds(time), source, channel, number)
 
 
-def _insert(store: Store, batch: list[dict[str, object]]) -> int:
+def _insert(store: Store, batch: list[tuple[float, str, str, float]]) -> int:
+    # The driver's executemany on plain tuples: SQLAlchemy's per-row parameter processing of a
+    # Core insert() cost more than the insert itself (profiled: 0.8 s vs 0.55 s per 200,000).
     with store.transaction() as session:
-        session.connection().execute(insert(TelemetrySample), batch)
+        connection = session.connection()
+        mark = "?" if connection.dialect.paramstyle == "qmark" else "%s"
+        connection.exec_driver_sql(f"{INSERT_SQL} ({', '.join([mark] * 4)})", batch)
     return len(batch)
 
 

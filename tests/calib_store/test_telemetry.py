@@ -138,13 +138,13 @@ def test_series_names_and_raw_samples(store: Store) -> None:
     assert rows == [(T0 + 1, "canister", "cpu_c", 1.0), (T0 + 2, "canister", "ssd_c", 2.0)]
 
 
-def test_chart_query_uses_the_series_index(store: Store) -> None:
+def test_chart_query_reads_the_covering_series_index_only(store: Store) -> None:
     with store.engine.connect() as connection:
         plan = connection.exec_driver_sql(
             "EXPLAIN QUERY PLAN SELECT min(value) FROM telemetry_samples "
             "WHERE source = 'a' AND channel = 'b' AND time >= 0 AND time < 1"
         ).all()
-    assert "ix_telemetry_samples_series" in " ".join(str(row) for row in plan)
+    assert "COVERING INDEX ix_telemetry_samples_series" in " ".join(str(row) for row in plan)
 
 
 # Migration 0002
@@ -166,7 +166,7 @@ def test_0002_from_empty_creates_the_tables_and_matches_the_models(tmp_path: Pat
             i["name"]: i["column_names"]
             for i in inspect(connection).get_indexes("telemetry_samples")
         }
-    assert indexes["ix_telemetry_samples_series"] == ["source", "channel", "time"]
+    assert indexes["ix_telemetry_samples_series"] == ["source", "channel", "time", "value"]
     store.close()
 
 

@@ -1,7 +1,8 @@
 """Telemetry samples, dives, dive events and alarms.
 
 ``telemetry_samples.time`` is UTC in float seconds since the epoch (bucketed by arithmetic in the
-chart query); ``ix_telemetry_samples_series`` on (source, channel, time) serves the range queries.
+chart query); ``ix_telemetry_samples_series`` on (source, channel, time, value) serves the range
+queries from the index alone (``value`` last makes it covering: no table page read per row).
 
 Revision ID: 0002
 Revises: 0001
@@ -34,7 +35,7 @@ def upgrade() -> None:
     )
     with op.batch_alter_table("telemetry_samples", schema=None) as batch_op:
         batch_op.create_index(
-            "ix_telemetry_samples_series", ["source", "channel", "time"], unique=False
+            "ix_telemetry_samples_series", ["source", "channel", "time", "value"], unique=False
         )
 
     op.create_table(
