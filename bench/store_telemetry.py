@@ -5,10 +5,9 @@ temperatures, the DHT11's air temperature and humidity, the power draw), 1,728,0
 Measured in the same run, on SQLite files in one temporary folder:
 
 - write rate: ``calib_store.telemetry.write_samples`` (batches of 10,000 rows, one transaction
-  each, into the migrated store: WAL, ``synchronous = FULL``, the covering
-  (source, channel, time, value) index)
-  against plain ``sqlite3`` ``executemany`` into the same table and index with the same pragmas
-  and batches;
+  each, into the migrated store: WAL, ``synchronous = FULL``, the covering (source, channel,
+  time, value) index) against plain ``sqlite3`` ``executemany`` into the same table and index
+  with the same pragmas and batches;
 - chart query: ``telemetry.query(..., max_points=2000)`` for one channel over the whole dive
   (min / max / mean per bucket, in SQL) against fetching that channel's 288,000 rows with plain
   ``sqlite3`` (what a chart without down-sampling would have to read); the median of 5 runs each.
