@@ -15,6 +15,7 @@ import csv
 import datetime
 import io
 from pathlib import Path
+from typing import TypeVar
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -89,12 +90,7 @@ def get_dive(session: Session, dive: Dive | int) -> Dive:
     Raises:
         StoreError: no such dive.
     """
-    if isinstance(dive, Dive):
-        return dive
-    row = session.get(Dive, dive)
-    if row is None:
-        raise StoreError(f"no dive with id {dive}")
-    return row
+    return _row(session, Dive, dive, "dive")
 
 
 def add_event(
@@ -218,11 +214,19 @@ def get_alarm(session: Session, alarm: Alarm | int) -> Alarm:
     Raises:
         StoreError: no such alarm.
     """
-    if isinstance(alarm, Alarm):
-        return alarm
-    row = session.get(Alarm, alarm)
+    return _row(session, Alarm, alarm, "alarm")
+
+
+RowT = TypeVar("RowT", Dive, Alarm)
+
+
+def _row(session: Session, cls: type[RowT], value: RowT | int, what: str) -> RowT:
+    """``value`` itself when it is a row of ``cls``, else the row with that id."""
+    if isinstance(value, cls):
+        return value
+    row = session.get(cls, value)
     if row is None:
-        raise StoreError(f"no alarm with id {alarm}")
+        raise StoreError(f"no {what} with id {value}")
     return row
 
 
