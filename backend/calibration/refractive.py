@@ -139,24 +139,14 @@ def calibrate_refractive(
         )
     names = tuple(v.name for v in usable)
     objects = board.object_points().astype(np.float64)
-    identity, zero = np.eye(3), np.zeros(3)
-    observers = [
-        _Observer(
-            camera,
-            [np.asarray(getattr(v, side).corners, np.float64).reshape(-1, 2) for v in usable],
-            identity,
-            zero,
-        )
-        for camera, side in ((air.left, "left"), (air.right, "right"))
-    ]
     # each camera on its own, with its own board poses: fitted together through the in-air R, T,
     # the port distances would absorb the extrinsics' error (see docs/calibration.md)
-    solutions = [_solve([o], objects, port) for o in observers]
-    fits = [
-        _port_fit(o, sol.distances_m[0], sol.sigmas_m[0], sol.residuals_px[0], names, port,
-                  objects)
-        for o, sol in zip(observers, solutions, strict=True)
-    ]  # fmt: skip
+    solutions, fits = [], []
+    for camera, side in ((air.left, "left"), (air.right, "right")):
+        corners = [np.asarray(getattr(v, side).corners, np.float64).reshape(-1, 2) for v in usable]
+        solution = _solve(camera, corners, objects, port)
+        solutions.append(solution)
+        fits.append(_port_fit(camera, corners, solution, names, port, objects))
     model = dataclasses.replace(
         air,
         medium="water",
@@ -216,65 +206,47 @@ Pose = tuple[np.ndarray, np.ndarray]
 
 
 @dataclass(frozen=True)
-class _Observer:
-    """One camera in a port fit: its corners per view and its pose in the fit's reference frame."""
-
-    camera: CameraIntrinsics
-    corners: list[np.ndarray]
-    R_cam_ref: np.ndarray
-    T_cam_ref: np.ndarray
-
-
-@dataclass(frozen=True)
 class _Solution:
-    distances_m: np.ndarray
-    sigmas_m: np.ndarray
-    residuals_px: list[np.ndarray]  # per observer: (V, N, 2)
-    poses: list[Pose]  # board -> reference frame, per view
+    distance_m: float
+    sigma_m: float
+    residuals_px: np.ndarray  # (V, N, 2)
+    poses: list[Pose]  # board -> camera, per view
 
 
-def _solve(observers: list[_Observer], objects: np.ndarray, port: FlatPort) -> _Solution:
-    """Port distances of the observers and one board pose per view, by least squares.
+def _solve(
+    camera: CameraIntrinsics, corners: list[np.ndarray], objects: np.ndarray, port: FlatPort
+) -> _Solution:
+    """The camera's port distance and one board pose per view, by least squares.
 
-    The unknowns are each observer's port distance and, per view, the board's pose in the
-    reference frame (the first observer's camera frame); observer ``c`` sees the board at
-    ``R_cam_ref (R_v X + t_v) + T_cam_ref``. The residuals are the reprojection errors of the exact
-    refractive projection, pixels. Parameters are scaled by the Jacobian's columns (metres and
-    radians differ by orders of magnitude in their effect), and a fit that stops without
-    converging raises ``RefractiveError``.
+    The residuals are the reprojection errors of the exact refractive projection, pixels.
+    Parameters are scaled by the Jacobian's columns (metres and radians differ by orders of
+    magnitude in their effect); a fit that stops without converging, or whose distance runs to
+    the bound of ``DISTANCE_BOUNDS_M``, raises ``RefractiveError``.
     """
-    first = observers[0]
     initial = [
-        _central_pose(_with_port(first.camera, port, port.distance_m), c, objects)
-        for c in first.corners
+        _central_pose(_with_port(camera, port, port.distance_m), c, objects) for c in corners
     ]
-    n_obs, n_views, n_points = len(observers), len(first.corners), len(objects)
-    observed = [np.concatenate(o.corners).ravel() for o in observers]
-    block = 2 * n_views * n_points
+    n_views, n_points = len(corners), len(objects)
+    observed = np.concatenate(corners).ravel()
 
     def residuals(x: np.ndarray) -> np.ndarray:
-        poses = x[n_obs:].reshape(n_views, 6)
+        poses = x[1:].reshape(n_views, 6)
         rotations = np.stack([np.asarray(cv2.Rodrigues(p[:3])[0], np.float64) for p in poses])
-        reference = np.einsum("vij,nj->vni", rotations, objects) + poses[:, None, 3:]
-        out = np.empty(n_obs * block)
-        for j, o in enumerate(observers):
-            points = reference.reshape(-1, 3) @ o.R_cam_ref.T + o.T_cam_ref
-            cam = _with_port(o.camera, port, float(x[j]))
-            projected = project_through_port(cam, points).ravel()
-            out[j * block : (j + 1) * block] = projected - observed[j]
-        return np.nan_to_num(out, nan=1e3)
+        points = np.einsum("vij,nj->vni", rotations, objects) + poses[:, None, 3:]
+        projected = project_through_port(
+            _with_port(camera, port, float(x[0])), points.reshape(-1, 3)
+        )
+        return np.nan_to_num(projected.ravel() - observed, nan=1e3)
 
-    sparsity = lil_matrix((n_obs * block, n_obs + 6 * n_views), dtype=int)
-    for j in range(n_obs):
-        sparsity[j * block : (j + 1) * block, j] = 1
-        for k in range(n_views):
-            rows = slice(j * block + 2 * k * n_points, j * block + 2 * (k + 1) * n_points)
-            sparsity[rows, n_obs + 6 * k : n_obs + 6 * k + 6] = 1
-    x0 = np.concatenate([[port.distance_m] * n_obs, *[np.concatenate(p) for p in initial]])
-    lower = np.full_like(x0, -np.inf)
-    upper = np.full_like(x0, np.inf)
-    lower[:n_obs], upper[:n_obs] = DISTANCE_BOUNDS_M
-    x0[:n_obs] = np.clip(x0[:n_obs], *DISTANCE_BOUNDS_M)
+    sparsity = lil_matrix((2 * n_views * n_points, 1 + 6 * n_views), dtype=int)
+    sparsity[:, 0] = 1
+    for k in range(n_views):
+        sparsity[2 * k * n_points : 2 * (k + 1) * n_points, 1 + 6 * k : 7 + 6 * k] = 1
+    x0 = np.concatenate(
+        [[np.clip(port.distance_m, *DISTANCE_BOUNDS_M)], *map(np.concatenate, initial)]
+    )
+    lower, upper = np.full_like(x0, -np.inf), np.full_like(x0, np.inf)
+    lower[0], upper[0] = DISTANCE_BOUNDS_M
     solution = least_squares(
         residuals,
         x0,
@@ -286,46 +258,43 @@ def _solve(observers: list[_Observer], objects: np.ndarray, port: FlatPort) -> _
     )
     if solution.status <= 0:
         raise RefractiveError(f"the port fit did not converge: {solution.message}")
-    at_bound = [d for d in solution.x[:n_obs] if min(abs(d - b) for b in DISTANCE_BOUNDS_M) < 1e-4]
-    if at_bound:
+    distance = float(solution.x[0])
+    if min(abs(distance - bound) for bound in DISTANCE_BOUNDS_M) < 1e-4:
         raise RefractiveError(
             f"the port distance ran to the edge of its range {DISTANCE_BOUNDS_M} m "
-            f"({1000 * at_bound[0]:.1f} mm): are these in-water views of this rig, taken without "
+            f"({1000 * distance:.1f} mm): are these in-water views of this rig, taken without "
             f"moving the cameras since the air calibration?"
         )
     r = solution.fun
     sigma2 = float(r @ r) / max(r.size - len(x0), 1)
     jac = solution.jac.toarray() if hasattr(solution.jac, "toarray") else solution.jac
     covariance = np.linalg.pinv(jac.T @ jac) * sigma2
+    poses = solution.x[1:].reshape(n_views, 6)
     return _Solution(
-        distances_m=solution.x[:n_obs].copy(),
-        sigmas_m=np.sqrt(np.clip(np.diag(covariance)[:n_obs], 0.0, None)),
-        residuals_px=[r[j * block : (j + 1) * block].reshape(n_views, n_points, 2)
-                      for j in range(n_obs)],
-        poses=[
-            (solution.x[n_obs + 6 * k : n_obs + 6 * k + 3].copy(),
-             solution.x[n_obs + 6 * k + 3 : n_obs + 6 * k + 6].copy())
-            for k in range(n_views)
-        ],
-    )  # fmt: skip
+        distance_m=distance,
+        sigma_m=float(np.sqrt(max(covariance[0, 0], 0.0))),
+        residuals_px=r.reshape(n_views, n_points, 2),
+        poses=[(p[:3].copy(), p[3:].copy()) for p in poses],
+    )
 
 
 def _port_fit(
-    observer: _Observer,
-    distance_m: float,
-    sigma_m: float,
-    residuals: np.ndarray,
+    camera: CameraIntrinsics,
+    corners: list[np.ndarray],
+    solution: _Solution,
     names: tuple[str, ...],
     port: FlatPort,
     objects: np.ndarray,
 ) -> PortFit:
-    per_view = np.sqrt(np.mean(np.sum(residuals * residuals, axis=2), axis=1))
+    squares = np.sum(solution.residuals_px**2, axis=2)
     return PortFit(
-        distance_m=float(distance_m),
-        distance_sigma_m=float(sigma_m),
-        rms_px=float(np.sqrt(np.mean(np.sum(residuals * residuals, axis=2)))),
-        pinhole_rms_px=_paraxial_pinhole_rms(observer.camera, port, observer.corners, objects),
-        per_view_rms_px={n: float(v) for n, v in zip(names, per_view, strict=True)},
+        distance_m=solution.distance_m,
+        distance_sigma_m=solution.sigma_m,
+        rms_px=float(np.sqrt(np.mean(squares))),
+        pinhole_rms_px=_paraxial_pinhole_rms(camera, port, corners, objects),
+        per_view_rms_px={
+            n: float(v) for n, v in zip(names, np.sqrt(np.mean(squares, axis=1)), strict=True)
+        },
     )
 
 

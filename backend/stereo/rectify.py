@@ -91,28 +91,25 @@ def _cached_rectification(model: StereoModel) -> Rectification:
     T = np.array(model.T_right_left, dtype=np.float64)
     size = model.image_size
     cameras = (model.left, model.right)
+    # R1, R2 depend on R and T only; P1, P2 are the pinhole pair's (alpha = 1)
+    R1, R2, P1, P2, _Q, _roi1, _roi2 = cv2.stereoRectify(
+        *(cameras[0].K_array, cameras[0].dist_array),
+        *(cameras[1].K_array, cameras[1].dist_array),
+        size,
+        R,
+        T,
+        flags=cv2.CALIB_ZERO_DISPARITY,
+        alpha=1.0,
+    )
+    _require_horizontal(R2 @ T)  # before the maps: a refused model costs nothing
     if model.refractive:
-        # rotations from the paraxial pinholes; the projection and the maps from the exact rays
-        K1, K2 = (_paraxial_camera_matrix(c) for c in cameras)
-        R1, R2, *_ = cv2.stereoRectify(
-            K1, np.zeros(5), K2, np.zeros(5), size, R, T, flags=cv2.CALIB_ZERO_DISPARITY
-        )
-        _require_horizontal(R2 @ T)
+        # the projection and the maps from the exact rays, in water directions
         P1, P2 = _refractive_projections(model, R1, R2, T)
         maps = [
             _refractive_map(c, Rr, P, size)
             for c, Rr, P in zip(cameras, (R1, R2), (P1, P2), strict=True)
         ]
     else:
-        R1, R2, P1, P2, _Q, _roi1, _roi2 = cv2.stereoRectify(
-            *(cameras[0].K_array, cameras[0].dist_array),
-            *(cameras[1].K_array, cameras[1].dist_array),
-            size,
-            R,
-            T,
-            flags=cv2.CALIB_ZERO_DISPARITY,
-            alpha=1.0,
-        )
         maps = [
             cv2.initUndistortRectifyMap(c.K_array, c.dist_array, Rr, P, size, cv2.CV_32FC1)
             for c, Rr, P in zip(cameras, (R1, R2), (P1, P2), strict=True)
@@ -122,8 +119,6 @@ def _cached_rectification(model: StereoModel) -> Rectification:
         my.setflags(write=False)
     for a in (R1, R2, P1, P2):
         a.setflags(write=False)
-    if P2[1, 3] != 0.0 or P2[0, 3] >= 0.0:
-        _require_horizontal(np.zeros(3))
     return Rectification(
         R1=R1,
         R2=R2,
@@ -177,14 +172,6 @@ def _project(points: np.ndarray, P: np.ndarray) -> np.ndarray:
     """(3, N) points or directions of a rectified frame to (N, 2) pixels of projection ``P``."""
     x = P[:, :3] @ points
     return (x[:2] / x[2]).T
-
-
-def _paraxial_camera_matrix(camera: CameraIntrinsics) -> np.ndarray:
-    """The pinhole that approximates a camera behind a port near its axis (focal x n_water)."""
-    K = camera.K_array.copy()
-    assert camera.port is not None
-    K[:2, :2] *= camera.port.n_water
-    return K
 
 
 def _refractive_projections(
