@@ -131,6 +131,31 @@ def normalize_calibration(data: Any) -> dict[str, Any]:
     return doc
 
 
+METHODS = ("chessboard", "scale", "maris", "refractive", "verged_prediction", "imported")
+"""What ``calibration_method`` says of a stereo document."""
+
+
+def calibration_method(doc: Any) -> str | None:
+    """How a stereo calibration document was made, from its own fields (None: not a stereo one).
+
+    ``underwater.method`` ("scale", "maris", "refractive": ``vergecal calibrate underwater``);
+    ``"verged_prediction"`` for a verged model's prediction (``verged_positions``);
+    ``"imported"`` for a file of another program (``imported.format`` other than json);
+    ``"chessboard"`` otherwise (``vergecal calibrate stereo``, or a document that does not say).
+    """
+    if not isinstance(doc, dict) or doc.get("kind") != "stereo":
+        return None
+    underwater = doc.get("underwater")
+    if isinstance(underwater, dict) and underwater.get("method") in METHODS:
+        return str(underwater["method"])
+    if "verged_positions" in doc:
+        return "verged_prediction"
+    imported = doc.get("imported")
+    if isinstance(imported, dict) and imported.get("format") not in (None, "json"):
+        return "imported"
+    return "chessboard"
+
+
 def stereo_document(
     params: StereoParameters,
     *,

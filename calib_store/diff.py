@@ -13,6 +13,11 @@ the raw disparity is ``d = f_A B_A / Z - f_A yaw_A`` (pixels; small angles), and
 ``Z_B = f_B B_B / (d + f_B yaw_B)``, so a yaw difference ``dyaw`` gives about ``-(Z^2/B) dyaw``
 and a baseline or focal change gives ``Z (f_B B_B)/(f_A B_A) - Z``. ``f`` is the left camera's
 fx, ``B`` the baseline; principal points, distortion, pitch and roll do not enter this model.
+
+Two distance curves (``kind: "distance_curve"``, ``z = a d^b``) compare ``a`` and ``b``, and their
+range change is exact: the disparity ``d = (Z / a_A)^(1 / b_A)`` that A maps to Z is read by B as
+``a_B d^b_B``. Two verged models compare their polynomial ``coefficients`` (no range change: that
+needs a verge position). Documents of different kinds are not compared.
 """
 
 from __future__ import annotations
@@ -98,16 +103,26 @@ def diff_versions(
         distances_m: depths for the range changes (stereo only), metres.
 
     Raises:
-        StoreError: a stereo document lacks K, R or T in the expected shape.
+        StoreError: documents of different kinds, or a stereo document that lacks K, R or T, or a
+            curve whose a, b are not finite numbers (a != 0, b != 0).
     """
+    kinds = doc_a.get("kind"), doc_b.get("kind")
+    if kinds[0] != kinds[1]:
+        raise StoreError(f"cannot compare a {kinds[0]} document with a {kinds[1]} one")
     warnings: tuple[str, ...] = ()
+    ranges: tuple[RangeChange, ...] = ()
     if _is_stereo(doc_a) and _is_stereo(doc_b):
         parameters = tuple(stereo_parameter_changes(doc_a, doc_b))
         ranges = tuple(range_changes(doc_a, doc_b, distances_m))
         warnings = range_warnings(doc_a, doc_b)
+    elif kinds[0] == "distance_curve":
+        parameters = tuple(_leaf_changes(_pick(doc_a, CURVE_FIELDS), _pick(doc_b, CURVE_FIELDS)))
+        ranges = tuple(curve_range_changes(doc_a, doc_b, distances_m))
+        warnings = _medium_warning(doc_a, doc_b)
+    elif kinds[0] == "verged_model":
+        parameters = tuple(_leaf_changes(_pick(doc_a, VERGED_FIELDS), _pick(doc_b, VERGED_FIELDS)))
     else:
         parameters = tuple(_leaf_changes(doc_a, doc_b))
-        ranges = ()
     return VersionDiff(
         parameters=parameters,
         metrics=tuple(_leaf_changes(metrics_a or {}, metrics_b or {})),
@@ -123,12 +138,7 @@ def range_warnings(doc_a: dict[str, Any], doc_b: dict[str, Any]) -> tuple[str, .
     water) differ by the refraction, not by a calibration error, and a refractive model's ``K`` is
     the in-air one (the flat port is left out of the model).
     """
-    warnings = []
-    if doc_a.get("medium") != doc_b.get("medium"):
-        warnings.append(
-            f"A is {doc_a.get('medium')}, B is {doc_b.get('medium')}: "
-            "the range change compares different media"
-        )
+    warnings = list(_medium_warning(doc_a, doc_b))
     refractive = [name for name, doc in (("A", doc_a), ("B", doc_b)) if _is_refractive(doc)]
     if len(refractive) == 1:
         warnings.append(
@@ -141,6 +151,44 @@ def range_warnings(doc_a: dict[str, Any], doc_b: dict[str, Any]) -> tuple[str, .
             "the range model here ignores the port"
         )
     return tuple(warnings)
+
+
+def _medium_warning(doc_a: dict[str, Any], doc_b: dict[str, Any]) -> tuple[str, ...]:
+    if doc_a.get("medium") == doc_b.get("medium"):
+        return ()
+    return (
+        f"A is {doc_a.get('medium')}, B is {doc_b.get('medium')}: "
+        "the range change compares different media",
+    )
+
+
+CURVE_FIELDS = ("a", "b")
+VERGED_FIELDS = ("coefficients",)
+
+
+def _pick(doc: dict[str, Any], names: Sequence[str]) -> dict[str, Any]:
+    return {name: doc.get(name) for name in names}
+
+
+def curve_range_changes(
+    doc_a: dict[str, Any], doc_b: dict[str, Any], distances_m: Sequence[float]
+) -> Iterator[RangeChange]:
+    """The distance curve B gives for the disparity that curve A maps to each of ``distances_m``."""
+    (a_a, b_a), (a_b, b_b) = (_power_law(doc, side) for doc, side in ((doc_a, "A"), (doc_b, "B")))
+    for z in distances_m:
+        disparity_px = (z / a_a) ** (1.0 / b_a)
+        z_b = a_b * disparity_px**b_b
+        yield RangeChange(distance_m=z, z_b_m=z_b, change_m=z_b - z, percent=100.0 * (z_b - z) / z)
+
+
+def _power_law(doc: dict[str, Any], side: str) -> tuple[float, float]:
+    """(a, b) of a curve document (a > 0, b != 0)."""
+    a, b = (_array(doc.get(name), (), f"{side}.{name}") for name in CURVE_FIELDS)
+    if not (a > 0 and b != 0):
+        raise StoreError(
+            f"curve {side} has a = {float(a):g}, b = {float(b):g}: needs a > 0, b != 0"
+        )
+    return float(a), float(b)
 
 
 def ypr_deg(R: np.ndarray) -> tuple[float, float, float]:

@@ -145,7 +145,8 @@ class Version(Base):
     """An immutable calibration version; only ``state`` changes after it is saved.
 
     ``verge_steps`` is the stepper position(s) it holds for (JSON: null, an integer or a list),
-    ``parameters`` the calibration document, ``metrics`` the quality figures.
+    ``parameters`` the calibration document, ``metrics`` the quality figures, ``method`` how a
+    stereo version was made (``calib_store.calibration.calibration_method``; null otherwise).
     """
 
     __tablename__ = "calibration_versions"
@@ -169,6 +170,7 @@ class Version(Base):
     rig_id: Mapped[int] = mapped_column(ForeignKey("rigs.id"))
     kind: Mapped[str] = mapped_column(String(20))
     medium: Mapped[str] = mapped_column(String(10))
+    method: Mapped[str | None] = mapped_column(String(40), nullable=True)
     verge_steps: Mapped[Any] = mapped_column(JSON, nullable=True)
     parameters: Mapped[dict[str, Any]] = mapped_column(JSON)
     metrics: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)

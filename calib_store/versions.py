@@ -28,6 +28,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, defer
 
 from calib_store import audit
+from calib_store.calibration import METHODS, calibration_method
 from calib_store.db import StoreError
 from calib_store.models import KINDS, MEDIA, STATES, Activation, Dataset, Rig, Version
 
@@ -118,6 +119,7 @@ def save_version(
         rig=rig,
         kind=kind,
         medium=medium,
+        method=calibration_method(parameters),
         verge_steps=_json_copy(verge_steps, "verge_steps"),
         parameters=_json_copy(parameters, "parameters"),
         metrics=_json_copy(metrics or {}, "metrics"),
@@ -354,8 +356,9 @@ def list_versions(
     kind: str | None = None,
     medium: str | None = None,
     state: str | None = None,
+    method: str | None = None,
 ) -> list[Version]:
-    """Versions matching every filter given, by id.
+    """Versions matching every filter given, by id (``method``: see ``calibration_method``).
 
     Raises:
         StoreError: a filter value outside its closed set, or an unknown rig.
@@ -366,7 +369,8 @@ def list_versions(
         .options(defer(Version.parameters), defer(Version.metrics))
         .order_by(Version.id)
     )
-    for name, value, allowed in (("kind", kind, KINDS), ("medium", medium, MEDIA)):
+    filters = (("kind", kind, KINDS), ("medium", medium, MEDIA), ("method", method, METHODS))
+    for name, value, allowed in filters:
         if value is not None:
             if value not in allowed:
                 raise StoreError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
@@ -397,6 +401,7 @@ def version_dict(version: Version, *, parameters: bool = False) -> dict[str, Any
         "rig": version.rig.name,
         "kind": version.kind,
         "medium": version.medium,
+        "method": version.method,
         "state": version.state,
         "parent": version.parent_id,
         "created_at": version.created_at.isoformat(timespec="seconds"),

@@ -356,6 +356,8 @@ class DistanceCurve:
         include_outside: whether points outside the common field of view were fitted.
         settings: the outside rules used.
         provenance: inputs and run record (manifest, image hashes, argv, code version).
+        medium: "air" or "water", the medium the targets were in (None: not recorded).
+        verge_steps: the stepper position of both cameras, verge steps (None: not recorded).
     """
 
     a: float
@@ -369,6 +371,8 @@ class DistanceCurve:
     include_outside: bool = False
     settings: CurveSettings = CurveSettings()
     provenance: dict[str, Any] = field(default_factory=dict)
+    medium: str | None = None
+    verge_steps: int | None = None
 
     @overload
     def distance(self, disparity_px: float) -> float: ...
@@ -399,6 +403,8 @@ class DistanceCurve:
             "format_version": FORMAT_VERSION,
             "model": "z = a * d^b",
             "units": {"z": "m", "d": "px, x_left - x_right of the raw images"},
+            "medium": self.medium,
+            "verge_steps": self.verge_steps,
             "a": self.a,
             "b": self.b,
             "a_sigma": _finite_or_none(self.a_sigma),
@@ -441,6 +447,8 @@ class DistanceCurve:
                 include_outside=bool(data["include_outside"]),
                 settings=CurveSettings(**data["settings"]),
                 provenance=dict(data.get("provenance") or {}),
+                medium=_medium(data.get("medium")),
+                verge_steps=_optional_int(data.get("verge_steps"), "verge_steps"),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise ValueError(f"malformed distance curve: {type(exc).__name__} {exc}") from None
@@ -449,6 +457,18 @@ class DistanceCurve:
     def from_json(cls, text: str) -> DistanceCurve:
         """Read the curve JSON file's text (see ``from_dict``)."""
         return cls.from_dict(parse_json(text))
+
+
+def _medium(value: Any) -> str | None:
+    if value is not None and value not in ("air", "water"):
+        raise ValueError(f"medium must be 'air', 'water' or null, got {value!r}")
+    return None if value is None else str(value)
+
+
+def _optional_int(value: Any, name: str) -> int | None:
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
+        raise ValueError(f"{name} must be an integer or null, got {value!r}")
+    return value
 
 
 def _float_or_nan(value: Any) -> float:
@@ -489,6 +509,8 @@ def fit_curve(
     include_outside: bool = False,
     settings: CurveSettings = CurveSettings(),
     provenance: dict[str, Any] | None = None,
+    medium: str | None = None,
+    verge_steps: int | None = None,
 ) -> DistanceCurve:
     """Fit ``z = a * d^b`` to targets at known distances.
 
@@ -500,6 +522,8 @@ def fit_curve(
         include_outside: fit the outside points as well.
         settings: outside rules and iteration limit.
         provenance: stored with the result.
+        medium: "air" or "water", recorded with the result (the curve holds in that medium only).
+        verge_steps: the verge position the targets were measured at, recorded with the result.
 
     Returns:
         The curve with a, b (and their 1-sigma uncertainties), RMSE and per-point residuals.
@@ -556,6 +580,8 @@ def fit_curve(
         include_outside=include_outside,
         settings=settings,
         provenance=dict(provenance or {}),
+        medium=_medium(medium),
+        verge_steps=verge_steps,
     )
 
 

@@ -38,6 +38,18 @@ def add_parser(actions: Any) -> None:
     curve.add_argument("--out", metavar="CURVE.json", help="write the curve JSON file here")
     curve.add_argument("--json", action="store_true", help="print the result as one JSON object")
     curve.add_argument(
+        "--medium",
+        choices=("air", "water"),
+        default="water",
+        help="the medium the targets were in, recorded in the curve (default water)",
+    )
+    curve.add_argument(
+        "--verge-steps",
+        type=int,
+        metavar="S",
+        help="the verge position of the pairs, recorded in the curve (default: not recorded)",
+    )
+    curve.add_argument(
         "--include-outside",
         action="store_true",
         help="fit the points outside the common field of view too (still warned about)",
@@ -83,7 +95,13 @@ def run_curve(args: argparse.Namespace) -> int:
         **run_record(),
     }
     try:
-        curve = fit_curve(points, include_outside=args.include_outside, provenance=provenance)
+        curve = fit_curve(
+            points,
+            include_outside=args.include_outside,
+            provenance=provenance,
+            medium=args.medium,
+            verge_steps=args.verge_steps,
+        )
     except CurveError as exc:
         outside = not args.include_outside and any(p.outside_reasons() for p in points)
         raise CliError(f"{exc}{' (--include-outside fits those too)' if outside else ''}") from None
@@ -106,6 +124,8 @@ def _print_curve(curve: Any, out: str | None) -> None:
         f"z = a * d^b: a = {curve.a:.6g} +- {curve.a_sigma:.2g}, b = {curve.b:.5f} +- "
         f"{curve.b_sigma:.2g} (z in m, d = x_L - x_R in px of the raw images)"
     )
+    where = "" if curve.verge_steps is None else f" at verge position {curve.verge_steps}"
+    print(f"valid in {curve.medium}{where} only")
     outside = curve.outside_rmse_percent
     left_out = sum(1 for p in curve.points if not p.used)
     note = f"; {left_out} outside the common field of view left out" if left_out else ""

@@ -29,17 +29,7 @@ DEFAULT_DATA_DIR = "./var"
 DEFAULT_RIG = "default"
 FORMATS = ("opencv", "ros", "kalibr", "json")
 KINDS = ("intrinsics", "stereo", "verged_model", "underwater", "distance_curve")
-METRIC_KEYS = (
-    "rms_px",
-    "epipolar_rms_px",
-    "epipolar_mean_abs_px",
-    "per_view_rms_px",
-    "views_used",
-    "views_rejected",
-    "uncertainty",
-    "coverage",
-)
-"""Fields of an imported calibration document copied into the version's metrics."""
+METHODS = ("chessboard", "scale", "maris", "refractive", "verged_prediction", "imported")
 
 
 def add_parser(commands: Any) -> None:
@@ -76,6 +66,7 @@ def add_parser(commands: Any) -> None:
     listing.add_argument("--kind", choices=KINDS)
     listing.add_argument("--medium", choices=("air", "water"))
     listing.add_argument("--state", choices=("draft", "approved", "active", "retired"))
+    listing.add_argument("--method", choices=METHODS, help="how a stereo version was made")
     command("show", _show, "one version with its parameters, metrics and lineage").add_argument(
         "id", type=int
     )
@@ -235,8 +226,9 @@ def _by(args: argparse.Namespace) -> str:
 
 def _line(version: dict[str, Any]) -> str:
     parent = f" parent {version['parent']}" if version["parent"] is not None else ""
+    method = f" ({version['method']})" if version["method"] else ""
     return (
-        f"{version['id']:>5}  {version['rig']}  {version['kind']}  {version['medium']}  "
+        f"{version['id']:>5}  {version['rig']}  {version['kind']}{method}  {version['medium']}  "
         f"{version['state']:<8}  {version['created_at']}  {version['created_by']}{parent}"
     )
 
@@ -246,7 +238,12 @@ def _list(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
     def work(session: Session, _store: Store) -> list[dict[str, Any]]:
         found = versions.list_versions(
-            session, rig=args.rig, kind=args.kind, medium=args.medium, state=args.state
+            session,
+            rig=args.rig,
+            kind=args.kind,
+            medium=args.medium,
+            state=args.state,
+            method=args.method,
         )
         return [versions.version_dict(v) for v in found]
 
@@ -426,18 +423,14 @@ def _lineage(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
 
 def _export(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from backend.calibration.documents import export_document
     from calib_store import versions
-    from calib_store.formats import export_calibration
 
     _existing_parent(args.out, "--out")
 
     def work(session: Session, _store: Store) -> dict[str, Any]:
         version = versions.get_version(session, args.id)
-        if version.kind != "stereo":
-            raise CliError(
-                f"version {version.id} is a {version.kind} calibration: only stereo ones export"
-            )
-        export_calibration(version.parameters, args.format, args.out)
+        export_document(version.kind, version.parameters, args.format, args.out)
         return {"version": versions.version_dict(version), "format": args.format}
 
     data = _in_transaction(data_dir, work)
@@ -446,15 +439,15 @@ def _export(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
 
 def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from backend.calibration.documents import read_document
     from backend.cli.outputs import code_version
     from calib_store import blobs, versions
-    from calib_store.formats import import_calibration, ros
+    from calib_store.formats import ros
 
-    doc = import_calibration(args.path, args.format, medium=args.medium)
-    provenance = doc.get("provenance")
+    doc = read_document(args.path, args.format, medium=args.medium)
+    provenance = doc.parameters.get("provenance")
     if not isinstance(provenance, dict):
         provenance = {}
-    metrics = {k: doc[k] for k in METRIC_KEYS if k in doc}
 
     if args.path.is_dir():  # a ros export: the two camera_info files, not the rest of the folder
         sources = [args.path / name for name in ros.FILES.values()]
@@ -468,14 +461,14 @@ def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
         version = versions.save_version(
             session,
             args.rig,
-            doc["kind"],
-            doc["medium"],
-            doc,
-            metrics,
+            doc.kind,
+            doc.medium,
+            doc.parameters,
+            doc.metrics,
             created_by=_by(args),
             notes=args.notes or f"imported from {args.path.name}",
             code_version=str(provenance.get("code_version") or code_version()),
-            verge_steps=doc.get("verge_steps"),
+            verge_steps=doc.verge_steps,
             dataset=dataset,
         )
         return versions.version_dict(version)

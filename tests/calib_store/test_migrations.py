@@ -110,7 +110,8 @@ def test_trigger_refuses_changing_a_saved_version(tmp_path: Path) -> None:
     with engine.begin() as connection:
         _insert_version(connection, "draft")
         connection.execute(text("UPDATE calibration_versions SET state = 'approved'"))
-    for column, value in (("parameters", "'{\"x\": 1}'"), ("notes", "'x'"), ("rig_id", "2")):
+    changes = (("parameters", "'{\"x\": 1}'"), ("notes", "'x'"), ("rig_id", "2"), ("method", "'x'"))
+    for column, value in changes:
         with pytest.raises(IntegrityError, match="immutable"), engine.begin() as connection:
             connection.execute(text(f"UPDATE calibration_versions SET {column} = {value}"))
 

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from calib_store.db import StoreError
 from calib_store.diff import Change, diff_versions, ypr_deg
 from tests.calib_store.store_docs import rotation, stereo_doc
 
@@ -77,10 +78,33 @@ def test_metrics_metric_by_metric() -> None:
     assert (metrics["per_view_rms_px.02"].a, metrics["per_view_rms_px.02"].b) == (None, 0.3)
 
 
-def test_other_kinds_are_compared_leaf_by_leaf() -> None:
-    a = {"kind": "distance_curve", "a": 13170.0, "b": -1.035}
-    b = {"kind": "distance_curve", "a": 13000.0, "b": -1.035}
+def test_curves_compare_a_b_and_the_exact_range_change() -> None:
+    a = {"kind": "distance_curve", "a": 13170.0, "b": -1.035, "points": [1, 2], "medium": "water"}
+    b = {"kind": "distance_curve", "a": 13000.0, "b": -1.0, "points": [3], "medium": "air"}
     result = diff_versions(a, b)
-    assert [(c.name, c.delta) for c in result.parameters] == [("a", -170.0)]
+    assert [c.name for c in result.parameters] == ["a", "b"]
+    assert [c.delta for c in result.parameters] == pytest.approx([-170.0, 0.035])
+    for change in result.range_changes:  # B at the disparity A maps to Z
+        d = (change.distance_m / 13170.0) ** (1 / -1.035)
+        assert change.z_b_m == pytest.approx(13000.0 / d)
+    assert result.warnings == ("A is water, B is air: the range change compares different media",)
+    with pytest.raises(StoreError, match="needs a > 0"):
+        diff_versions(a, {**b, "a": -1.0})
+
+
+def test_verged_models_compare_coefficients_and_other_kinds_every_leaf() -> None:
+    coefficients = {"yaw": [0.1, 0.002, 0.0], "Tx": [-0.29, 0.0, 0.0]}
+    a = {"kind": "verged_model", "coefficients": coefficients, "fit_residuals": [1.0]}
+    b = {**a, "coefficients": {**coefficients, "yaw": [0.1, 0.003, 0.0]}, "fit_residuals": [2.0]}
+    result = diff_versions(a, b)
+    assert [c.name for c in result.parameters] == ["coefficients.yaw.1"]
+    assert [c.delta for c in result.parameters] == pytest.approx([0.001])
     assert result.range_changes == ()
-    assert np.isfinite(result.to_dict()["parameters"][0]["delta"])
+    other = diff_versions({"kind": "intrinsics", "fx": 1.0}, {"kind": "intrinsics", "fx": 2.0})
+    assert [(c.name, c.delta) for c in other.parameters] == [("fx", 1.0)]
+    assert np.isfinite(other.to_dict()["parameters"][0]["delta"])
+
+
+def test_different_kinds_are_not_compared() -> None:
+    with pytest.raises(StoreError, match="cannot compare a stereo document with a verged_model"):
+        diff_versions(stereo_doc(), {"kind": "verged_model"})

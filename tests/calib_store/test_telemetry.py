@@ -12,6 +12,7 @@ import pytest
 from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
+from alembic.script import ScriptDirectory
 from sqlalchemy import func, inspect, select
 
 from calib_store import telemetry, versions
@@ -150,6 +151,9 @@ def test_chart_query_reads_the_covering_series_index_only(store: Store) -> None:
 # Migration 0002
 
 
+_HEAD = ScriptDirectory.from_config(alembic_config(make_engine("sqlite://"))).get_current_head()
+
+
 def _head(store: Store) -> str | None:
     with store.engine.connect() as connection:
         return MigrationContext.configure(connection).get_current_revision()
@@ -157,7 +161,7 @@ def _head(store: Store) -> str | None:
 
 def test_0002_from_empty_creates_the_tables_and_matches_the_models(tmp_path: Path) -> None:
     store = open_store(tmp_path)
-    assert _head(store) == "0002"
+    assert _head(store) == _HEAD
     with store.engine.connect() as connection:
         assert NEW_TABLES <= set(inspect(connection).get_table_names())
         context = MigrationContext.configure(connection, opts={"compare_type": True})
@@ -186,7 +190,7 @@ def test_0002_from_0001_with_data_keeps_the_versions_and_downgrades(tmp_path: Pa
         )
     engine.dispose()
     store = open_store(tmp_path)
-    assert _head(store) == "0002"
+    assert _head(store) == _HEAD
     with store.sessions() as session:
         (version,) = session.scalars(select(Version)).all()
         assert (version.parameters, version.notes, version.state) == ({"a": 1}, "old", "active")
@@ -199,7 +203,7 @@ def test_0002_from_0001_with_data_keeps_the_versions_and_downgrades(tmp_path: Pa
             ("old",)
         ]
     command.upgrade(alembic_config(store.engine), "head")
-    assert _head(store) == "0002"
+    assert _head(store) == _HEAD
     store.close()
 
 
@@ -215,5 +219,5 @@ def test_0002_on_postgresql_matches_the_models_and_downgrades(
     with store.engine.connect() as connection:
         assert not NEW_TABLES & set(inspect(connection).get_table_names())
     command.upgrade(config, "head")
-    assert _head(store) == "0002"
+    assert _head(store) == _HEAD
     store.close()

@@ -82,13 +82,19 @@ def test_text_report_and_include_outside(drawn: Path) -> None:
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
     assert lines[0].startswith("z = a * d^b: a = ") and "b = -0.99" in lines[0]
-    assert lines[1].startswith("fit on 6 points: RMSE ")
-    assert "1 outside the common field of view left out" in lines[1]
+    assert lines[1] == "valid in water only"
+    assert lines[2].startswith("fit on 6 points: RMSE ")
+    assert "1 outside the common field of view left out" in lines[2]
     assert lines[-1].startswith("row 7 (left/edge.png)") and lines[-1].endswith("outside")
     both = _run(*_args(drawn), "--include-outside", "--json")
     assert both.returncode == 0, both.stderr
     data = json.loads(both.stdout)
     assert data["points_used"] == 7 and data["include_outside"]
+    assert (data["medium"], data["verge_steps"]) == ("water", None)
+    air = _run(*_args(drawn), "--medium", "air", "--verge-steps", "-2")
+    assert air.stdout.splitlines()[1] == "valid in air at verge position -2 only"
+    recorded = json.loads(_run(*_args(drawn), "--verge-steps", "3", "--json").stdout)
+    assert recorded["verge_steps"] == 3
     assert "fitted anyway (--include-outside)" in both.stderr
     assert data["rmse_percent"] > json.loads(_run(*_args(drawn), "--json").stdout)["rmse_percent"]
 
