@@ -23,6 +23,8 @@ class Settings(BaseSettings):
         cameras: stereo source URL (``hw.cameras.open_source``); default: the simulated rig.
         serial: the canister controller's port URL, or ``"sim"`` for the firmware simulator.
         frontend_dir: the folder whose ``index.html`` is served at ``/``.
+        database_url: a SQLAlchemy URL for the store's database (PostgreSQL for a shared lab
+            server); None: ``vergecal.db`` in ``data_dir``. The blobs stay in ``data_dir``.
     """
 
     model_config = SettingsConfigDict(env_prefix="VERGECAL_", extra="ignore")
@@ -33,6 +35,7 @@ class Settings(BaseSettings):
     cameras: str = "sim://?target=scene&medium=water&scale=0.5&fps=5"
     serial: str = SIMULATED
     frontend_dir: Path = FRONTEND_DIR
+    database_url: str | None = None
 
 
 def load_settings(config_file: Path | None = None, **overrides: object) -> Settings:

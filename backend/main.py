@@ -1,4 +1,8 @@
-"""The FastAPI application: routes, the rig runtime's life cycle, and the dashboard page."""
+"""The FastAPI application: routes, the life cycle of the store and the rig, the dashboard page.
+
+The lifespan opens the calibration store (``app.state.store``, migrated to head) and starts the
+rig runtime (``app.state.runtime``); routes reach them through ``backend.api.deps``.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +15,7 @@ from fastapi.responses import FileResponse
 from backend.api.routes import health, rig
 from backend.config import Settings
 from backend.runtime import RigRuntime
+from calib_store.db import open_store
 
 
 def create_app(settings: Settings) -> FastAPI:
@@ -18,13 +23,17 @@ def create_app(settings: Settings) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        store = open_store(settings.data_dir, url=settings.database_url)
         runtime = RigRuntime(settings)
         runtime.start()
+        app.state.settings = settings
+        app.state.store = store
         app.state.runtime = runtime
         try:
             yield
         finally:
             runtime.stop()
+            store.close()
 
     app = FastAPI(title="vergecal", version="0.1.0", lifespan=lifespan)
     app.include_router(health.router)
