@@ -32,6 +32,9 @@ CHUNK = 1 << 20
 GC_GRACE_S = 3600.0
 """``gc`` leaves files without a row alone while younger than this: a save may be in progress."""
 
+TEMP_PREFIX = ".tmp-"
+"""Name prefix of a blob being written (in its folder), renamed to the hash when complete."""
+
 BlobSource = bytes | Path
 
 
@@ -139,7 +142,8 @@ class GcReport:
 
     Attributes:
         blobs: hashes of the unreferenced blobs removed (row and file).
-        orphan_files: files without a row removed (left by failed saves).
+        orphan_files: files without a row removed (left by failed saves): a blob's hash, or
+            ``ab/.tmp-...`` for a temporary file whose write was killed before its rename.
         bytes_freed: total size removed.
     """
 
@@ -150,6 +154,8 @@ class GcReport:
 
 def gc(session: Session, blobs_dir: Path, *, grace_s: float = GC_GRACE_S) -> GcReport:
     """Remove blobs that no dataset lists, and stray files older than ``grace_s`` seconds.
+
+    Stray files are blob files without a row and the temporary files of killed writes.
 
     The rows go in the caller's transaction; the files are deleted after the rows are flushed
     (a file whose row rollback restores is re-created by the next ``put_blob`` of its bytes).
@@ -172,8 +178,12 @@ def gc(session: Session, blobs_dir: Path, *, grace_s: float = GC_GRACE_S) -> GcR
         name = path.parent.name + path.name
         if name in known or name in removed:
             continue
-        if now - path.stat().st_mtime >= grace_s:
+        if _age_s(path, now) >= grace_s:
             orphans.append(name)
+            freed += _unlink(path)
+    for path in temp_files(blobs_dir):  # a write killed before its rename
+        if _age_s(path, now) >= grace_s:
+            orphans.append(f"{path.parent.name}/{path.name}")
             freed += _unlink(path)
     return GcReport(blobs=tuple(removed), orphan_files=tuple(orphans), bytes_freed=freed)
 
@@ -216,7 +226,7 @@ def _chunks(source: BlobSource) -> Iterator[bytes]:
 def write_blob_file(path: Path, source: BlobSource, sha: str) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-")
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=TEMP_PREFIX)
     except OSError as exc:
         raise StoreError(f"cannot write blob {sha}: {exc.strerror or exc}") from None
     try:
@@ -254,6 +264,20 @@ def blob_files(blobs_dir: Path) -> Iterator[Path]:
             for path in sorted(folder.iterdir()):
                 if path.is_file() and not path.name.startswith(".") and len(path.name) == 62:
                     yield path
+
+
+def temp_files(blobs_dir: Path) -> Iterator[Path]:
+    """The temporary files of blob writes in progress (or killed before their rename)."""
+    if blobs_dir.is_dir():
+        yield from sorted(blobs_dir.glob(f"??/{TEMP_PREFIX}*"))
+
+
+def _age_s(path: Path, now: float) -> float:
+    """Seconds since ``path`` was last modified; 0 when it is gone (renamed or removed)."""
+    try:
+        return now - path.stat().st_mtime
+    except FileNotFoundError:
+        return 0.0
 
 
 def _unlink(path: Path) -> int:

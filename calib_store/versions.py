@@ -58,8 +58,17 @@ def get_rig(
     if not create:
         raise StoreError(f"no rig named {name!r}")
     rig = Rig(name=name, cameras=_json_copy(cameras or {}, "cameras"), notes=notes)
-    session.add(rig)
-    session.flush()
+    try:
+        with session.begin_nested():  # a savepoint: a lost race leaves the transaction usable
+            session.add(rig)
+            session.flush()
+    except IntegrityError:
+        # Another transaction created it since the select above and has committed (PostgreSQL
+        # waits for it on the unique index; SQLite writers take turns and never get here).
+        created = session.scalar(select(Rig).where(Rig.name == name))
+        if created is None:
+            raise
+        return created
     audit.record(session, who=by, action="rig.add", after_id=rig.id, details={"name": name})
     return rig
 
@@ -431,10 +440,13 @@ def activation_dict(activation: Activation) -> dict[str, Any]:
 def _make_active(session: Session, version: Version, *, by: str, action: str) -> Activation:
     """Retire the slot's active version (if any), then activate ``version``; both audited.
 
-    The rig's row is locked first (``SELECT ... FOR UPDATE`` on PostgreSQL; SQLite writers are
-    serialised by ``BEGIN IMMEDIATE``), so two activations in one rig run one after the other.
+    The rig's row is locked first (``SELECT ... FOR NO KEY UPDATE`` on PostgreSQL; SQLite
+    writers are serialised by ``BEGIN IMMEDIATE``), so two activations in one rig run one after
+    the other. Not ``FOR UPDATE``: a transaction that inserted a version of the rig holds a
+    ``KEY SHARE`` lock on its row (the foreign key), which ``FOR UPDATE`` waits for, so two
+    save-and-activate transactions deadlocked; ``NO KEY UPDATE`` conflicts only with itself.
     """
-    session.execute(select(Rig.id).where(Rig.id == version.rig_id).with_for_update())
+    session.execute(select(Rig.id).where(Rig.id == version.rig_id).with_for_update(key_share=True))
     current = active_version(session, version.rig, version.kind, version.medium)
     if current is not None:
         _set_state(session, current, "retired", by=by, action="version.retire", after_id=version.id)

@@ -4,7 +4,9 @@
 Otherwise, if Debian's ``postgresql`` binaries are installed (``initdb``, ``pg_ctl``), a cluster
 is created in a temporary folder, listening on a Unix socket there only, for the test session
 (as the ``postgres`` user when the tests run as root). Without either the PostgreSQL variants
-of the tests are skipped, with the reason.
+of the tests are skipped, with the reason. One cluster serves the whole test session, however
+many modules use the fixtures (``postgres_base``, ``postgres_url``, imported by the conftest of
+``tests/calib_store`` and by the CLI tests).
 """
 
 from __future__ import annotations
@@ -16,10 +18,16 @@ import pwd
 import shutil
 import subprocess
 import tempfile
+import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
+import pytest
+
 PORT = 54329
+
+_RUNNING: list[str] = []
+"""The base URL of the cluster this process started, while it runs (one at a time)."""
 
 
 def _binary(name: str) -> str | None:
@@ -39,7 +47,7 @@ def _as_owner(argv: list[str]) -> list[str]:
 @contextlib.contextmanager
 def postgres_server() -> Iterator[str | None]:
     """Yield a base URL (``postgresql+psycopg://...``) without a database name, or None."""
-    url = os.environ.get("VERGECAL_TEST_DATABASE_URL")
+    url = os.environ.get("VERGECAL_TEST_DATABASE_URL") or (_RUNNING[0] if _RUNNING else None)
     if url:
         yield url
         return
@@ -71,9 +79,11 @@ def postgres_server() -> Iterator[str | None]:
             check=True,
             capture_output=True,
         )
+        _RUNNING.append(f"postgresql+psycopg://postgres@/?host={folder}&port={PORT}")
         try:
-            yield f"postgresql+psycopg://postgres@/?host={folder}&port={PORT}"
+            yield _RUNNING[0]
         finally:
+            _RUNNING.clear()
             subprocess.run(
                 _as_owner([pg_ctl, "-D", str(data), "-m", "immediate", "stop"]),
                 check=False,
@@ -101,3 +111,18 @@ def fresh_database(base_url: str, name: str) -> str:
         connection.execute(f'DROP DATABASE IF EXISTS "{name}"')
         connection.execute(f'CREATE DATABASE "{name}"')
     return url.set(database=name).render_as_string(hide_password=False)
+
+
+@pytest.fixture(scope="session")
+def postgres_base() -> Iterator[str | None]:
+    """The URL of a PostgreSQL server for this test session, or None."""
+    with postgres_server() as url:
+        yield url
+
+
+@pytest.fixture
+def postgres_url(postgres_base: str | None) -> str:
+    """The URL of a new empty PostgreSQL database (the test is skipped without a server)."""
+    if postgres_base is None:
+        pytest.skip("no PostgreSQL: install Debian's postgresql or set VERGECAL_TEST_DATABASE_URL")
+    return fresh_database(postgres_base, f"vergecal_{uuid.uuid4().hex[:12]}")
