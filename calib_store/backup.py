@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sqlalchemy import func, select
+from sqlalchemy.engine import make_url
 
 from calib_store import blobs
 from calib_store.db import BLOBS_DIR, DB_FILE, Store, StoreError, open_store
@@ -29,6 +30,9 @@ from calib_store.formats.common import make_temp_folder, umask_mode
 from calib_store.models import Blob, Dataset, Rig, User, Version
 
 MANIFEST = "backup.json"
+
+SERVER_TOOLS = "backup and restore work on the SQLite store; use the database server's own tools"
+"""Why a store on a database server (PostgreSQL) is refused: pg_dump and its kin do it."""
 
 
 @dataclass(frozen=True)
@@ -99,17 +103,24 @@ def backup(store: Store, dest: str | Path) -> BackupReport:
     return report
 
 
-def restore(data_dir: str | Path, src: str | Path, *, force: bool = False) -> BackupReport:
+def restore(
+    data_dir: str | Path, src: str | Path, *, force: bool = False, url: str | None = None
+) -> BackupReport:
     """Replace the store under ``data_dir`` by the backup folder ``src``.
 
     Args:
         data_dir: the store's data directory (created if missing).
         src: a folder written by ``backup``.
         force: overwrite a store that holds versions, rigs, users, datasets or blobs.
+        url: the store's database URL when it is not ``DATA_DIR/vergecal.db`` (as given to
+            ``open_store``); a database server's is refused before anything is touched.
 
     Raises:
-        StoreError: not a backup, a damaged backup, or a non-empty store without ``force``.
+        StoreError: not a backup, a damaged backup, a non-empty store without ``force``, or a
+            store on a database server.
     """
+    if url is not None and make_url(url).get_backend_name() != "sqlite":
+        raise StoreError(SERVER_TOOLS)
     src = Path(src)
     db = src / DB_FILE
     if not db.is_file():
@@ -117,7 +128,7 @@ def restore(data_dir: str | Path, src: str | Path, *, force: bool = False) -> Ba
     problems = _sqlite_problems(db)
     if problems:
         raise StoreError(f"backup {src} is damaged: {problems[0]}")
-    store = open_store(data_dir)
+    store = open_store(data_dir, url=url)
     try:
         if not force and not is_empty(store):
             raise StoreError(
@@ -134,7 +145,7 @@ def restore(data_dir: str | Path, src: str | Path, *, force: bool = False) -> Ba
             raise StoreError(f"cannot restore {src}: {exc}") from None
     finally:
         store.close()
-    open_store(data_dir).close()  # an older backup is migrated to head
+    open_store(data_dir, url=url).close()  # an older backup is migrated to head
     return BackupReport(
         path=src, versions=report.versions, blobs=report.blobs, blob_bytes=report.blob_bytes
     )
@@ -180,9 +191,7 @@ def _follow_umask(folder: Path) -> None:
 def _sqlite_path(store: Store) -> Path:
     path = store.sqlite_path
     if path is None:
-        raise StoreError(
-            "backup and restore work on the SQLite store; use the database server's own tools"
-        )
+        raise StoreError(SERVER_TOOLS)
     return path
 
 

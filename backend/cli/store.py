@@ -493,7 +493,8 @@ def _backup(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 def _restore(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
     from calib_store import backup
 
-    report = backup.restore(data_dir, args.path, force=args.force)
+    url = os.environ.get("VERGECAL_DATABASE_URL") or None
+    report = backup.restore(data_dir, args.path, force=args.force, url=url)
     data = _report(report)
     return data, f"restored {report.versions} versions and {report.blobs} blobs from {args.path}"
 

@@ -1,4 +1,8 @@
-"""``vergecal store``: the whole life of a calibration through the CLI with --json, and errors."""
+"""``vergecal store``: the whole life of a calibration through the CLI with --json, and errors.
+
+The story tests run on SQLite and again with ``VERGECAL_DATABASE_URL`` set to a fresh PostgreSQL
+database (``any_cli``; skipped without a server, see ``tests/calib_store/pg_server.py``).
+"""
 
 from __future__ import annotations
 
@@ -14,7 +18,12 @@ import cv2
 import pytest
 
 from backend.cli.main import main
+from calib_store import backup, versions
+from calib_store.db import open_store
+from tests.calib_store.pg_server import postgres_base, postgres_url  # noqa: F401 (fixtures)
 from tests.calib_store.store_docs import stereo_doc
+
+DATABASE_URL = "VERGECAL_DATABASE_URL"
 
 
 class Cli:
@@ -45,8 +54,18 @@ class Cli:
 
 
 @pytest.fixture
-def cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Cli:
+def cli(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> Cli:
+    """The CLI on a SQLite store in ``tmp_path/var`` (whatever the caller's environment says)."""
+    monkeypatch.delenv(DATABASE_URL, raising=False)
     return Cli(tmp_path / "var", capsys)
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def any_cli(request: pytest.FixtureRequest, cli: Cli, monkeypatch: pytest.MonkeyPatch) -> Cli:
+    """``cli`` on SQLite, then with ``VERGECAL_DATABASE_URL`` a fresh PostgreSQL database."""
+    if request.param == "postgresql":
+        monkeypatch.setenv(DATABASE_URL, request.getfixturevalue("postgres_url"))
+    return cli
 
 
 def _doc_file(folder: Path, name: str, **changes: Any) -> Path:
@@ -55,7 +74,8 @@ def _doc_file(folder: Path, name: str, **changes: Any) -> Path:
     return path
 
 
-def test_import_list_activate_diff_rollback_lineage(cli: Cli, tmp_path: Path) -> None:
+def test_import_list_activate_diff_rollback_lineage(any_cli: Cli, tmp_path: Path) -> None:
+    cli = any_cli
     first = cli.json("import", str(_doc_file(tmp_path, "a.json")), "--rig", "tank")
     assert {k: first[k] for k in ("id", "rig", "kind", "medium", "state", "parent")} == {
         "id": 1,
@@ -99,7 +119,8 @@ def test_import_list_activate_diff_rollback_lineage(cli: Cli, tmp_path: Path) ->
     assert [v["id"] for v in cli.json("lineage", "2")] == [2]
 
 
-def test_export_each_format_and_import_back(cli: Cli, tmp_path: Path) -> None:
+def test_export_each_format_and_import_back(any_cli: Cli, tmp_path: Path) -> None:
+    cli = any_cli
     cli.json("import", str(_doc_file(tmp_path, "a.json", fx=1610.5)))
     for fmt in ("opencv", "ros", "kalibr", "json"):
         out = tmp_path / f"out-{fmt}"
@@ -128,7 +149,27 @@ def test_backup_restore_and_integrity(cli: Cli, tmp_path: Path) -> None:
     assert "not empty" in cli.fails("backup", str(tmp_path / "bk"))
 
 
-def test_bad_input_is_one_line_exit_2_and_stores_nothing(cli: Cli, tmp_path: Path) -> None:
+@pytest.mark.parametrize("any_cli", ["postgresql"], indirect=True)
+def test_backup_and_restore_of_a_postgresql_store_are_refused(any_cli: Cli, tmp_path: Path) -> None:
+    cli = any_cli
+    cli.json("import", str(_doc_file(tmp_path, "a.json")))
+    assert "use the database server's own tools" in cli.fails("backup", str(tmp_path / "bk"))
+    assert not (tmp_path / "bk").exists()
+    other = open_store(tmp_path / "sqlite")  # a real backup of a SQLite store
+    with other.transaction() as session:
+        versions.save_version(session, "reef", "stereo", "air", stereo_doc(), created_by="ann")
+    backup.backup(other, tmp_path / "bk")
+    other.close()
+    for argv in (("restore", str(tmp_path / "bk")), ("restore", str(tmp_path / "bk"), "--force")):
+        assert "use the database server's own tools" in cli.fails(*argv)
+    assert not (cli.data_dir / "vergecal.db").exists()
+    assert [(v["id"], v["rig"]) for v in cli.json("list")] == [(1, "default")]
+    assert cli.json("integrity") == {"ok": True, "problems": [], "versions": 1, "blobs": 1}
+    assert cli.json("gc")["blobs"] == []
+
+
+def test_bad_input_is_one_line_exit_2_and_stores_nothing(any_cli: Cli, tmp_path: Path) -> None:
+    cli = any_cli
     bad = tmp_path / "bad.json"
     bad.write_text('{"kind": "stereo", "medium": "air"', encoding="utf-8")
     cli.fails("import", str(bad))
@@ -147,6 +188,7 @@ def test_bad_input_is_one_line_exit_2_and_stores_nothing(cli: Cli, tmp_path: Pat
     assert not out.exists()
     cli.fails("restore", str(tmp_path / "nowhere"))
     cli.fails("list", "--kind", "mono")  # argparse: one line, exit 2 too
+    assert [v["id"] for v in cli.json("list")] == [1]  # the refused ones took no id either
 
 
 def test_data_dir_comes_from_the_environment(tmp_path: Path) -> None:
