@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
+from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 FRONTEND_DIR = Path(__file__).resolve().parent.parent / "frontend"
@@ -25,6 +27,10 @@ class Settings(BaseSettings):
         frontend_dir: the folder whose ``index.html`` is served at ``/``.
         database_url: a SQLAlchemy URL for the store's database (PostgreSQL for a shared lab
             server); None: ``vergecal.db`` in ``data_dir``. The blobs stay in ``data_dir``.
+        rig: the rig's name in the calibration store (``vergecal store --rig``'s default).
+        medium: what the cameras look through now, ``"air"`` or ``"water"``: the calibration
+            slot the rig control and the live pipeline use.
+        deg_per_step: camera yaw per logical stepper step, degrees (micro-stepping, gearing).
     """
 
     model_config = SettingsConfigDict(env_prefix="VERGECAL_", extra="ignore")
@@ -36,6 +42,9 @@ class Settings(BaseSettings):
     serial: str = SIMULATED
     frontend_dir: Path = FRONTEND_DIR
     database_url: str | None = None
+    rig: str = "default"
+    medium: Literal["air", "water"] = "water"
+    deg_per_step: float = Field(default=5.625, gt=0.0, le=90.0)
 
 
 def load_settings(config_file: Path | None = None, **overrides: object) -> Settings:
