@@ -7,6 +7,7 @@ ROLE DATA_DIR URL ...``, an empty URL for SQLite); blobs are in ``tmp_path`` eit
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import selectors
@@ -228,9 +229,8 @@ def child_telemetry_writer(store: Store, writer: str, batches: str, size: str) -
 
 
 def child_telemetry_reader(store: Store, channels: str) -> None:
-    """Query the channels' charts until stdin closes, then once more; print what it saw.
-
-    Each channel's count may only grow (a reader sees whole batches, never a lost one).
+    """Count the channels' samples through chart queries: once, then "ready", then until stdin
+    closes, then once more; print the states it saw, in order (a state: one count per channel).
     """
     names = channels.split(",")
 
@@ -242,15 +242,14 @@ def child_telemetry_reader(store: Store, channels: str) -> None:
 
     stdin = selectors.DefaultSelector()
     stdin.register(sys.stdin, selectors.EVENT_READ)
-    seen = [counts()]
+    states = [counts()]
+    print("ready", flush=True)
     while not stdin.select(timeout=0):
-        now = counts()
-        assert all(a >= b for a, b in zip(now, seen[-1], strict=True)), (now, seen[-1])
-        seen.append(now)
+        if (now := counts()) != states[-1]:
+            states.append(now)
     sys.stdin.read()
-    seen.append(counts())
-    print(json.dumps({"queries": len(seen), "distinct": len({tuple(s) for s in seen})}))
-    print(json.dumps(dict(zip(names, seen[-1], strict=True))))
+    states.append(counts())
+    print(json.dumps(states))
 
 
 @pytest.mark.slow
@@ -260,10 +259,11 @@ def test_telemetry_writers_and_a_reader_at_once_every_sample_arrives_once(
     writers, batches, size = 4, 25, 400
     own = [f"own_{k}" for k in range(writers)]
     reader = target.spawn("telemetry_reader", ",".join([*own, SHARED]), stdin=True)
+    assert reader.stdout is not None and reader.stdout.readline().strip() == "ready"
     procs = [target.spawn("telemetry_writer", k, batches, size) for k in range(writers)]
     for proc in procs:
         _finish(proc)
-    stats_line, final_line = _finish(reader).splitlines()  # closes its stdin first
+    states = json.loads(_finish(reader))  # closes its stdin first
 
     expected: dict[str, tuple[int, float]] = {}
     for k in range(writers):
@@ -271,8 +271,12 @@ def test_telemetry_writers_and_a_reader_at_once_every_sample_arrives_once(
             for _, _, channel, value in telemetry_batch(k, b, size):
                 n, total = expected.get(channel, (0, 0.0))
                 expected[channel] = (n + 1, total + value)
-    assert json.loads(final_line) == {c: n for c, (n, _) in expected.items()}
-    assert json.loads(stats_line)["queries"] >= 2
+    # it read before the first write and after the last; counts only grew, by whole batches
+    assert states[0] == [0] * len(expected)
+    assert states[-1] == [expected[c][0] for c in [*own, SHARED]]
+    for before, after in itertools.pairwise(states):
+        assert all(a >= b for a, b in zip(after, before, strict=True)), (before, after)
+    assert all(n % (size // 2) == 0 for state in states for n in state)
 
     sample = TelemetrySample
     statement = (
