@@ -4,9 +4,11 @@ A blob is a file named by the sha256 of its bytes, ``DATA_DIR/blobs/ab/cdef...``
 hex digits name the folder), written to a temporary file in the same folder, fsynced and renamed,
 so a reader never sees half a file and the same content is stored once. The ``blobs`` table
 lists the committed ones. A dataset is a manifest: file names mapped to blobs. The file is
-written before its row, so a save that fails or is killed leaves at most an unreferenced file,
-which ``gc`` removes once it is older than its grace period. ``gc`` removes only blobs that no
-dataset lists, so deleting a version never deletes a blob another one uses.
+written before its row commits, so a save that fails or is killed leaves at most an unreferenced
+file (or a temporary one), which ``gc`` removes once it is older than its grace period. ``gc``
+removes only blobs that no dataset lists, so deleting a version never deletes a blob another one
+uses, and it never runs between a save's check of an existing file and that save's commit
+(SQLite's write lock; on PostgreSQL a lock on the ``blobs`` table).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from sqlalchemy import exists, func, select
+from sqlalchemy import exists, func, select, text
 from sqlalchemy.orm import Session
 
 from calib_store.db import StoreError
@@ -66,11 +68,14 @@ def put_blob(session: Session, blobs_dir: Path, source: BlobSource) -> str:
     """
     sha = sha256_of(source)
     path = blob_path(blobs_dir, sha)
+    # The row before the file check: its insert takes SQLite's write lock, or waits for a
+    # PostgreSQL gc holding the blobs table, so no gc removes the file between the check and
+    # the commit (the row commits with the caller's transaction, after the file is written).
+    if session.get(Blob, sha) is None:
+        session.add(Blob(sha256=sha, size=_size(source)))
+        session.flush()
     if not path.is_file() or sha256_of(path) != sha:
         write_blob_file(path, source, sha)
-    if session.get(Blob, sha) is None:
-        session.add(Blob(sha256=sha, size=path.stat().st_size))
-        session.flush()
     return sha
 
 
@@ -160,6 +165,10 @@ def gc(session: Session, blobs_dir: Path, *, grace_s: float = GC_GRACE_S) -> GcR
     The rows go in the caller's transaction; the files are deleted after the rows are flushed
     (a file whose row rollback restores is re-created by the next ``put_blob`` of its bytes).
     """
+    if session.get_bind().dialect.name == "postgresql":
+        # Wait for the saves in progress to commit their rows (put_blob inserts its row before
+        # it trusts a file already there), and keep new ones out until this one commits.
+        session.execute(text("LOCK TABLE blobs IN SHARE ROW EXCLUSIVE MODE"))
     unreferenced = list(
         session.scalars(select(Blob).where(~exists().where(DatasetBlob.blob_sha256 == Blob.sha256)))
     )
@@ -209,6 +218,15 @@ def check_blobs(session: Session, blobs_dir: Path) -> list[str]:
 def _manifest_hash(hashes: Mapping[str, str]) -> str:
     text = json.dumps(sorted(hashes.items()), separators=(",", ":"))
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _size(source: BlobSource) -> int:
+    if isinstance(source, bytes | bytearray | memoryview):
+        return len(source)
+    try:
+        return Path(source).stat().st_size
+    except OSError as exc:
+        raise StoreError(f"cannot read {source}: {exc.strerror or exc}") from None
 
 
 def _chunks(source: BlobSource) -> Iterator[bytes]:

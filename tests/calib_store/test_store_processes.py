@@ -119,8 +119,9 @@ def child_hold_new_rig(store: Store, rig: str) -> None:
         sys.stdin.read()
 
 
-def _wait_for_a_lock_wait(store: Store) -> None:
-    """On PostgreSQL, wait until a session of this database waits for a lock (bounded)."""
+def _wait_for_a_lock_wait(store: Store, proc: subprocess.Popen[str] | None = None) -> None:
+    """On PostgreSQL, wait until a session of this database waits for a lock, or until ``proc``
+    has exited (bounded)."""
     query = (
         "SELECT count(*) FROM pg_stat_activity "
         "WHERE datname = current_database() AND wait_event_type = 'Lock'"
@@ -129,6 +130,8 @@ def _wait_for_a_lock_wait(store: Store) -> None:
         with store.engine.connect() as connection:
             if connection.exec_driver_sql(query).scalar():
                 return
+        if proc is not None and proc.poll() is not None:
+            return
         time.sleep(0.005)
     raise AssertionError("the second writer never waited for the first")
 
@@ -411,6 +414,42 @@ def test_sigkill_while_blobs_are_written_leaves_no_row_and_gc_removes_the_files(
     assert report.ok and report.blobs == len(kept_files) + 4, report.problems
 
 
+def child_hold_put(store: Store, text: str) -> None:
+    """``put_dataset`` of one file holding ``text``, print "held", commit when stdin closes."""
+    with store.transaction() as session:
+        blobs.put_dataset(session, store.blobs_dir, {"x.txt": text.encode()})
+        print("held", flush=True)
+        sys.stdin.read()
+
+
+def child_gc(store: Store) -> None:
+    """``gc`` with its grace period; print what it removed."""
+    with store.transaction() as session:
+        report = blobs.gc(session, store.blobs_dir)
+    print(json.dumps({"blobs": report.blobs, "orphan_files": report.orphan_files}))
+
+
+def test_gc_while_a_save_reuses_a_stray_file_keeps_the_file(target: Target, opened: Store) -> None:
+    # a file a killed save left two hours ago: no row, older than gc's grace period
+    content = b"stray but complete"
+    sha = blobs.sha256_of(content)
+    stray = blobs.blob_path(opened.blobs_dir, sha)
+    blobs.write_blob_file(stray, content, sha)
+    old = time.time() - 2 * blobs.GC_GRACE_S
+    os.utime(stray, (old, old))
+
+    saver = target.spawn("hold_put", content.decode(), stdin=True)  # finds the file, adds a row
+    assert saver.stdout is not None and saver.stdout.readline().strip() == "held"
+    collector = target.spawn("gc")
+    if target.url:  # PostgreSQL: gc must wait for the save (SQLite: the write lock does it)
+        _wait_for_a_lock_wait(opened, collector)
+    _finish(saver)
+    assert json.loads(_finish(collector)) == {"blobs": [], "orphan_files": []}
+    assert stray.is_file() and blobs.sha256_of(stray) == sha
+    report = backup.integrity(opened)
+    assert report.ok and report.blobs == 1, report.problems
+
+
 # --- the children's entry point --------------------------------------------------------------
 
 CHILDREN: dict[str, Callable[..., None]] = {
@@ -420,6 +459,8 @@ CHILDREN: dict[str, Callable[..., None]] = {
     "telemetry_writer": child_telemetry_writer,
     "telemetry_reader": child_telemetry_reader,
     "blobs_killed": child_blobs_killed,
+    "hold_put": child_hold_put,
+    "gc": child_gc,
 }
 
 
