@@ -5,8 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from backend.auth.secret import check_secret
 
 FRONTEND_DIR = Path(__file__).resolve().parent.parent / "frontend"
 """The dashboard's files in a checkout; an installed copy sets ``VERGECAL_FRONTEND_DIR``."""
@@ -31,6 +33,20 @@ class Settings(BaseSettings):
         medium: what the cameras look through now, ``"air"`` or ``"water"``: the calibration
             slot the rig control and the live pipeline use.
         deg_per_step: camera yaw per logical stepper step, degrees (micro-stepping, gearing).
+        secret_key: the key that signs log-in tokens (at least 32 bytes, no placeholder); None:
+            a random key generated once into ``data_dir/secret_key`` (mode 0600). Set it when
+            several service processes share one PostgreSQL store.
+        admin_password: the first admin's password (only used when the store has no user);
+            None: a random one, logged once.
+        token_ttl_s: lifetime of a log-in token, seconds (default 12 h: a shift).
+        login_max_failures: failed log-ins per user name and per client address that block
+            further attempts ...
+        login_window_s: ... within this sliding window, seconds.
+        alarm_rules: a JSON or YAML file changing the default alarm rules (``docs/monitor.md``);
+            None: the defaults.
+        telemetry_batch_s: telemetry is written to the store at least this often, seconds.
+        telemetry_gap_s: no telemetry for this long is recorded as a gap, seconds.
+        telemetry_retention_days: telemetry older than this is deleted; None keeps it all.
     """
 
     model_config = SettingsConfigDict(env_prefix="VERGECAL_", extra="ignore")
@@ -45,6 +61,23 @@ class Settings(BaseSettings):
     rig: str = "default"
     medium: Literal["air", "water"] = "water"
     deg_per_step: float = Field(default=5.625, gt=0.0, le=90.0)
+    secret_key: SecretStr | None = None
+    admin_password: SecretStr | None = Field(default=None, min_length=8)
+    token_ttl_s: float = Field(default=12 * 3600.0, gt=0.0)
+    login_max_failures: int = Field(default=5, ge=1)
+    login_window_s: float = Field(default=60.0, gt=0.0)
+
+    @field_validator("secret_key")
+    @classmethod
+    def _usable_secret(cls, value: SecretStr | None) -> SecretStr | None:
+        if value is not None:
+            check_secret(value.get_secret_value())
+        return value
+
+    alarm_rules: Path | None = None
+    telemetry_batch_s: float = Field(default=1.0, gt=0.0, le=60.0)
+    telemetry_gap_s: float = Field(default=2.0, gt=0.0, le=600.0)
+    telemetry_retention_days: float | None = Field(default=90.0, gt=0.0)
 
 
 def load_settings(config_file: Path | None = None, **overrides: object) -> Settings:

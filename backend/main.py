@@ -12,7 +12,9 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.responses import FileResponse
 
-from backend.api.routes import health, rig
+from backend.api.routes import auth, health, rig, users
+from backend.auth.middleware import AuthMiddleware
+from backend.auth.startup import start_auth
 from backend.config import Settings
 from backend.runtime import RigRuntime
 from calib_store.db import open_store
@@ -24,6 +26,7 @@ def create_app(settings: Settings) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store = open_store(settings.data_dir, url=settings.database_url)
+        app.state.auth = start_auth(settings, store)
         runtime = RigRuntime(settings)
         runtime.start()
         app.state.settings = settings
@@ -36,8 +39,11 @@ def create_app(settings: Settings) -> FastAPI:
             store.close()
 
     app = FastAPI(title="vergecal", version="0.1.0", lifespan=lifespan)
+    app.add_middleware(AuthMiddleware)
     app.include_router(health.router)
     app.include_router(rig.router)
+    app.include_router(auth.router)
+    app.include_router(users.router)
 
     @app.get("/", include_in_schema=False)
     def dashboard() -> FileResponse:

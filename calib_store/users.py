@@ -2,6 +2,11 @@
 
 A hash string is ``scrypt$N$r$p$SALT_HEX$KEY_HEX``: the cost parameters travel with the hash,
 so they can be raised later without breaking old accounts. Verification is constant-time.
+
+A disabled account keeps its row (the audit log names it) but its hash is replaced by
+``disabled$RANDOM``, which matches no password; giving it a new password (``set_password``)
+enables it again. Any change of the hash string (new password, disabling) is what the service's
+tokens are bound to, so old tokens stop working at once.
 """
 
 from __future__ import annotations
@@ -22,6 +27,11 @@ SCRYPT_R = 8
 SCRYPT_P = 1
 KEY_BYTES = 32
 SALT_BYTES = 16
+DISABLED = "disabled"
+"""Scheme of the hash string of a disabled account (matches no password)."""
+
+_DUMMY_HASH = "scrypt$16384$8$1$" + "00" * SALT_BYTES + "$" + "00" * KEY_BYTES
+"""Verified against for an unknown or disabled name: it costs the time of a wrong password."""
 
 
 def hash_password(password: str, *, n: int = SCRYPT_N, r: int = SCRYPT_R, p: int = SCRYPT_P) -> str:
@@ -56,10 +66,8 @@ def add_user(session: Session, name: str, role: str, password: str, *, by: str) 
     Raises:
         StoreError: unknown role, empty password or a name already taken.
     """
-    if role not in ROLES:
-        raise StoreError(f"role must be one of {', '.join(ROLES)}, got {role!r}")
-    if not password:
-        raise StoreError("a user needs a non-empty password")
+    _check_role(role)
+    _check_password(password)
     if session.scalar(select(User).where(User.name == name)) is not None:
         raise StoreError(f"user {name!r} exists already")
     user = User(name=name, role=role, password_hash=hash_password(password))
@@ -70,8 +78,89 @@ def add_user(session: Session, name: str, role: str, password: str, *, by: str) 
 
 
 def authenticate(session: Session, name: str, password: str) -> User | None:
-    """The user when ``name`` and ``password`` match, else None."""
-    user = session.scalar(select(User).where(User.name == name))
-    if user is None or not verify_password(password, user.password_hash):
+    """The user when ``name`` and ``password`` match and the user is enabled, else None.
+
+    An unknown or disabled name costs one scrypt hash too, so timing does not tell names apart.
+    """
+    user = get_user(session, name)
+    if user is None or is_disabled(user):
+        verify_password(password, _DUMMY_HASH)
+        return None
+    if not verify_password(password, user.password_hash):
         return None
     return user
+
+
+def get_user(session: Session, name: str) -> User | None:
+    """The user called ``name``, or None."""
+    return session.scalar(select(User).where(User.name == name))
+
+
+def list_users(session: Session) -> list[User]:
+    """Every user (enabled or not), by name."""
+    return list(session.scalars(select(User).order_by(User.name)))
+
+
+def is_disabled(user: User) -> bool:
+    """True when ``user`` was disabled (``disable_user``) and not given a new password since."""
+    return user.password_hash.startswith(DISABLED + "$")
+
+
+def set_role(session: Session, name: str, role: str, *, by: str) -> User:
+    """Change the role of user ``name`` (audited).
+
+    Raises:
+        StoreError: unknown user or role.
+    """
+    _check_role(role)
+    user = _existing(session, name)
+    before = user.role
+    user.role = role
+    audit.record(
+        session, who=by, action="user.role", after_id=user.id, details={"from": before, "to": role}
+    )
+    return user
+
+
+def set_password(session: Session, name: str, password: str, *, by: str) -> User:
+    """Give user ``name`` a new password (audited, never the password); enables a disabled user.
+
+    Raises:
+        StoreError: unknown user or empty password.
+    """
+    _check_password(password)
+    user = _existing(session, name)
+    was_disabled = is_disabled(user)
+    user.password_hash = hash_password(password)
+    details = {"enabled": True} if was_disabled else {}
+    audit.record(session, who=by, action="user.password", after_id=user.id, details=details)
+    return user
+
+
+def disable_user(session: Session, name: str, *, by: str) -> User:
+    """Disable user ``name``: no password matches any more (audited).
+
+    Raises:
+        StoreError: unknown user.
+    """
+    user = _existing(session, name)
+    user.password_hash = f"{DISABLED}${secrets.token_hex(KEY_BYTES)}"
+    audit.record(session, who=by, action="user.disable", after_id=user.id)
+    return user
+
+
+def _existing(session: Session, name: str) -> User:
+    user = get_user(session, name)
+    if user is None:
+        raise StoreError(f"no user {name!r}")
+    return user
+
+
+def _check_role(role: str) -> None:
+    if role not in ROLES:
+        raise StoreError(f"role must be one of {', '.join(ROLES)}, got {role!r}")
+
+
+def _check_password(password: str) -> None:
+    if not password:
+        raise StoreError("a user needs a non-empty password")

@@ -1,0 +1,73 @@
+"""Authentication of every request before any route, its dependencies or its body run.
+
+FastAPI parses a JSON or form body before it runs a route's dependencies, so a route-level check
+alone would answer a stranger's malformed body with 422 instead of 401, and read an upload
+before asking who sent it. This ASGI middleware answers 401 (JSON ``{"detail": ...}``,
+``WWW-Authenticate: Bearer``) to every request without a valid token except the open ones
+(``backend.auth.policy.is_open``), unknown paths included; the user it found is left in the scope,
+so ``CurrentUser`` and the role checks (``require_role``, 403) of the routes reuse it.
+"""
+
+from __future__ import annotations
+
+import json
+
+from anyio import to_thread
+from fastapi.security.utils import get_authorization_scheme_param
+from starlette.requests import HTTPConnection
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+from backend.api.deps import USER_SCOPE_KEY, bearer_token
+from backend.auth.identity import AuthError, AuthUser, unauthenticated
+from backend.auth.policy import is_open
+
+
+class AuthMiddleware:
+    """Refuse requests without a valid token (401) unless they are open.
+
+    Args:
+        app: the ASGI application inside this middleware.
+    """
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] in ("http", "websocket") and not is_open(scope):
+            try:
+                scope[USER_SCOPE_KEY] = await _authenticate(scope)
+            except AuthError as exc:
+                await _refuse(scope, receive, send, exc)
+                return
+        await self.app(scope, receive, send)
+
+
+async def _authenticate(scope: Scope) -> AuthUser:
+    conn = HTTPConnection(scope)
+    scheme, credentials = get_authorization_scheme_param(conn.headers.get("Authorization"))
+    token = bearer_token(conn, credentials if scheme.lower() == "bearer" else None)
+    if token is None:
+        raise unauthenticated("not authenticated: log in and send Authorization: Bearer TOKEN")
+    state = scope["app"].state
+    user: AuthUser = await to_thread.run_sync(state.auth.user_for_token, state.store, token)
+    return user
+
+
+async def _refuse(scope: Scope, receive: Receive, send: Send, error: AuthError) -> None:
+    body = json.dumps({"detail": error.detail}).encode("utf-8")
+    headers = [(b"content-type", b"application/json"), (b"content-length", b"%d" % len(body))]
+    headers += [
+        (k.lower().encode("latin-1"), v.encode("latin-1")) for k, v in error.headers.items()
+    ]
+    if scope["type"] == "http":
+        await send({"type": "http.response.start", "status": error.status, "headers": headers})
+        await send({"type": "http.response.body", "body": body})
+        return
+    await receive()  # websocket.connect
+    if "websocket.http.response" in scope.get("extensions", {}):
+        await send(
+            {"type": "websocket.http.response.start", "status": error.status, "headers": headers}
+        )
+        await send({"type": "websocket.http.response.body", "body": body})
+    else:
+        await send({"type": "websocket.close", "code": 1008, "reason": error.detail[:120]})

@@ -1,0 +1,78 @@
+"""Which requests need no token, and which roles each route admits.
+
+The policy (details in ``backend/auth/roles.py`` and ``docs/service.md``):
+
+- open (no token): the paths in ``OPEN_PATHS`` and files under a ``StaticFiles`` mount;
+- every other request needs a valid token (``backend.auth.middleware`` refuses it with 401
+  before the route or its body is looked at, unknown paths included);
+- reads admit every role; a state-changing route (POST, PUT, PATCH, DELETE) declares its roles
+  with ``require_role(...)``, except the self-service routes in ``SELF_SERVICE``.
+
+``tests/backend/test_route_roles.py`` walks every route of the app against this.
+"""
+
+from __future__ import annotations
+
+from fastapi.dependencies.models import Dependant
+from starlette.routing import Mount
+from starlette.staticfiles import StaticFiles
+from starlette.types import Scope
+
+from backend.api.deps import RoleCheck
+
+OPEN_PATHS = frozenset(
+    {
+        "/",  # the dashboard page (it logs in itself)
+        "/api/health",
+        "/api/auth/login",
+        "/openapi.json",
+        "/docs",
+        "/docs/oauth2-redirect",
+        "/redoc",
+    }
+)
+"""Paths that answer without a token."""
+
+SELF_SERVICE = frozenset({("POST", "/api/auth/password")})
+"""State-changing routes every authenticated user may call: they change the caller's own account."""
+
+STATE_CHANGING = frozenset({"POST", "PUT", "PATCH", "DELETE"})
+
+
+def request_path(scope: Scope) -> str:
+    """The path of a request inside the application (without its ``root_path``)."""
+    path: str = scope["path"]
+    root: str = scope.get("root_path", "")
+    return path[len(root) :] if root and path.startswith(root) else path
+
+
+def is_open(scope: Scope) -> bool:
+    """True when the request of ``scope`` needs no token (an open path or a static file)."""
+    path = request_path(scope)
+    if path in OPEN_PATHS:
+        return True
+    for route in scope["app"].router.routes:
+        if isinstance(route, Mount) and isinstance(route.app, StaticFiles):
+            if path.startswith(route.path + "/"):
+                return True
+    return False
+
+
+def declared_roles(dependant: Dependant) -> frozenset[str] | None:
+    """The roles the ``require_role`` checks in a route's dependency tree admit together.
+
+    Returns:
+        The roles, or None when the route has no role check.
+    """
+    checks = [d.call for d in _tree(dependant) if isinstance(d.call, RoleCheck)]
+    if not checks:
+        return None
+    return frozenset.intersection(*(c.allowed for c in checks))
+
+
+def _tree(dependant: Dependant) -> list[Dependant]:
+    found = []
+    for sub in dependant.dependencies:
+        found.append(sub)
+        found.extend(_tree(sub))
+    return found

@@ -1,0 +1,29 @@
+"""Authentication at service start: the signing key, the first admin, the authenticator."""
+
+from __future__ import annotations
+
+from pydantic import SecretStr
+
+from backend.auth.authenticator import Authenticator
+from backend.auth.first_admin import ensure_first_admin
+from backend.auth.ratelimit import FailureLimiter
+from backend.auth.secret import signing_key
+from backend.config import Settings
+from calib_store.db import Store
+
+
+def start_auth(settings: Settings, store: Store) -> Authenticator:
+    """The authenticator of the service (``app.state.auth``); creates the first admin if needed.
+
+    Raises:
+        SecretError: the configured or stored signing key is unusable.
+    """
+    key = signing_key(_plain(settings.secret_key), settings.data_dir)
+    ensure_first_admin(store, _plain(settings.admin_password))
+    limiter = FailureLimiter(settings.login_max_failures, settings.login_window_s)
+    return Authenticator(key, ttl_s=settings.token_ttl_s, limiter=limiter)
+
+
+def _plain(value: SecretStr | str | None) -> str | None:
+    """The text of a setting that may be a ``SecretStr`` (or a plain ``str`` from an override)."""
+    return value.get_secret_value() if isinstance(value, SecretStr) else value

@@ -1,1 +1,0 @@
-"""Canister monitoring: telemetry to the store, alarm rules, dives, and live pushes to browsers."""
