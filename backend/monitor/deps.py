@@ -1,0 +1,19 @@
+"""The monitor as a route dependency (``MonitorDep``), started by the application's lifespan."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends
+from starlette.requests import HTTPConnection
+
+from backend.monitor.service import Monitor
+
+
+def get_monitor(conn: HTTPConnection) -> Monitor:
+    """The telemetry, alarms and dives service of the running application."""
+    monitor: Monitor = conn.app.state.monitor
+    return monitor
+
+
+MonitorDep = Annotated[Monitor, Depends(get_monitor)]

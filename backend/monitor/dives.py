@@ -1,0 +1,281 @@
+"""Dives as the service runs them: at most one running, its log, and its CSV export.
+
+``DiveLog`` wraps ``calib_store.dives`` for the routes and for the monitor's threads: it knows the
+running dive (found again in the store after a restart), starts and stops dives (recording the
+active calibration at the start, as the store does), adds events to the log (``log_current`` for
+the service's own lines: gaps, alarms, shutdowns) and exports a dive as CSV. Every change is also
+published to the live clients (``{"type": "dive", ...}``).
+"""
+
+from __future__ import annotations
+
+import datetime
+import logging
+import re
+import secrets
+import threading
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+from sqlalchemy import select
+from sqlalchemy.exc import SQLAlchemyError
+
+from backend.monitor.hub import Hub
+from calib_store import dives, versions
+from calib_store.db import Store, StoreError
+from calib_store.models import Dive, DiveEvent
+
+log = logging.getLogger(__name__)
+
+EVENT_KIND = re.compile(r"^[a-z][a-z0-9_]{0,39}$")
+"""What an event's ``kind`` looks like (``note``, ``sighting``, ``gap``, ``alarm`` ...)."""
+
+T = TypeVar("T")
+
+
+class DiveNotFoundError(LookupError):
+    """No dive with that id."""
+
+
+class DiveConflictError(RuntimeError):
+    """The change does not fit the dive's state (one already running, already ended)."""
+
+
+@dataclass(frozen=True)
+class DiveInfo:
+    """A dive as the API shows it.
+
+    Attributes:
+        id: the dive's id.
+        rig: the rig's name.
+        started_at: UTC start.
+        ended_at: UTC end, None while it runs.
+        calibration_version_id: the active stereo calibration when it started (or None).
+        notes: free text given at the start.
+        created_by: who started it.
+    """
+
+    id: int
+    rig: str
+    started_at: datetime.datetime
+    ended_at: datetime.datetime | None
+    calibration_version_id: int | None
+    notes: str
+    created_by: str
+
+    @classmethod
+    def of(cls, row: Dive) -> DiveInfo:
+        """The info of a store row."""
+        return cls(
+            id=row.id,
+            rig=row.rig.name,
+            started_at=row.started_at,
+            ended_at=row.ended_at,
+            calibration_version_id=row.calibration_version_id,
+            notes=row.notes,
+            created_by=row.created_by,
+        )
+
+
+@dataclass(frozen=True)
+class EventInfo:
+    """A line of a dive's log.
+
+    Attributes:
+        id: the event's id.
+        dive_id: its dive.
+        at: UTC time.
+        kind: ``note``, ``gap``, ``alarm`` ...
+        text: what happened.
+        by: who wrote it (``system`` for the service's own lines).
+    """
+
+    id: int
+    dive_id: int
+    at: datetime.datetime
+    kind: str
+    text: str
+    by: str
+
+    @classmethod
+    def of(cls, row: DiveEvent) -> EventInfo:
+        """The info of a store row."""
+        return cls(row.id, row.dive_id, row.at, row.kind, row.text, row.by)
+
+
+def _json(info: DiveInfo | EventInfo) -> dict[str, Any]:
+    return {
+        key: value.isoformat() if isinstance(value, datetime.datetime) else value
+        for key, value in asdict(info).items()
+    }
+
+
+class DiveLog:
+    """Dives of one rig (see the module docstring).
+
+    Args:
+        store: the open store.
+        hub: where changes are published.
+        rig: the rig's name in the store (created at the first dive if missing).
+        export_dir: where CSV exports are written.
+    """
+
+    def __init__(self, store: Store, hub: Hub, *, rig: str, export_dir: Path) -> None:
+        self._store = store
+        self._hub = hub
+        self.rig = rig
+        self.export_dir = export_dir
+        self._lock = threading.Lock()
+        self._current: int | None = None
+
+    def load(self) -> None:
+        """Find the running dive, if the service stopped during one (the newest without an end)."""
+        statement = (
+            select(Dive.id).where(Dive.ended_at.is_(None)).order_by(Dive.started_at.desc()).limit(1)
+        )
+        with self._store.sessions() as session:
+            self._current = session.scalar(statement)
+        if self._current is not None:
+            log.info("dive %d is still running", self._current)
+
+    @property
+    def current_id(self) -> int | None:
+        """The running dive's id, or None."""
+        return self._current
+
+    # --- reading
+
+    def recent(self, *, limit: int = 100) -> list[DiveInfo]:
+        """The newest ``limit`` dives, newest first."""
+        statement = select(Dive).order_by(Dive.started_at.desc(), Dive.id.desc()).limit(limit)
+        with self._store.sessions() as session:
+            return [DiveInfo.of(row) for row in session.scalars(statement)]
+
+    def get(self, dive_id: int) -> DiveInfo:
+        """One dive.
+
+        Raises:
+            DiveNotFoundError: no such dive.
+        """
+        with self._store.sessions() as session:
+            return DiveInfo.of(self._row(session, dive_id))
+
+    def events(self, dive_id: int) -> list[EventInfo]:
+        """A dive's log in time order.
+
+        Raises:
+            DiveNotFoundError: no such dive.
+        """
+        with self._store.sessions() as session:
+            self._row(session, dive_id)
+            return [EventInfo.of(e) for e in dives.events(session, dive_id)]
+
+    # --- changing
+
+    def start(self, *, by: str, notes: str = "", medium: str = "water") -> DiveInfo:
+        """Start a dive of the rig, recording its active stereo calibration in ``medium``.
+
+        Raises:
+            DiveConflictError: a dive is running already.
+        """
+        with self._lock:
+            if self._current is not None:
+                raise DiveConflictError(f"dive {self._current} is running: stop it first")
+            with self._store.transaction() as session:
+                rig = versions.get_rig(session, self.rig, create=True, by=by)
+                info = DiveInfo.of(
+                    dives.start_dive(session, rig, by=by, medium=medium, notes=notes)
+                )
+            self._current = info.id
+        self._hub.publish({"type": "dive", "change": "started", "dive": _json(info)})
+        return info
+
+    def stop(self, dive_id: int, *, by: str) -> DiveInfo:
+        """End a running dive.
+
+        Raises:
+            DiveNotFoundError: no such dive.
+            DiveConflictError: it has ended already.
+        """
+        with self._lock:
+            with self._store.transaction() as session:
+                row = self._row(session, dive_id)
+                if row.ended_at is not None:
+                    raise DiveConflictError(f"dive {dive_id} ended at {row.ended_at.isoformat()}")
+                info = DiveInfo.of(dives.end_dive(session, row, by=by))
+            if self._current == dive_id:
+                self._current = None
+        self._hub.publish({"type": "dive", "change": "stopped", "dive": _json(info)})
+        return info
+
+    def add_event(self, dive_id: int, kind: str, text: str, *, by: str) -> EventInfo:
+        """Add a line to a dive's log (a running dive's or an ended one's, e.g. a late note).
+
+        Raises:
+            DiveNotFoundError: no such dive.
+            ValueError: a ``kind`` that is not lower-case letters, digits and ``_``.
+        """
+        if not EVENT_KIND.match(kind):
+            raise ValueError(f"an event kind is 1-40 of a-z, 0-9 and _, not {kind!r}")
+        with self._store.transaction() as session:
+            self._row(session, dive_id)
+            info = EventInfo.of(dives.add_event(session, dive_id, kind, text, by=by))
+        self._hub.publish({"type": "dive_event", "event": _json(info)})
+        return info
+
+    def log_current(self, kind: str, text: str, *, at: datetime.datetime | None = None) -> None:
+        """Add a ``system`` line to the running dive's log, if one runs; failures are logged."""
+        dive_id = self._current
+        if dive_id is None:
+            return
+
+        def write() -> EventInfo:
+            with self._store.transaction() as session:
+                event = dives.add_event(session, dive_id, kind, text, by="system", at=at)
+                return EventInfo.of(event)
+
+        info = retry_store(write, what=f"dive {dive_id} event {kind}")
+        if info is not None:
+            self._hub.publish({"type": "dive_event", "event": _json(info)})
+
+    def export_csv(self, dive_id: int) -> Path:
+        """Write the dive's telemetry and events as CSV under ``export_dir``; returns the file.
+
+        Each export gets a file of its own (``dive-ID-RANDOM.csv``): the caller removes it once
+        sent, and two exports of one dive never share one.
+
+        Raises:
+            DiveNotFoundError: no such dive.
+        """
+        self.get(dive_id)
+        self.export_dir.mkdir(parents=True, exist_ok=True)
+        path = self.export_dir / f"dive-{dive_id}-{secrets.token_hex(4)}.csv"
+        return dives.export_dive_csv(self._store, dive_id, path)
+
+    @staticmethod
+    def _row(session: Any, dive_id: int) -> Dive:
+        try:
+            return dives.get_dive(session, dive_id)
+        except StoreError:
+            raise DiveNotFoundError(f"no dive with id {dive_id}") from None
+
+
+STORE_ATTEMPTS = 3
+
+
+def retry_store(write: Callable[[], T], *, what: str, attempts: int = STORE_ATTEMPTS) -> T | None:
+    """Run ``write`` (a store transaction), again if the database is busy or away.
+
+    Returns:
+        Its result, or None when every attempt failed (each failure is logged).
+    """
+    for attempt in range(1, attempts + 1):
+        try:
+            return write()
+        except (SQLAlchemyError, StoreError) as exc:
+            log.warning(
+                "%s: store write failed (attempt %d of %d): %s", what, attempt, attempts, exc
+            )
+    return None
