@@ -5,7 +5,7 @@ give the operator a clear answer before anything moves: the controller connected
 ``RigUnavailableError``, 503), not in ``SHUTDOWN`` (``RigConflictError``, 409), the new targets
 inside the soft limits (``RigInputError``, 422). The controller checks the limits again (a ``NAK
 limit`` is the same 422). Every command, carried out or refused, is one line of the audit log
-(``calib_store.audit``: who, ``rig.<action>``, when, what, the result).
+(``calib_store.audit``: who, ``stepper.<action>``, when, what, the result).
 
 Moves are acknowledged when accepted, not when they end; ``wait_s`` waits up to that long for the
 motors to reach their targets. Moves, limits and auto-verge take turns (one lock: a status read,
@@ -292,18 +292,20 @@ class RigService:
                     "move it inside first"
                 )
 
-        result = self._carry_out(
+        def send(stepper: StepperController, _: RigStatus) -> None:
+            stepper.set_limits(axis, lo, hi)
+            with self._cache_lock:
+                self._limits_at = -1e9  # read them back with the next state()
+
+        return self._carry_out(
             "limits",
             details,
             lambda status: status.targets,
-            lambda st, _: st.set_limits(axis, lo, hi),
+            send,
             who=who,
             wait_s=0.0,
             check=check,
         )
-        with self._cache_lock:
-            self._limits_at = -1e9  # read them back with the next state()
-        return result
 
     def auto_verge(
         self,
@@ -451,12 +453,12 @@ class RigService:
                 audit.record(
                     session,
                     who=who,
-                    action=f"rig.{action}",
+                    action=f"stepper.{action}",
                     details={**details, "result": result},
                 )
         except (StoreError, SQLAlchemyError):
             log.exception(
-                "rig.%s by %s (%s) could not be written to the audit log", action, who, result
+                "stepper.%s by %s (%s) could not be written to the audit log", action, who, result
             )
 
 

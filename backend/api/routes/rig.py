@@ -1,16 +1,38 @@
-"""Read-only views of the rig: stepper positions, telemetry and the latest frames."""
+"""The rig: telemetry and the latest frames, and rig control (moves, verge, stop, limits,
+auto-verge: ``backend.rig``)."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Response
 from pydantic import BaseModel
 
-from backend.api.deps import RuntimeDep
+from backend.api.deps import CurrentUser, OperatorUser, RigServiceDep, RuntimeDep, require_role
+from backend.auth.identity import AuthUser
+from backend.auth.roles import LAB, OPERATOR
+from backend.rig.errors import RigError
+from backend.rig.schemas import (
+    AutoVergePublic,
+    AutoVergeRequest,
+    CommandPublic,
+    GotoRequest,
+    HomeRequest,
+    LimitsRequest,
+    MoveRequest,
+    RigStatePublic,
+    VergeRequest,
+)
+from backend.rig.service import CommandResult
+from backend.stereo.sensitivity import ErrorRow
 from hw.serial.telemetry import TelemetrySample
 
 router = APIRouter(prefix="/api/rig", tags=["rig"])
+
+StopUser = Annotated[AuthUser, require_role(OPERATOR, LAB)]
+"""Who may stop the motors: every role but support (a stop is a safety action)."""
 
 
 class TelemetryPublic(BaseModel):
@@ -71,3 +93,85 @@ def frame(runtime: RuntimeDep, side: str) -> Response:
     if data is None:
         raise HTTPException(503, "no frame yet")
     return Response(data, media_type="image/jpeg", headers={"Cache-Control": "no-store"})
+
+
+# --- rig control (backend/rig): operator and admin; stop also lab; support reads only ---
+
+
+def _answer(call: Callable[[], CommandResult]) -> CommandPublic:
+    try:
+        return CommandPublic.model_validate(call().as_dict())
+    except RigError as exc:
+        raise HTTPException(exc.status_code, str(exc)) from None
+
+
+@router.get("/state")
+def state(service: RigServiceDep, user: CurrentUser) -> RigStatePublic:
+    """Positions, targets, state, soft limits, angles (commanded and estimated), calibration."""
+    return RigStatePublic.model_validate(service.state().as_dict())
+
+
+@router.post("/move")
+def move(body: MoveRequest, service: RigServiceDep, user: OperatorUser) -> CommandPublic:
+    """Move one axis by ``steps`` relative to its target (within its soft limits)."""
+    return _answer(lambda: service.move(body.axis, body.steps, who=user.name, wait_s=body.wait_s))
+
+
+@router.post("/goto")
+def goto(body: GotoRequest, service: RigServiceDep, user: OperatorUser) -> CommandPublic:
+    """Move one axis to an absolute position (within its soft limits)."""
+    return _answer(
+        lambda: service.goto(body.axis, body.position, who=user.name, wait_s=body.wait_s)
+    )
+
+
+@router.post("/verge")
+def verge(body: VergeRequest, service: RigServiceDep, user: OperatorUser) -> CommandPublic:
+    """Verge symmetrically: add ``steps`` to both axes (negative converges)."""
+    return _answer(lambda: service.verge(body.steps, who=user.name, wait_s=body.wait_s))
+
+
+@router.post("/home")
+def home(
+    service: RigServiceDep, user: OperatorUser, body: HomeRequest | None = None
+) -> CommandPublic:
+    """Move both axes to 0."""
+    wait_s = 0.0 if body is None else body.wait_s
+    return _answer(lambda: service.home(who=user.name, wait_s=wait_s))
+
+
+@router.post("/stop")
+async def stop(service: RigServiceDep, user: StopUser) -> CommandPublic:
+    """Stop both axes at once (on threads of its own; allowed to every role but support)."""
+    try:
+        result = await service.stop_now(who=user.name)
+    except RigError as exc:
+        raise HTTPException(exc.status_code, str(exc)) from None
+    return CommandPublic.model_validate(result.as_dict())
+
+
+@router.post("/limits")
+def limits(body: LimitsRequest, service: RigServiceDep, user: OperatorUser) -> CommandPublic:
+    """Set the soft limits of one axis (its current target must lie inside them)."""
+    return _answer(
+        lambda: service.set_limits(body.axis, body.min_steps, body.max_steps, who=user.name)
+    )
+
+
+@router.post("/auto-verge")
+def auto_verge(
+    body: AutoVergeRequest, service: RigServiceDep, user: OperatorUser
+) -> AutoVergePublic:
+    """Verge to the position the calibration data recommends for ``distance_m``."""
+    table = (
+        None
+        if body.table is None
+        else [ErrorRow(r.verge_steps, r.distance_m, r.range_error_percent) for r in body.table]
+    )
+    try:
+        plan, result = service.auto_verge(
+            body.distance_m, who=user.name, table=table, wait_s=body.wait_s
+        )
+    except RigError as exc:
+        raise HTTPException(exc.status_code, str(exc)) from None
+    return AutoVergePublic.model_validate({**plan.as_dict(), "command": result.as_dict()})
