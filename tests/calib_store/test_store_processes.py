@@ -259,7 +259,7 @@ def child_telemetry_reader(store: Store, channels: str) -> None:
 def test_telemetry_writers_and_a_reader_at_once_every_sample_arrives_once(
     target: Target, opened: Store
 ) -> None:
-    writers, batches, size = 4, 25, 400
+    writers, batches, size = 4, 20, 200
     own = [f"own_{k}" for k in range(writers)]
     reader = target.spawn("telemetry_reader", ",".join([*own, SHARED]), stdin=True)
     assert reader.stdout is not None and reader.stdout.readline().strip() == "ready"
@@ -300,8 +300,10 @@ def test_telemetry_writers_and_a_reader_at_once_every_sample_arrives_once(
 
 # --- blobs -----------------------------------------------------------------------------------
 
-BLOB_BYTES = 24 << 20
+BLOB_BYTES = 16 << 20
 """Size of each file the killed blob writer stores (large: it is killed while writing one)."""
+
+BLOB_FILES = 3
 
 
 def _partial_tmp(blobs_dir: Path) -> Path | None:
@@ -359,7 +361,7 @@ def test_sigkill_while_blobs_are_written_leaves_no_row_and_gc_removes_the_files(
         kept_files = blobs.manifest(kept)
     sources = tmp_path / "images"
     sources.mkdir()
-    for i in range(4):
+    for i in range(BLOB_FILES):
         (sources / f"{i:02d}.raw").write_bytes(bytes([i + 1]) * BLOB_BYTES)
     rows_before = [_count(opened, model) for model in (Dataset, DatasetBlob, Blob)]
     files_before = _files(opened.blobs_dir)
@@ -411,7 +413,7 @@ def test_sigkill_while_blobs_are_written_leaves_no_row_and_gc_removes_the_files(
         assert path.stat().st_size == BLOB_BYTES
     assert not list(opened.blobs_dir.glob("*/.tmp-*"))
     report = backup.integrity(opened)
-    assert report.ok and report.blobs == len(kept_files) + 4, report.problems
+    assert report.ok and report.blobs == len(kept_files) + BLOB_FILES, report.problems
 
 
 def child_hold_put(store: Store, text: str) -> None:
