@@ -45,7 +45,7 @@ ERROR_BACKOFF_S = 0.2
 """Pause after the source raised, seconds."""
 
 STALE_AFTER_S = 3.0
-"""No new pair for this long: the status says the source has stopped."""
+"""Default of ``stale_after_s``, seconds."""
 
 FPS_WINDOW = 30
 """Results the frame rate is computed over."""
@@ -93,6 +93,7 @@ class LivePipeline:
         source: returns the newest pair (``FramePair``) or None; called from the pipeline thread.
         calibration: the calibration loader (``store_loader``), or None: raw images only.
         settings: the initial settings (changed later with ``update_settings``).
+        stale_after_s: no new pair for this long: the status says the source has stopped.
 
     Example:
         >>> pipeline = LivePipeline(runtime.latest_pair, store_loader(store, "default", "water"))
@@ -106,8 +107,10 @@ class LivePipeline:
         calibration: CalibrationLoader | None = None,
         *,
         settings: LiveSettings | None = None,
+        stale_after_s: float = STALE_AFTER_S,
     ) -> None:
         self._source = source
+        self._stale_after_s = stale_after_s
         self._loader = calibration
         self.settings = SettingsBox(settings)
         self._processor = FrameProcessor()
@@ -241,7 +244,7 @@ class LivePipeline:
                 continue
             if pair is last_pair:
                 idle = time.monotonic() - last_new
-                if idle > STALE_AFTER_S and self._state != "error":
+                if idle > self._stale_after_s and self._state != "error":
                     self._set_state("waiting", f"no new pair for {idle:.0f} s")
                 self._stop.wait(POLL_S)
                 continue
