@@ -150,6 +150,7 @@ class RigService:
         self.deg_per_step = deg_per_step
         self._command_lock = threading.Lock()
         self._cache_lock = threading.Lock()
+        self._refresh_lock = threading.Lock()
         self._limits: Limits | None = None
         self._limits_at = -1e9
         self._calibration: tuple[int | None, float, LiveCalibration] | None = None
@@ -427,13 +428,16 @@ class RigService:
 
     def _cached_limits(self, stepper: StepperController) -> Limits | None:
         with self._cache_lock:
-            fresh = time.monotonic() - self._limits_at < LIMITS_MAX_AGE_S
-            if fresh:
+            if time.monotonic() - self._limits_at < LIMITS_MAX_AGE_S:
                 return self._limits
+        if not self._refresh_lock.acquire(blocking=False):
+            return self._limits  # another reader is asking the controller: use the last copy
         try:
             return self._status(stepper).limits
         except RigError:
             return self._limits
+        finally:
+            self._refresh_lock.release()
 
     def _calibration_at(self, s: int | None) -> LiveCalibration:
         now = time.monotonic()
