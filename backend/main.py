@@ -6,16 +6,19 @@ rig runtime (``app.state.runtime``); routes reach them through ``backend.api.dep
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.responses import FileResponse
 
-from backend.api.routes import auth, health, rig, users
+from backend.api.routes import alarms, auth, dives, health, rig, telemetry, users
 from backend.auth.middleware import AuthMiddleware
 from backend.auth.startup import start_auth
 from backend.config import Settings
+from backend.monitor.service import Monitor
+from backend.rig.service import RigService
 from backend.runtime import RigRuntime
 from calib_store.db import open_store
 
@@ -32,9 +35,22 @@ def create_app(settings: Settings) -> FastAPI:
         app.state.settings = settings
         app.state.store = store
         app.state.runtime = runtime
+        rig_service = RigService(
+            runtime,
+            store,
+            rig=settings.rig,
+            medium=settings.medium,
+            deg_per_step=settings.deg_per_step,
+        )
+        app.state.rig = rig_service
+        monitor = Monitor(settings, store, runtime)
+        monitor.start(asyncio.get_running_loop())
+        app.state.monitor = monitor
         try:
             yield
         finally:
+            monitor.stop()
+            rig_service.close()
             runtime.stop()
             store.close()
 
@@ -44,6 +60,10 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(rig.router)
     app.include_router(auth.router)
     app.include_router(users.router)
+    app.include_router(telemetry.router)
+    app.include_router(telemetry.ws_router)
+    app.include_router(alarms.router)
+    app.include_router(dives.router)
 
     @app.get("/", include_in_schema=False)
     def dashboard() -> FileResponse:

@@ -108,7 +108,7 @@ class Rule(BaseModel):
             return f"{title}: rising {shown}/min (limit {self.threshold:g} {unit}/min)"
         if self.kind == "sensor":
             return f"{title}: no reading for {self.threshold:g} s"
-        return f"{title}: no telemetry for {self.threshold:g} s"
+        return f"{title}: nothing from the controller for {self.threshold:g} s"
 
 
 def _rule(
@@ -160,7 +160,7 @@ DEFAULT_RULES: tuple[Rule, ...] = (
     _rule("dht_sensor", "sensor", "rh_pct", "warning", 6.0, title="humidity sensor failed"),
     _rule("supply_sensor", "sensor", "supply_v", "warning", 3.0,
           title="supply voltage reading failed"),
-    _rule("telemetry_lost", "silence", None, "warning", 3.0, title="no telemetry"),
+    _rule("telemetry_lost", "silence", None, "warning", 3.0, title="telemetry lost"),
 )  # fmt: skip
 
 
