@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Response
 from pydantic import BaseModel
@@ -33,6 +33,12 @@ router = APIRouter(prefix="/api/rig", tags=["rig"])
 
 StopUser = Annotated[AuthUser, require_role(OPERATOR, LAB)]
 """Who may stop the motors: every role but support (a stop is a safety action)."""
+COMMAND_ERRORS: dict[int | str, dict[str, Any]] = {
+    409: {"description": "the controller is in SHUTDOWN (or auto-verge: nothing to verge to)"},
+    422: {"description": "invalid input, or a target outside the soft limits"},
+    503: {"description": "the canister controller is not connected or does not answer"},
+}
+"""The refusals of the rig commands, for the OpenAPI document."""
 
 
 class TelemetryPublic(BaseModel):
@@ -111,13 +117,13 @@ def state(service: RigServiceDep, user: CurrentUser) -> RigStatePublic:
     return RigStatePublic.model_validate(service.state().as_dict())
 
 
-@router.post("/move")
+@router.post("/move", responses=COMMAND_ERRORS)
 def move(body: MoveRequest, service: RigServiceDep, user: OperatorUser) -> CommandPublic:
     """Move one axis by ``steps`` relative to its target (within its soft limits)."""
     return _answer(lambda: service.move(body.axis, body.steps, who=user.name, wait_s=body.wait_s))
 
 
-@router.post("/goto")
+@router.post("/goto", responses=COMMAND_ERRORS)
 def goto(body: GotoRequest, service: RigServiceDep, user: OperatorUser) -> CommandPublic:
     """Move one axis to an absolute position (within its soft limits)."""
     return _answer(
@@ -125,13 +131,13 @@ def goto(body: GotoRequest, service: RigServiceDep, user: OperatorUser) -> Comma
     )
 
 
-@router.post("/verge")
+@router.post("/verge", responses=COMMAND_ERRORS)
 def verge(body: VergeRequest, service: RigServiceDep, user: OperatorUser) -> CommandPublic:
     """Verge symmetrically: add ``steps`` to both axes (negative converges)."""
     return _answer(lambda: service.verge(body.steps, who=user.name, wait_s=body.wait_s))
 
 
-@router.post("/home")
+@router.post("/home", responses=COMMAND_ERRORS)
 def home(
     service: RigServiceDep, user: OperatorUser, body: HomeRequest | None = None
 ) -> CommandPublic:
@@ -140,7 +146,7 @@ def home(
     return _answer(lambda: service.home(who=user.name, wait_s=wait_s))
 
 
-@router.post("/stop")
+@router.post("/stop", responses=COMMAND_ERRORS)
 async def stop(service: RigServiceDep, user: StopUser) -> CommandPublic:
     """Stop both axes at once (on threads of its own; allowed to every role but support)."""
     try:
@@ -150,7 +156,7 @@ async def stop(service: RigServiceDep, user: StopUser) -> CommandPublic:
     return CommandPublic.model_validate(result.as_dict())
 
 
-@router.post("/limits")
+@router.post("/limits", responses=COMMAND_ERRORS)
 def limits(body: LimitsRequest, service: RigServiceDep, user: OperatorUser) -> CommandPublic:
     """Set the soft limits of one axis (its current target must lie inside them)."""
     return _answer(
@@ -158,7 +164,7 @@ def limits(body: LimitsRequest, service: RigServiceDep, user: OperatorUser) -> C
     )
 
 
-@router.post("/auto-verge")
+@router.post("/auto-verge", responses=COMMAND_ERRORS)
 def auto_verge(
     body: AutoVergeRequest, service: RigServiceDep, user: OperatorUser
 ) -> AutoVergePublic:
