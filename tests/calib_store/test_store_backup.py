@@ -79,6 +79,7 @@ def test_restore_refuses_what_is_not_a_backup(tmp_path: Path) -> None:
         restore(tmp_path / "data", tmp_path)
     (tmp_path / "bad").mkdir()
     (tmp_path / "bad" / DB_FILE).write_bytes(b"not a database at all" * 100)
+    (tmp_path / "bad" / "backup.json").write_text("{}")
     with pytest.raises(StoreError, match="damaged"):
         restore(tmp_path / "data", tmp_path / "bad")
 
@@ -89,7 +90,7 @@ def test_restore_refuses_a_backup_with_a_missing_blob(store: Store, tmp_path: Pa
     next(blobs.blob_files(tmp_path / "bk" / "blobs")).unlink()
     with pytest.raises(StoreError, match="missing"):
         restore(tmp_path / "other", tmp_path / "bk")
-    assert is_empty(open_store(tmp_path / "other"))
+    assert not (tmp_path / "other").exists()
 
 
 def test_integrity_reads_sqlite_s_own_check(store: Store, tmp_path: Path) -> None:
