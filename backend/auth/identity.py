@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
@@ -18,7 +18,6 @@ class AuthUser:
     role: str
 
 
-@dataclass(frozen=True)
 class AuthError(Exception):
     """A request refused by authentication (401), authorisation (403) or the rate limit (429).
 
@@ -28,12 +27,11 @@ class AuthError(Exception):
         headers: extra response headers (``WWW-Authenticate``, ``Retry-After``).
     """
 
-    status: int
-    detail: str
-    headers: dict[str, str] = field(default_factory=dict)
-
-    def __str__(self) -> str:
-        return self.detail
+    def __init__(self, status: int, detail: str, headers: dict[str, str] | None = None) -> None:
+        super().__init__(detail)
+        self.status = status
+        self.detail = detail
+        self.headers = dict(headers or {})
 
 
 def unauthenticated(detail: str) -> AuthError:

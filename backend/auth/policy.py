@@ -13,7 +13,11 @@ The policy (details in ``backend/auth/roles.py`` and ``docs/service.md``):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+from fastapi import FastAPI
 from fastapi.dependencies.models import Dependant
+from fastapi.routing import APIRoute, APIWebSocketRoute, iter_route_contexts
 from starlette.routing import Mount
 from starlette.staticfiles import StaticFiles
 from starlette.types import Scope
@@ -56,6 +60,56 @@ def is_open(scope: Scope) -> bool:
             if path.startswith(route.path + "/"):
                 return True
     return False
+
+
+@dataclass(frozen=True)
+class PolicyRow:
+    """Who may call one method of one route.
+
+    Attributes:
+        method: HTTP method (``WS`` for a WebSocket).
+        path: the route's path template.
+        access: ``open``, ``any user``, ``self-service``, the admitted roles (``admin, lab``),
+            or ``MISSING`` for a state-changing route without a role check (a bug).
+    """
+
+    method: str
+    path: str
+    access: str
+
+
+MISSING = "MISSING"
+
+
+def policy_table(app: FastAPI) -> list[PolicyRow]:
+    """The policy of every route of ``app`` (the table of ``docs/service.md``)."""
+    rows = []
+    for context in iter_route_contexts(app.routes):
+        route = context.original_route
+        path = str(context.path)
+        if isinstance(route, APIWebSocketRoute):
+            methods = ["WS"]
+        elif isinstance(route, APIRoute):
+            methods = sorted(context.methods or ())
+        else:
+            methods = sorted(set(getattr(route, "methods", None) or ()) - {"HEAD"})
+        dependant = getattr(context, "dependant", None)
+        roles = declared_roles(dependant) if isinstance(dependant, Dependant) else None
+        for method in methods:
+            rows.append(PolicyRow(method, path, _access(method, path, roles)))
+    return rows
+
+
+def _access(method: str, path: str, roles: frozenset[str] | None) -> str:
+    if path in OPEN_PATHS:
+        return "open"
+    if roles is not None:
+        return ", ".join(sorted(roles))
+    if (method, path) in SELF_SERVICE:
+        return "self-service"
+    if method in STATE_CHANGING:
+        return MISSING
+    return "any user"
 
 
 def declared_roles(dependant: Dependant) -> frozenset[str] | None:

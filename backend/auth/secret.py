@@ -36,7 +36,7 @@ def check_secret(value: str) -> str:
     """
     if value.strip().lower() in PLACEHOLDERS:
         raise SecretError(
-            "is a placeholder: set a random value, e.g. "
+            "is a placeholder, not a key: set a random value, e.g. "
             "`python -c 'import secrets; print(secrets.token_hex(32))'`, or leave it unset"
         )
     if len(value.encode("utf-8")) < MIN_SECRET_BYTES:

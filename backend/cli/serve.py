@@ -43,11 +43,17 @@ def run_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+_SECRET_SETTINGS = frozenset({"VERGECAL_SECRET_KEY", "VERGECAL_ADMIN_PASSWORD"})
+
+
 def _one_line(exc: Any) -> str:
     """A pydantic ``ValidationError`` as ``VERGECAL_PORT: <why> (got 'abc')``, one line."""
     parts = []
     for error in exc.errors():
         name = "VERGECAL_" + "_".join(str(p) for p in error["loc"]).upper()
+        if name in _SECRET_SETTINGS:
+            parts.append(f"{name}: {error['msg']}")  # never echo a secret
+            continue
         parts.append(f"{name}: {error['msg']} (got {error.get('input')!r})")
     return "; ".join(parts)
 
