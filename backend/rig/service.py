@@ -48,6 +48,8 @@ LIMITS_MAX_AGE_S = 2.0
 CALIBRATION_MAX_AGE_S = 2.0
 """``state()`` looks the calibration up again when its copy is older, seconds."""
 AXIS_INDEX = {"L": 0, "R": 1}
+ESTIMATING = ("exact", "predicted")
+"""Choices of ``backend.live.calibration`` whose ``R_right_left`` estimates the angle here."""
 Limits = tuple[tuple[int, int], tuple[int, int]]
 
 
@@ -174,7 +176,9 @@ class RigService:
         limits = self._cached_limits(stepper) if connected and stepper is not None else self._limits
         s = verge_position(positions) if state != "UNKNOWN" else None
         calibration = self._calibration_at(s)
-        R = None if calibration.model is None else calibration.model.R_right_left
+        # A calibration made at another position says nothing about the angle at this one.
+        model = calibration.model if calibration.how in ESTIMATING else None
+        R = None if model is None else model.R_right_left
         angles = rig_angles(
             positions,
             targets,

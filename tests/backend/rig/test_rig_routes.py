@@ -69,9 +69,13 @@ def test_verge_reaches_its_position_and_reports_the_angles(home: App) -> None:
     angles = state["angles"]
     assert angles["commanded_deg"] == {"L": -11.25, "R": -11.25}
     assert angles["commanded_convergence_deg"] == pytest.approx(22.5)
-    # The S=0 water version is active: the pipeline uses it at S=-2 too, flagged.
+    # The S=0 water version is active: the pipeline uses it at S=-2 too, flagged, but its angle
+    # is no estimate of the angle at S=-2.
     assert state["calibration"]["how"] == "other_position"
-    assert angles["estimate_source"] == f"other_position (v{home.ids['active_0']})"
+    assert state["calibration"]["warnings"] == [
+        f"calibration for S=0 used at S=-2 (version {home.ids['active_0']})"
+    ]
+    assert angles["estimated_convergence_deg"] is None and angles["estimate_source"] is None
     got = home.get("state").json()
     assert got["positions"] == {"L": -2, "R": -2}
     assert got["limits"] == {"L": [-8, 8], "R": [-8, 8]}
