@@ -435,23 +435,46 @@ class DistanceCurve:
         if not isinstance(data, dict) or data.get("kind") != KIND:
             raise ValueError(f"not a distance curve (kind must be {KIND!r})")
         try:
-            return cls(
-                a=float(data["a"]),
-                b=float(data["b"]),
-                a_sigma=_float_or_nan(data["a_sigma"]),
-                b_sigma=_float_or_nan(data["b_sigma"]),
-                rmse_m=float(data["rmse_m"]),
-                rmse_percent=float(data["rmse_percent"]),
-                max_error_percent=float(data["max_error_percent"]),
-                points=tuple(FittedPoint.from_dict(p) for p in data["points"]),
-                include_outside=bool(data["include_outside"]),
-                settings=CurveSettings(**data["settings"]),
-                provenance=dict(data.get("provenance") or {}),
-                medium=_medium(data.get("medium")),
-                verge_steps=_optional_int(data.get("verge_steps"), "verge_steps"),
-            )
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            raise ValueError(f"malformed distance curve: {type(exc).__name__} {exc}") from None
+            return cls._read(data)
+        except ValueError as exc:
+            raise ValueError(f"malformed distance curve: {exc}") from None
+
+    @classmethod
+    def _read(cls, data: dict[str, Any]) -> DistanceCurve:
+        """``from_dict`` past the kind: ValueError naming the field that is wrong."""
+        points = data.get("points")
+        if not isinstance(points, list):
+            raise ValueError(f"field 'points' must be a list, got {_short(points)}")
+        fitted = []
+        for k, point in enumerate(points):
+            try:
+                fitted.append(FittedPoint.from_dict(point))
+            except KeyError as exc:
+                raise ValueError(f"field 'points.{k}' lacks {exc}") from None
+            except (TypeError, ValueError, AttributeError) as exc:
+                raise ValueError(f"field 'points.{k}' is malformed: {exc}") from None
+        settings = data.get("settings")
+        if not isinstance(settings, dict):
+            raise ValueError(f"field 'settings' must be an object, got {_short(settings)}")
+        try:
+            curve_settings = CurveSettings(**settings)
+        except TypeError as exc:
+            raise ValueError(f"field 'settings' is malformed: {exc}") from None
+        return cls(
+            a=_number(data, "a"),
+            b=_number(data, "b"),
+            a_sigma=_number(data, "a_sigma", null=True),
+            b_sigma=_number(data, "b_sigma", null=True),
+            rmse_m=_number(data, "rmse_m"),
+            rmse_percent=_number(data, "rmse_percent"),
+            max_error_percent=_number(data, "max_error_percent"),
+            points=tuple(fitted),
+            include_outside=bool(data.get("include_outside", False)),
+            settings=curve_settings,
+            provenance=dict(data.get("provenance") or {}),
+            medium=_medium(data.get("medium")),
+            verge_steps=_optional_int(data.get("verge_steps"), "verge_steps"),
+        )
 
     @classmethod
     def from_json(cls, text: str) -> DistanceCurve:
@@ -459,20 +482,33 @@ class DistanceCurve:
         return cls.from_dict(parse_json(text))
 
 
+def _number(data: dict[str, Any], name: str, *, null: bool = False) -> float:
+    """The number ``data[name]`` (NaN for null when ``null``), or one line naming the field."""
+    if name not in data:
+        raise ValueError(f"field {name!r} is missing")
+    value = data[name]
+    if value is None and null:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"field {name!r} must be a number, got {_short(value)}")
+    return float(value)
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def _medium(value: Any) -> str | None:
     if value is not None and value not in ("air", "water"):
-        raise ValueError(f"medium must be 'air', 'water' or null, got {value!r}")
+        raise ValueError(f"field 'medium' must be 'air', 'water' or null, got {value!r}")
     return None if value is None else str(value)
 
 
 def _optional_int(value: Any, name: str) -> int | None:
     if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
-        raise ValueError(f"{name} must be an integer or null, got {value!r}")
+        raise ValueError(f"field {name!r} must be an integer or null, got {value!r}")
     return value
-
-
-def _float_or_nan(value: Any) -> float:
-    return math.nan if value is None else float(value)
 
 
 def _power_law(d: np.ndarray, z: np.ndarray, iterations: int) -> tuple[float, float, np.ndarray]:

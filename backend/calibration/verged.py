@@ -317,8 +317,12 @@ class VergedModel:
     def from_dict(cls, data: Any) -> VergedModel:
         """Read a model JSON object (the cross-validation is recomputed from ``calibrated``).
 
+        The polynomial is refitted from ``calibrated`` and must agree with the file's
+        ``coefficients`` (``COEFFICIENT_RTOL``), so the numbers stored are the file's.
+
         Raises:
-            ValueError: not a verged model, or a field is missing or malformed.
+            ValueError: not a verged model, a field missing or malformed, or ``coefficients``
+                that are not the fit of ``calibrated`` (one line naming the parameter).
         """
         if not isinstance(data, dict) or data.get("kind") != KIND:
             raise ValueError(f"not a verged model (kind must be {KIND!r})")
@@ -328,7 +332,7 @@ class VergedModel:
                 [[float(row[name]) for name in PARAMETERS] for row in data["calibrated"]]
             )
             board = data["board"]
-            return fit_verged_parameters(
+            model = fit_verged_parameters(
                 steps,
                 calibrated,
                 image_size=(int(data["image_size"][0]), int(data["image_size"][1])),
@@ -340,11 +344,53 @@ class VergedModel:
             )
         except (KeyError, TypeError, IndexError, AttributeError) as exc:
             raise ValueError(f"malformed verged model: {type(exc).__name__} {exc}") from None
+        _check_coefficients(data.get("coefficients"), model.coefficients)
+        return model
 
     @classmethod
     def from_json(cls, text: str) -> VergedModel:
         """Read the model JSON file's text (see ``from_dict``)."""
         return cls.from_dict(parse_json(text))
+
+
+COEFFICIENT_RTOL = 1e-9
+"""How far a file's ``coefficients`` may be from the refit of its ``calibrated`` (relative): a
+file this module wrote refits to the same numbers; an edited one does not."""
+
+
+def _check_coefficients(recorded: Any, fitted: np.ndarray) -> None:
+    """Refuse a file whose ``coefficients`` are missing or are not the fit of ``calibrated``.
+
+    Args:
+        recorded: the file's ``coefficients`` object (parameter name -> [c0, c1, c2]).
+        fitted: (6, K) the refit, ``PARAMETERS`` order.
+
+    Raises:
+        ValueError: one line naming the parameter that disagrees.
+    """
+    if not isinstance(recorded, dict):
+        raise ValueError("field 'coefficients' is missing (an object: parameter -> [c0, c1, c2])")
+    for i, name in enumerate(PARAMETERS):
+        row = recorded.get(name)
+        field_name = f"coefficients.{name}"
+        if row is None:
+            raise ValueError(f"field {field_name!r} is missing")
+        try:
+            values = np.asarray(row, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"field {field_name!r} must be a list of numbers") from None
+        if values.shape != fitted[i].shape or not np.all(np.isfinite(values)):
+            raise ValueError(
+                f"field {field_name!r} must be {fitted.shape[1]} finite numbers, got {row!r}"
+            )
+        scale = np.maximum(np.abs(values), np.abs(fitted[i]))
+        bad = np.abs(values - fitted[i]) > COEFFICIENT_RTOL * scale + 1e-300
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            raise ValueError(
+                f"field {field_name!r} disagrees with the fit of 'calibrated' "
+                f"({values[k]:.6g} vs {fitted[i][k]:.6g})"
+            )
 
 
 _DISPLAY_NAMES = ("yaw_deg", "pitch_deg", "roll_deg", "Tx_mm", "Ty_mm", "Tz_mm")

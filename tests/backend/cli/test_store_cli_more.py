@@ -1,0 +1,115 @@
+"""``vergecal store``: what a new-user trial found (issue 4): restores that leave nothing behind,
+imports that store the file's numbers, integrity and gc reports, delete, lineage on import,
+export refusing to overwrite, list/show/diff texts, the help texts."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from backend.cli.main import main
+from calib_store import blobs
+from tests.backend.calibration.test_curve import power_points
+from tests.backend.calibration.test_verged import write_verged_model
+from tests.calib_store.store_docs import stereo_doc
+
+DATABASE_URL = "VERGECAL_DATABASE_URL"
+
+
+class Cli:
+    """``vergecal store ...`` in-process on one data directory; returns (code, out, err)."""
+
+    def __init__(self, data_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        self.data_dir, self.capsys = data_dir, capsys
+
+    def run(self, *argv: str) -> tuple[int, str, str]:
+        try:
+            code = main(["store", *argv, "--data-dir", str(self.data_dir)])
+        except SystemExit as exc:
+            code = int(exc.code or 0)
+        out, err = self.capsys.readouterr()
+        return code, out, err
+
+    def ok(self, *argv: str) -> str:
+        code, out, err = self.run(*argv)
+        assert code == 0, err
+        return out
+
+    def json(self, *argv: str) -> Any:
+        return json.loads(self.ok(*argv, "--json"))
+
+    def fails(self, *argv: str) -> str:
+        code, out, err = self.run(*argv)
+        assert (code, out, err.count("\n")) == (2, "", 1), (code, out, err)
+        return err
+
+
+@pytest.fixture
+def cli(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> Cli:
+    monkeypatch.delenv(DATABASE_URL, raising=False)
+    return Cli(tmp_path / "var", capsys)
+
+
+def _write(path: Path, data: dict[str, Any]) -> Path:
+    path.write_text(json.dumps(data), encoding="utf-8")
+    return path
+
+
+def _stereo(folder: Path, name: str = "a.json", **changes: Any) -> str:
+    return str(_write(folder / name, stereo_doc(**changes)))
+
+
+# 1. restore
+
+
+def test_a_damaged_backup_restored_by_the_cli_leaves_no_store(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", _stereo(tmp_path))
+    cli.json("backup", str(tmp_path / "bk"))
+    blob = next(blobs.blob_files(tmp_path / "bk" / "blobs"))
+    good = blob.read_bytes()
+    blob.write_bytes(b"altered")
+    fresh = Cli(tmp_path / "new", cli.capsys)
+    assert "does not match its content" in fresh.fails("restore", str(tmp_path / "bk"))
+    assert not fresh.data_dir.exists()
+    blob.write_bytes(good)
+    assert fresh.json("restore", str(tmp_path / "bk"))["versions"] == 1
+    assert "no such folder" in fresh.fails("restore", str(tmp_path / "nowhere"))
+
+
+# 2. imports store the file's numbers
+
+
+def test_a_verged_model_with_edited_or_missing_coefficients_is_refused(
+    cli: Cli, tmp_path: Path
+) -> None:
+    path = write_verged_model(tmp_path / "m.json")
+    data = json.loads(path.read_text(encoding="utf-8"))
+    assert cli.json("import", str(path))["kind"] == "verged_model"  # as written: accepted
+    edited = json.loads(json.dumps(data))
+    edited["coefficients"]["yaw"][0] = 0.5
+    err = cli.fails("import", str(_write(tmp_path / "e.json", edited)))
+    assert "field 'coefficients.yaw' disagrees with the fit of 'calibrated' (0.5 vs " in err
+    del edited["coefficients"]["yaw"]
+    assert "field 'coefficients.yaw' is missing" in cli.fails(
+        "import", str(_write(tmp_path / "e.json", edited))
+    )
+    del edited["coefficients"]
+    assert "field 'coefficients' is missing" in cli.fails(
+        "import", str(_write(tmp_path / "e.json", edited))
+    )
+    assert [v["id"] for v in cli.json("list")] == [1]
+
+
+def test_a_curve_with_a_bad_field_names_it(cli: Cli, tmp_path: Path) -> None:
+    from backend.calibration.curve import fit_curve
+
+    curve = fit_curve(power_points([0.8, 1.2, 1.7, 2.3]), medium="water")
+    data = json.loads(curve.to_json())
+    data["b"] = "x"
+    err = cli.fails("import", str(_write(tmp_path / "c.json", data)))
+    assert "field 'b' must be a number, got 'x'" in err and "could not convert" not in err
+    del data["b"]
+    assert "field 'b' is missing" in cli.fails("import", str(_write(tmp_path / "c.json", data)))
