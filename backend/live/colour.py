@@ -55,9 +55,10 @@ def colourise(disparity: np.ndarray, scale: DisparityScale) -> np.ndarray:
     """(h, w, 3) uint8 BGR of a (h, w) float32 disparity map; black where it is NaN."""
     span = max(scale.max_px - scale.min_px, 1e-6)
     valid = np.isfinite(disparity)
-    level = np.zeros(disparity.shape, dtype=np.uint8)
-    with np.errstate(invalid="ignore"):
-        level[valid] = np.clip(np.rint((disparity[valid] - scale.min_px) * (255.0 / span)), 0, 255)
-    out = cv2.applyColorMap(level, COLORMAP)
-    out[~valid] = 0
+    level = (disparity - np.float32(scale.min_px)) * np.float32(255.0 / span)
+    np.copyto(level, 0.0, where=~valid)
+    np.rint(level, out=level)
+    np.clip(level, 0, 255, out=level)
+    out = cv2.applyColorMap(level.astype(np.uint8), COLORMAP)
+    np.multiply(out, valid[:, :, None], out=out)
     return out

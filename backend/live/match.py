@@ -6,8 +6,8 @@ whose disparities would not fit in the image is narrowed (from the near end) wit
 rather than refused, so the live view keeps running while an operator tunes it.
 
 SGBM is ``backend.stereo.compute_disparity`` (both images padded on the left so every column
-gets a disparity); BM runs on grey images without the pad, so its first ``min + num`` columns
-stay invalid.
+gets a disparity, unless ``full_width`` is off); BM runs on grey images without the pad, so its
+first ``min + num`` columns stay invalid.
 """
 
 from __future__ import annotations
@@ -71,7 +71,9 @@ def match(
         (h, w) float32 disparity of the left image, pixels, NaN where there is none.
     """
     if settings.algorithm == "sgbm":
-        return compute_disparity(left, right, search=search, settings=settings.sgbm())
+        return compute_disparity(
+            left, right, search=search, settings=settings.sgbm(), pad=settings.full_width
+        )
     grey = [cv2.cvtColor(i, cv2.COLOR_BGR2GRAY) if i.ndim == 3 else i for i in (left, right)]
     bm = cv2.StereoBM.create(numDisparities=search.num_disparities, blockSize=settings.block_size)
     bm.setMinDisparity(search.min_disparity)

@@ -39,6 +39,9 @@ class MatcherSettings:
         disp12_max_diff_px: left-right consistency tolerance, pixels (< 0: off).
         pre_filter_cap: clip of the prefilter (1-63).
         mode: SGBM mode, "sgbm", "hh" or "3way".
+        full_width: SGBM pads the images on the left so every column gets a disparity (as
+            ``vergecal measure`` does); False: plain SGBM, faster (the first ``min + num``
+            columns get none).
     """
 
     algorithm: str = "sgbm"
@@ -52,6 +55,7 @@ class MatcherSettings:
     disp12_max_diff_px: int = 1
     pre_filter_cap: int = 63
     mode: str = "sgbm"
+    full_width: bool = True
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:

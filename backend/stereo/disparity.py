@@ -119,6 +119,7 @@ def compute_disparity(
     *,
     search: DisparitySearch,
     settings: SgbmSettings | None = None,
+    pad: bool = True,
 ) -> np.ndarray:
     """SGBM disparity of a rectified pair, for every column of the left image.
 
@@ -127,6 +128,8 @@ def compute_disparity(
         right: the rectified right image, same shape.
         search: the disparity interval to search.
         settings: SGBM settings (default ``SgbmSettings()``).
+        pad: pad the images on the left (the module doc) so every column gets a disparity;
+            False: plain SGBM, faster, the first ``min + num`` columns get none.
 
     Returns:
         (h, w) float32 disparity of the left image, pixels (1/16 px steps), NaN where SGBM found
@@ -151,11 +154,11 @@ def compute_disparity(
         speckleRange=settings.speckle_range_px,
         mode=MODES[settings.mode],
     )
-    pad = max(search.min_disparity + search.num_disparities, 0)
+    width = max(search.min_disparity + search.num_disparities, 0) if pad else 0
     pad_left, pad_right = (
-        cv2.copyMakeBorder(image, 0, 0, pad, 0, cv2.BORDER_REPLICATE) for image in (left, right)
+        cv2.copyMakeBorder(image, 0, 0, width, 0, cv2.BORDER_REPLICATE) for image in (left, right)
     )
-    raw = matcher.compute(pad_left, pad_right)[:, pad:]
+    raw = matcher.compute(pad_left, pad_right)[:, width:]
     disparity = raw.astype(np.float32) / 16.0
     disparity[raw < search.min_disparity * 16] = np.nan
     columns = np.arange(disparity.shape[1], dtype=np.float32)

@@ -149,6 +149,30 @@ def test_sgbm_stage_is_stereo_sgbm_on_the_remapped_pair() -> None:
     assert np.mean(np.isfinite(centre)) > 0.9
 
 
+def test_sgbm_without_the_pad_is_plain_stereo_sgbm() -> None:
+    left, right = shifted_pair(W, H, TRUE_D)
+    settings = MatcherSettings(full_width=False)
+    search, _ = search_range(FX, BASELINE, W, settings)
+    disparity = match(left, right, search, settings)
+    block = 5
+    raw = cv2.StereoSGBM.create(
+        minDisparity=search.min_disparity,
+        numDisparities=search.num_disparities,
+        blockSize=block,
+        P1=8 * 3 * block**2,
+        P2=32 * 3 * block**2,
+        disp12MaxDiff=1,
+        preFilterCap=63,
+        uniquenessRatio=10,
+        speckleWindowSize=100,
+        speckleRange=2,
+    ).compute(left, right)
+    valid = raw >= search.min_disparity * 16
+    np.testing.assert_array_equal(np.isfinite(disparity), valid)
+    np.testing.assert_array_equal(disparity[valid], raw[valid] / 16.0)
+    assert not valid[:, : search.min_disparity + search.num_disparities - 1].any()
+
+
 def test_bm_stage_is_stereo_bm() -> None:
     left, right = shifted_pair(W, H, TRUE_D, colour=False)
     settings = MatcherSettings(algorithm="bm", block_size=15, num_disparities=32, min_disparity=0)

@@ -1,0 +1,186 @@
+"""Benchmark: live pipeline throughput against bare OpenCV rectify + SGBM on the same frames.
+
+The frames are the simulated tank scene in water (``hw.sim.SimRig``, a few pairs with fresh
+sensor noise), at full size (1292x964) and half size (646x482), with their true refractive
+calibration stored as an active version in a temporary store, so the pipeline chooses it as it
+does in the service. For each size, in the same run:
+
+- bare OpenCV: ``cv2.remap`` with the rectification maps (built once, not timed) and
+  ``StereoSGBM.compute`` with the same parameters and search range, one pair after the other;
+- the pipeline (``LivePipeline``, its thread fed a new pair at every call, so none is dropped)
+  with the stages that match the bare loop (rectify, SGBM without the left pad, no cloud); then
+  with the full-width SGBM of ``vergecal measure`` (the default: both images padded on the left
+  by ``min + num`` columns so every column gets a disparity); then with everything on (contrast
+  mask, CLAHE, attenuation restoration, the open3d cloud).
+
+Ratios are pairs per second of the pipeline over the bare loop's.
+
+    .venv/bin/python bench/live_pipeline.py [--pairs 4] [--range 1.5,6]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from backend.live import LivePipeline, LiveResult, LiveSettings, store_loader
+from backend.live.settings import CloudSettings, EnhanceSettings, MatcherSettings
+from backend.stereo.calib_file import stereo_model_from_dict
+from backend.stereo.disparity import disparity_search
+from backend.stereo.model import StereoModel
+from backend.stereo.rectify import rectification
+from calib_store import versions
+from calib_store.db import Store, open_store
+from hw.cameras import FramePair
+from hw.sim import SimRig
+from tests.backend.live.helpers import water_doc_from_truth
+
+SIZES = (("full", 1.0), ("half", 0.5))
+
+
+def render(scale: float, pairs: int) -> tuple[list[tuple[np.ndarray, np.ndarray]], dict[str, Any]]:
+    """``pairs`` renders of the tank scene in water at ``scale`` and the rig's truth."""
+    rig = SimRig(medium="water", target="scene", image_scale=scale)
+    frames = [rig.render() for _ in range(pairs)]
+    return frames, rig.truth()
+
+
+def bare_opencv(
+    model: StereoModel, frames: list[tuple[np.ndarray, np.ndarray]], range_m: tuple[float, float]
+) -> float:
+    """Pairs per second of remap + StereoSGBM (the pipeline's default SGBM parameters)."""
+    rect = rectification(model)  # the maps, built once
+    search = disparity_search(rect.focal_px, rect.baseline_m, range_m)
+    block = 5
+    sgbm = cv2.StereoSGBM.create(
+        minDisparity=search.min_disparity,
+        numDisparities=search.num_disparities,
+        blockSize=block,
+        P1=8 * 3 * block**2,
+        P2=32 * 3 * block**2,
+        disp12MaxDiff=1,
+        preFilterCap=63,
+        uniquenessRatio=10,
+        speckleWindowSize=100,
+        speckleRange=2,
+    )
+    start = time.perf_counter()
+    for left, right in frames:
+        lr = cv2.remap(left, *rect.map_left, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        rr = cv2.remap(right, *rect.map_right, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        sgbm.compute(lr, rr)
+    return len(frames) / (time.perf_counter() - start)
+
+
+def pipeline_rate(
+    store: Store, frames: list[tuple[np.ndarray, np.ndarray]], settings: LiveSettings
+) -> tuple[float, dict[str, float]]:
+    """Pairs per second of the pipeline over ``len(frames)`` pairs, and its mean stage times."""
+    counter = itertools.count()
+
+    def source() -> FramePair:
+        seq = next(counter)
+        left, right = frames[seq % len(frames)]
+        t = time.time()
+        return FramePair(seq, t, t, left, right, (0, 0))
+
+    pipeline = LivePipeline(source, store_loader(store, "bench", "water"), settings=settings)
+    stages: dict[str, list[float]] = {}
+
+    def record(result: LiveResult) -> None:
+        for name, ms in result.stages_ms:
+            stages.setdefault(name, []).append(ms)
+
+    pipeline.subscribe(record)
+    pipeline.start()
+    try:
+        first = pipeline.wait_result(after=0, timeout=600)  # maps built, open3d imported
+        assert first is not None and first.error is None, first and first.error
+        start, index = time.perf_counter(), first.index
+        result = first
+        while result.index < index + len(frames):
+            waited = pipeline.wait_result(after=result.index, timeout=600)
+            assert waited is not None
+            result = waited
+        rate = (result.index - index) / (time.perf_counter() - start)
+    finally:
+        pipeline.stop()
+    return rate, {name: float(np.mean(ms)) for name, ms in stages.items()}
+
+
+def show(label: str, rate: float, stage_ms: dict[str, float] | None = None) -> None:
+    print(f"  {label:<36} {rate:6.2f} pairs/s")
+    if stage_ms:
+        print(f"      stage ms: {', '.join(f'{k} {v:.1f}' for k, v in stage_ms.items())}")
+
+
+def measure_size(tmp: Path, name: str, scale: float, pairs: int, matcher: MatcherSettings) -> None:
+    """Render the frames of one size, store their calibration, print the rates and ratios."""
+    frames, truth = render(scale, pairs)
+    store = open_store(tmp / name)
+    try:
+        doc = water_doc_from_truth(truth)
+        with store.transaction() as session:
+            v = versions.save_version(
+                session, "bench", "stereo", "water", doc, created_by="bench", verge_steps=0
+            )
+            versions.activate(session, v, by="bench", approve=True)
+        model = stereo_model_from_dict(doc)
+        rect = rectification(model)
+        search = disparity_search(rect.focal_px, rect.baseline_m, matcher.range_m)
+        w, h = model.image_size
+        print(
+            f"{name} size {w}x{h}: {search.num_disparities} disparities from "
+            f"{search.min_disparity} px"
+        )
+        bare = bare_opencv(model, frames, matcher.range_m)
+        show("bare OpenCV remap + SGBM", bare)
+        runs = {
+            "rectify + SGBM, no pad": LiveSettings(
+                matcher=dataclasses.replace(matcher, full_width=False),
+                cloud=CloudSettings(enabled=False),
+            ),
+            "rectify + SGBM (full width)": LiveSettings(
+                matcher=matcher, cloud=CloudSettings(enabled=False)
+            ),
+            "everything on": LiveSettings(
+                matcher=matcher,
+                enhance=EnhanceSettings(contrast_mask=True, clahe=True, attenuation_per_m=0.2),
+                cloud=CloudSettings(),
+            ),
+        }
+        ratios = []
+        for label, settings in runs.items():
+            rate, stage_ms = pipeline_rate(store, frames, settings)
+            show(f"pipeline, {label}", rate, stage_ms)
+            ratios.append(f"{rate / bare:.2f}x {label}")
+        print(f"  ratio pipeline / bare: {'; '.join(ratios)}")
+    finally:
+        store.close()
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pairs", type=int, default=4, help="pairs per measurement")
+    parser.add_argument("--range", default="1.5,6", help="working depths MIN,MAX, metres")
+    args = parser.parse_args()
+    low, high = (float(v) for v in args.range.split(","))
+    matcher = MatcherSettings(range_m=(low, high))
+    print(f"{cv2.getNumThreads()} OpenCV threads, working range {low:g}-{high:g} m")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, scale in SIZES:
+            measure_size(Path(tmp), name, scale, args.pairs, matcher)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
