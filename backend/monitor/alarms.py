@@ -45,6 +45,8 @@ log = logging.getLogger(__name__)
 
 TICK_S = 0.5
 """The monitor's clock period, seconds (silence rules, retried shutdowns)."""
+LATCH_S = 1.0
+"""Samples older than this after a ``SHUTDOWN`` may predate it: they do not re-arm the send."""
 QUEUE = 1000
 """Samples waiting for the monitor's thread; the oldest dropped beyond."""
 
@@ -160,6 +162,7 @@ class AlarmMonitor:
         self._thread: threading.Thread | None = None
         self._controller_state = "UNKNOWN"
         self._shutdown_latched = False
+        self._latched_at = 0.0
         self._shutdown_wanted: str | None = None
         self.shutdowns: list[ShutdownRecord] = []
         self.dropped = 0
@@ -237,8 +240,8 @@ class AlarmMonitor:
                 self._queue.clear()
             for sample in samples:
                 self._controller_state = sample.state
-                if sample.state != "SHUTDOWN":
-                    self._shutdown_latched = False
+                if sample.state != "SHUTDOWN" and sample.t_host_s > self._latched_at + LATCH_S:
+                    self._shutdown_latched = False  # the controller was reset: arm again
                 values = {channel: float(getattr(sample, channel)) for channel in CHANNELS}
                 self._apply(self._engine.observe(sample.t_host_s, values))
             self._apply(self._engine.tick(time.time()))
@@ -319,6 +322,7 @@ class AlarmMonitor:
             return
         if self._controller_state == "SHUTDOWN":
             self._record_shutdown(rule, False, "the controller had shut down on its own")
+            self._latched_at = time.time()
             self._shutdown_latched = True
             self._shutdown_wanted = None
             return
@@ -333,6 +337,7 @@ class AlarmMonitor:
                 self._record_shutdown(rule, False, f"{type(exc).__name__}: {exc}")
             return  # tried again at the next tick while the critical alarm holds
         self._record_shutdown(rule, True, "sent")
+        self._latched_at = time.time()
         self._shutdown_latched = True
         self._shutdown_wanted = None
 

@@ -32,6 +32,7 @@ def latest(base: str, headers: dict[str, str]) -> dict:  # type: ignore[type-arg
     return response.json()  # type: ignore[no-any-return]
 
 
+@pytest.mark.slow
 def test_samples_reach_the_store_in_batches_and_every_client_gets_them_live(
     tmp_path: Path,
 ) -> None:
