@@ -27,9 +27,16 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _get(url: str) -> tuple[int, bytes]:
+ADMIN_PASSWORD = "serve-test-admin"
+"""The first admin's password of the served store (``VERGECAL_ADMIN_PASSWORD``)."""
+
+
+def _get(url: str, token: str | None = None) -> tuple[int, bytes]:
+    headers = {"Authorization": f"Bearer {token}"} if token else {}
     try:
-        with urllib.request.urlopen(url, timeout=5) as response:
+        with urllib.request.urlopen(
+            urllib.request.Request(url, headers=headers), timeout=5
+        ) as response:
             return response.status, response.read()
     except urllib.error.HTTPError as exc:
         return exc.code, exc.read()
@@ -39,7 +46,12 @@ def _get(url: str) -> tuple[int, bytes]:
 def serving(tmp_path: Path, **env: str) -> Iterator[str]:
     """Run ``vergecal serve`` on a free port until the block ends; yields the base URL."""
     port = _free_port()
-    environment = {**os.environ, "VERGECAL_DATA_DIR": str(tmp_path / "var"), **env}
+    environment = {
+        **os.environ,
+        "VERGECAL_DATA_DIR": str(tmp_path / "var"),
+        "VERGECAL_ADMIN_PASSWORD": ADMIN_PASSWORD,
+        **env,
+    }
     log = (tmp_path / "serve.log").open("w")
     proc = subprocess.Popen(
         [VERGECAL, "serve", "--port", str(port)], env=environment, stdout=log, stderr=log
@@ -61,9 +73,19 @@ def serving(tmp_path: Path, **env: str) -> Iterator[str]:
         log.close()
 
 
-def _wait_for(base: str, path: str) -> bytes:
+def _login(base: str) -> str:
+    """A token of the first admin."""
+    body = json.dumps({"username": "admin", "password": ADMIN_PASSWORD}).encode()
+    request = urllib.request.Request(
+        base + "/api/auth/login", data=body, headers={"Content-Type": "application/json"}
+    )
+    with urllib.request.urlopen(request, timeout=10) as response:
+        return str(json.loads(response.read())["access_token"])
+
+
+def _wait_for(base: str, path: str, token: str | None = None) -> bytes:
     for _ in range(300):
-        status, body = _get(base + path)
+        status, body = _get(base + path, token)
         if status == 200:
             return body
         time.sleep(0.1)
@@ -76,19 +98,21 @@ def test_serve_on_the_simulated_rig(tmp_path: Path) -> None:
         health = json.loads(_wait_for(base, "/api/health"))
         assert set(health["parts"]) == {"cameras", "controller"}
         assert health["parts"]["controller"]["ok"], health
-        frame = np.frombuffer(_wait_for(base, "/api/rig/frames/left.jpg"), np.uint8)
+        assert _get(base + "/api/rig/frames/left.jpg")[0] == 401
+        token = _login(base)
+        frame = np.frombuffer(_wait_for(base, "/api/rig/frames/left.jpg", token), np.uint8)
         image = cv2.imdecode(frame, cv2.IMREAD_COLOR)
         assert image is not None and image.shape == (482, 646, 3)
         assert float(image.std()) > 5.0  # a rendered scene, not a blank frame
         for _ in range(100):
-            samples = json.loads(_wait_for(base, "/api/rig/telemetry?limit=5"))
+            samples = json.loads(_wait_for(base, "/api/rig/telemetry?limit=5", token))
             if samples:
                 break
             time.sleep(0.1)
         sample = samples[-1]
         assert 0.0 < sample["cpu_c"] < 60.0 and 5.0 < sample["supply_v"] < 15.0
         assert sample["steps"] == [0, 0] and sample["state"] == "IDLE"
-        assert _get(base + "/api/rig/frames/middle.jpg")[0] == 404
+        assert _get(base + "/api/rig/frames/middle.jpg", token)[0] == 404
         assert b"vergecal" in _wait_for(base, "/")
         assert "/api/health" in json.loads(_wait_for(base, "/openapi.json"))["paths"]
 
@@ -110,8 +134,9 @@ def test_serve_with_missing_hardware_still_answers_and_says_why(tmp_path: Path) 
                 break
             time.sleep(0.1)
         assert not cameras["ok"] and "no-such-folder" in cameras["detail"]
-        assert _get(base + "/api/rig/telemetry")[0] == 503
-        assert _get(base + "/api/rig/frames/left.jpg")[0] == 503
+        token = _login(base)
+        assert _get(base + "/api/rig/telemetry", token)[0] == 503
+        assert _get(base + "/api/rig/frames/left.jpg", token)[0] == 503
         assert b"vergecal" in _wait_for(base, "/")
 
 
@@ -166,8 +191,9 @@ def test_a_controller_plugged_in_after_start_is_picked_up(tmp_path: Path) -> Non
                     break
                 time.sleep(0.1)
             assert controller["ok"], controller
+            token = _login(base)
             for _ in range(100):
-                samples = json.loads(_wait_for(base, "/api/rig/telemetry?limit=1"))
+                samples = json.loads(_wait_for(base, "/api/rig/telemetry?limit=1", token))
                 if samples:
                     break
                 time.sleep(0.1)
