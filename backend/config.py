@@ -47,6 +47,8 @@ class Settings(BaseSettings):
         telemetry_batch_s: telemetry is written to the store at least this often, seconds.
         telemetry_gap_s: no telemetry for this long is recorded as a gap, seconds.
         telemetry_retention_days: telemetry older than this is deleted; None keeps it all.
+        live: run the live stereo pipeline (``backend.live``) on the cameras' frames.
+        live_range_m: its working depths (min, max), metres: they set the disparity search.
     """
 
     model_config = SettingsConfigDict(env_prefix="VERGECAL_", extra="ignore")
@@ -78,6 +80,15 @@ class Settings(BaseSettings):
     telemetry_batch_s: float = Field(default=1.0, gt=0.0, le=60.0)
     telemetry_gap_s: float = Field(default=2.0, gt=0.0, le=600.0)
     telemetry_retention_days: float | None = Field(default=90.0, gt=0.0)
+    live: bool = True
+    live_range_m: tuple[float, float] = (0.5, 10.0)
+
+    @field_validator("live_range_m")
+    @classmethod
+    def _working_range(cls, value: tuple[float, float]) -> tuple[float, float]:
+        if not 0.0 < value[0] < value[1]:
+            raise ValueError(f"live_range_m must satisfy 0 < min < max, got {list(value)}")
+        return value
 
 
 def load_settings(config_file: Path | None = None, **overrides: object) -> Settings:

@@ -13,10 +13,11 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.responses import FileResponse
 
-from backend.api.routes import alarms, auth, dives, health, rig, telemetry, users
+from backend.api.routes import alarms, auth, dives, health, live, rig, telemetry, users
 from backend.auth.middleware import AuthMiddleware
 from backend.auth.startup import start_auth
 from backend.config import Settings
+from backend.live.service import start_pipeline
 from backend.monitor.service import Monitor
 from backend.rig.service import RigService
 from backend.runtime import RigRuntime
@@ -46,9 +47,12 @@ def create_app(settings: Settings) -> FastAPI:
         monitor = Monitor(settings, store, runtime)
         monitor.start(asyncio.get_running_loop())
         app.state.monitor = monitor
+        app.state.pipeline = start_pipeline(settings, store, runtime)
         try:
             yield
         finally:
+            if app.state.pipeline is not None:
+                app.state.pipeline.stop()
             monitor.stop()
             rig_service.close()
             runtime.stop()
@@ -64,6 +68,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(telemetry.ws_router)
     app.include_router(alarms.router)
     app.include_router(dives.router)
+    app.include_router(live.router)
 
     @app.get("/", include_in_schema=False)
     def dashboard() -> FileResponse:
