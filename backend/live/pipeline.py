@@ -308,6 +308,10 @@ class LivePipeline:
         calibration = self._current_calibration(verge_position(steps), settings)
         load_ms = 1000.0 * (time.perf_counter() - t0)
         frame = self._processor.process(left, right, calibration, settings)
+        if frame.rectified:  # arrays the pipeline made: published read-only
+            for array in (frame.left, frame.right, frame.disparity, frame.disparity_bgr):
+                if array is not None:
+                    array.setflags(write=False)
         total_ms = 1000.0 * (time.perf_counter() - t0)
         with self._cond:
             self._processed += 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 
 from backend.live.calibration import LiveCalibration
@@ -13,6 +14,8 @@ from backend.live.colour import DisparityScale
 from backend.stereo.disparity import DisparitySearch
 
 STATES = ("starting", "running", "waiting", "error", "stopped")
+
+JPEG_QUALITY = 85
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,6 +73,21 @@ class LiveResult:
     dropped: int
     warnings: tuple[str, ...]
     error: str | None = None
+
+    def jpeg(self, image: str, *, quality: int = JPEG_QUALITY) -> bytes | None:
+        """``"left"``, ``"right"`` or ``"disparity"`` (colourised) as JPEG bytes; None if absent.
+
+        Raises:
+            ValueError: another image name.
+        """
+        images = {"left": self.left, "right": self.right, "disparity": self.disparity_bgr}
+        if image not in images:
+            raise ValueError(f"image must be one of {', '.join(images)}, got {image!r}")
+        array = images[image]
+        if array is None:
+            return None
+        ok, data = cv2.imencode(".jpg", array, [cv2.IMWRITE_JPEG_QUALITY, quality])
+        return data.tobytes() if ok else None
 
     @property
     def stage_ms(self) -> dict[str, float]:

@@ -283,3 +283,17 @@ def test_a_newly_activated_version_is_picked_up(
         for pipeline in running:
             pipeline.stop()
         store.close()
+
+
+def test_results_are_read_only_and_encode_as_jpeg(running: list[LivePipeline]) -> None:
+    raw = pair(0)
+    pipeline = start(running, lambda: raw, fixed(calibration()), settings=NO_CLOUD)
+    result = pipeline.wait_result(timeout=PATIENCE_S)
+    assert result is not None and result.disparity is not None
+    with pytest.raises(ValueError, match="read-only"):
+        result.disparity[0, 0] = 1.0
+    for name in ("left", "right", "disparity"):
+        data = result.jpeg(name)
+        assert data is not None and data[:2] == b"\xff\xd8"
+    with pytest.raises(ValueError, match="image must be one of"):
+        result.jpeg("cloud")
