@@ -25,8 +25,8 @@ from pathlib import Path
 from sqlalchemy import exists, func, select, text
 from sqlalchemy.orm import Session
 
-from calib_store.db import StoreError
-from calib_store.models import Blob, Dataset, DatasetBlob
+from calib_store.db import BLOBS_DIR, StoreError
+from calib_store.models import Blob, Dataset, DatasetBlob, Version
 
 CHUNK = 1 << 20
 """Bytes read at a time when hashing or copying a file."""
@@ -147,20 +147,24 @@ class GcReport:
 
     Attributes:
         blobs: hashes of the unreferenced blobs removed (row and file).
-        orphan_files: files without a row removed (left by failed saves): a blob's hash, or
-            ``ab/.tmp-...`` for a temporary file whose write was killed before its rename.
+        orphan_files: files without a row removed (left by failed saves): a blob's hash,
+            ``ab/.tmp-...`` for a temporary file whose write was killed before its rename, or
+            the path (under ``blobs/``) of a file whose name is not a blob's.
         bytes_freed: total size removed.
+        empty_folders: fan-out folders (``ab``) removed because they were left empty.
     """
 
     blobs: tuple[str, ...]
     orphan_files: tuple[str, ...]
     bytes_freed: int
+    empty_folders: tuple[str, ...] = ()
 
 
 def gc(session: Session, blobs_dir: Path, *, grace_s: float = GC_GRACE_S) -> GcReport:
     """Remove blobs that no dataset lists, and stray files older than ``grace_s`` seconds.
 
-    Stray files are blob files without a row and the temporary files of killed writes.
+    Stray files are blob files without a row, the temporary files of killed writes and files
+    whose names are not blobs'; the fan-out folders left empty go too.
 
     The rows go in the caller's transaction; the files are deleted after the rows are flushed
     (a file whose row rollback restores is re-created by the next ``put_blob`` of its bytes).
@@ -190,29 +194,67 @@ def gc(session: Session, blobs_dir: Path, *, grace_s: float = GC_GRACE_S) -> GcR
         if _age_s(path, now) >= grace_s:
             orphans.append(name)
             freed += _unlink(path)
-    for path in temp_files(blobs_dir):  # a write killed before its rename
+    # a write killed before its rename, and files that are not blobs at all
+    for path in [*temp_files(blobs_dir), *foreign_files(blobs_dir)]:
         if _age_s(path, now) >= grace_s:
-            orphans.append(f"{path.parent.name}/{path.name}")
+            orphans.append(path.relative_to(blobs_dir).as_posix())
             freed += _unlink(path)
-    return GcReport(blobs=tuple(removed), orphan_files=tuple(orphans), bytes_freed=freed)
+    folders = remove_empty_folders(blobs_dir)
+    return GcReport(
+        blobs=tuple(removed),
+        orphan_files=tuple(orphans),
+        bytes_freed=freed,
+        empty_folders=tuple(folders),
+    )
 
 
 def check_blobs(session: Session, blobs_dir: Path) -> list[str]:
-    """Problems with the blobs: a listed blob missing or whose bytes do not match its name."""
+    """Problems with the blobs, one line each, naming the datasets and versions a bad blob serves.
+
+    A listed blob missing or whose bytes do not match its name, a dataset entry whose blob has
+    no row, and a file under ``blobs_dir`` whose name is not a blob's (``gc`` removes it).
+    """
     problems = []
     for sha in session.scalars(select(Blob.sha256).order_by(Blob.sha256)):
         path = blob_path(blobs_dir, sha)
         if not path.is_file():
-            problems.append(f"blob {sha} is missing")
+            problems.append(f"blob {sha} is missing{_users(session, sha)}")
         elif sha256_of(path) != sha:
-            problems.append(f"blob {sha} does not match its content")
+            problems.append(f"blob {sha} does not match its content{_users(session, sha)}")
     missing = session.execute(
-        select(DatasetBlob.dataset_id, DatasetBlob.name).where(
+        select(DatasetBlob.dataset_id, DatasetBlob.name, DatasetBlob.blob_sha256).where(
             ~exists().where(Blob.sha256 == DatasetBlob.blob_sha256)
         )
     )
-    problems += [f"dataset {d} lists {name!r} but its blob is not stored" for d, name in missing]
+    problems += [
+        f"dataset {d} lists {name!r} but its blob is not stored{_users(session, sha)}"
+        for d, name, sha in missing
+    ]
+    problems += [
+        f"{BLOBS_DIR}/{path.relative_to(blobs_dir).as_posix()} is not a blob "
+        "(its name is not a sha256): `vergecal store gc` removes it"
+        for path in foreign_files(blobs_dir)
+    ]
     return problems
+
+
+def _users(session: Session, sha256: str) -> str:
+    """`` (dataset 2 'l.png': versions 3, 4)``: where a blob is used, for a problem's line."""
+    rows = session.execute(
+        select(DatasetBlob.dataset_id, DatasetBlob.name)
+        .where(DatasetBlob.blob_sha256 == sha256)
+        .order_by(DatasetBlob.dataset_id, DatasetBlob.name)
+    ).all()
+    if not rows:
+        return " (no dataset uses it)"
+    parts = []
+    for dataset_id, name in rows:
+        ids = session.scalars(
+            select(Version.id).where(Version.dataset_id == dataset_id).order_by(Version.id)
+        ).all()
+        used = f": version{'s' if len(ids) > 1 else ''} {', '.join(map(str, ids))}" if ids else ""
+        parts.append(f"dataset {dataset_id} {name!r}{used}")
+    return f" ({'; '.join(parts)})"
 
 
 def _manifest_hash(hashes: Mapping[str, str]) -> str:
@@ -275,13 +317,46 @@ def _fsync_dir(folder: Path) -> None:
 
 
 def blob_files(blobs_dir: Path) -> Iterator[Path]:
+    """The files under ``blobs_dir`` named as blobs (``ab/cdef...``: a sha256 in two parts)."""
     if not blobs_dir.is_dir():
         return
     for folder in sorted(blobs_dir.iterdir()):
-        if folder.is_dir() and len(folder.name) == 2:
+        if folder.is_dir() and _is_hex(folder.name, 2):
             for path in sorted(folder.iterdir()):
-                if path.is_file() and not path.name.startswith(".") and len(path.name) == 62:
+                if path.is_file() and _is_hex(path.name, 62):
                     yield path
+
+
+def foreign_files(blobs_dir: Path) -> Iterator[Path]:
+    """Files under ``blobs_dir`` (any depth) that are neither blobs nor blob writes' temporaries."""
+    if not blobs_dir.is_dir():
+        return
+    for path in sorted(blobs_dir.rglob("*")):
+        if path.is_dir():
+            continue
+        parts = path.relative_to(blobs_dir).parts
+        in_fan_out = len(parts) == 2 and _is_hex(parts[0], 2)
+        if in_fan_out and (_is_hex(parts[1], 62) or parts[1].startswith(TEMP_PREFIX)):
+            continue
+        yield path
+
+
+def _is_hex(name: str, length: int) -> bool:
+    return len(name) == length and all(c in "0123456789abcdef" for c in name)
+
+
+def remove_empty_folders(blobs_dir: Path) -> list[str]:
+    """Remove the empty folders under ``blobs_dir`` (deepest first); their relative paths."""
+    removed: list[str] = []
+    if not blobs_dir.is_dir():
+        return removed
+    for folder in sorted((p for p in blobs_dir.rglob("*") if p.is_dir()), reverse=True):
+        try:
+            folder.rmdir()
+        except OSError:  # not empty (or a save has just written into it)
+            continue
+        removed.append(str(folder.relative_to(blobs_dir)))
+    return removed
 
 
 def temp_files(blobs_dir: Path) -> Iterator[Path]:

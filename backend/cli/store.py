@@ -14,6 +14,7 @@ import argparse
 import getpass
 import json
 import os
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -170,6 +171,18 @@ def _existing_parent(path: Path, option: str) -> None:
         raise CliError(f"{option}: no such folder {parent}")
 
 
+class FailedCheckError(Exception):
+    """A check whose result is "not ok" (``integrity``): printed like a result, but exit 2.
+
+    Not an error of the command: ``--json`` prints ``data`` on stdout, the text goes to stderr
+    (a first line saying how many problems, then one line each).
+    """
+
+    def __init__(self, data: dict[str, Any], text: str) -> None:
+        super().__init__(text)
+        self.data, self.text = data, text
+
+
 def _run(args: argparse.Namespace, run: Callable[..., Any]) -> int:
     """Open the store, run the sub-command, print its result; StoreError -> CliError."""
     from sqlalchemy.exc import DBAPIError, SQLAlchemyError
@@ -180,6 +193,12 @@ def _run(args: argparse.Namespace, run: Callable[..., Any]) -> int:
     _check_data_dir(data_dir, args.store_command)
     try:
         data, text = run(args, data_dir)
+    except FailedCheckError as failed:
+        if args.json:
+            print(json.dumps(failed.data, allow_nan=False))
+        else:
+            print(failed.text, file=sys.stderr)
+        return 2
     except (StoreError, ValueError) as exc:  # FormatError is a ValueError
         raise CliError(_first_line(exc)) from None
     except SQLAlchemyError as exc:
@@ -516,12 +535,26 @@ def _integrity(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
         report = backup.integrity(store)
     finally:
         store.close()
+    data = {
+        "ok": report.ok,
+        "problems": list(report.problems),
+        "versions": report.versions,
+        "blobs": report.blobs,
+    }
+    checked = f"{_count(report.versions, 'version')}, {_count(report.blobs, 'blob')}"
     if not report.ok:
-        raise CliError(
-            f"integrity check failed: {report.problems[0]} ({len(report.problems)} problems)"
-        )
-    data = {"ok": True, "problems": [], "versions": report.versions, "blobs": report.blobs}
-    return data, f"ok: {report.versions} versions, {report.blobs} blobs"
+        lines = [
+            f"vergecal: integrity check failed: {_count(len(report.problems), 'problem')} "
+            f"({checked} checked)",
+            *(f"  {problem}" for problem in report.problems),
+        ]
+        raise FailedCheckError(data, "\n".join(lines))
+    return data, f"ok: {checked}"
+
+
+def _count(n: int, noun: str) -> str:
+    """``1 problem``, ``2 problems``, ``0 blobs``."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 def _gc(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:

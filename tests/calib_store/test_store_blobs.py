@@ -122,4 +122,4 @@ def test_integrity_names_a_missing_blob(store: Store) -> None:
         sha = blobs.put_dataset(session, store.blobs_dir, {"a.png": IMAGE}).entries[0].blob_sha256
     blobs.blob_path(store.blobs_dir, sha).unlink()
     report = integrity(store)
-    assert not report.ok and report.problems == (f"blob {sha} is missing",)
+    assert not report.ok and report.problems == (f"blob {sha} is missing (dataset 1 'a.png')",)

@@ -113,3 +113,40 @@ def test_a_curve_with_a_bad_field_names_it(cli: Cli, tmp_path: Path) -> None:
     assert "field 'b' must be a number, got 'x'" in err and "could not convert" not in err
     del data["b"]
     assert "field 'b' is missing" in cli.fails("import", str(_write(tmp_path / "c.json", data)))
+
+
+# 3. integrity
+
+
+def test_integrity_lists_every_problem_and_names_the_versions(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", _stereo(tmp_path, "a.json"))
+    cli.json("import", _stereo(tmp_path, "b.json", fx=1600.0))
+    assert cli.ok("integrity") == "ok: 2 versions, 2 blobs\n"
+    files = list(blobs.blob_files(cli.data_dir / "blobs"))
+    files[0].unlink()
+    files[1].write_bytes(b"edited")
+    (cli.data_dir / "blobs" / "notes.txt").write_text("a file that is no blob")
+    code, out, err = cli.run("integrity")
+    lines = err.splitlines()
+    assert (code, out) == (2, "")
+    assert lines[0] == "vergecal: integrity check failed: 3 problems (2 versions, 2 blobs checked)"
+    assert len(lines) == 4
+    assert sum("is missing (dataset " in line for line in lines) == 1
+    assert sum("does not match its content (dataset " in line for line in lines) == 1
+    assert any(line.endswith("'a.json': version 1)") for line in lines)
+    assert any(line.endswith("'b.json': version 2)") for line in lines)
+    assert "blobs/notes.txt is not a blob" in err
+    code, out, err = cli.run("integrity", "--json")
+    report = json.loads(out)
+    assert (code, err, report["ok"], len(report["problems"])) == (2, "", False, 3)
+    assert (report["versions"], report["blobs"]) == (2, 2)
+
+
+def test_integrity_grammar_for_one_problem(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", _stereo(tmp_path))
+    assert cli.ok("integrity") == "ok: 1 version, 1 blob\n"
+    (cli.data_dir / "blobs" / "zz").mkdir()
+    (cli.data_dir / "blobs" / "zz" / "junk").write_text("x")
+    code, _, err = cli.run("integrity")
+    assert code == 2 and err.splitlines()[0].endswith("1 problem (1 version, 1 blob checked)")
+    assert "blobs/zz/junk is not a blob" in err
