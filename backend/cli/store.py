@@ -118,7 +118,12 @@ def add_parser(commands: Any) -> None:
     restore.add_argument("path", type=Path)
     restore.add_argument("--force", action="store_true", help="overwrite a non-empty store")
     command("integrity", _integrity, "check the database, the blobs and the datasets")
-    command("gc", _gc, "remove blobs no dataset uses")
+    command(
+        "gc",
+        _gc,
+        "remove blobs no dataset uses, and orphan files in blobs/ older than an hour "
+        "(left by failed saves, or not blobs at all)",
+    )
 
 
 def _data_dir_parser(*, default: Any) -> argparse.ArgumentParser:
@@ -566,7 +571,10 @@ def _gc(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
             "blobs": list(report.blobs),
             "orphan_files": list(report.orphan_files),
             "bytes_freed": report.bytes_freed,
+            "empty_folders": list(report.empty_folders),
         }
 
     data = _in_transaction(data_dir, work)
-    return data, f"removed {len(data['blobs'])} blobs, {data['bytes_freed']} bytes"
+    blobs_removed = _count(len(data["blobs"]), "unused blob")
+    orphans = _count(len(data["orphan_files"]), "orphan file")
+    return data, f"removed {blobs_removed} and {orphans}, {_count(data['bytes_freed'], 'byte')}"

@@ -5,6 +5,7 @@ export refusing to overwrite, list/show/diff texts, the help texts."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +13,7 @@ import pytest
 
 from backend.cli.main import main
 from calib_store import blobs
+from calib_store.blobs import GC_GRACE_S
 from tests.backend.calibration.test_curve import power_points
 from tests.backend.calibration.test_verged import write_verged_model
 from tests.calib_store.store_docs import stereo_doc
@@ -150,3 +152,27 @@ def test_integrity_grammar_for_one_problem(cli: Cli, tmp_path: Path) -> None:
     code, _, err = cli.run("integrity")
     assert code == 2 and err.splitlines()[0].endswith("1 problem (1 version, 1 blob checked)")
     assert "blobs/zz/junk is not a blob" in err
+
+
+# 4. gc
+
+
+def _age(path: Path, seconds: float) -> None:
+    old = path.stat().st_mtime - seconds
+    os.utime(path, (old, old))
+
+
+def test_gc_counts_unused_blobs_and_orphan_files_apart(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", _stereo(tmp_path))
+    root = cli.data_dir / "blobs"
+    stray = root / "ab" / ("c" * 62)
+    stray.parent.mkdir()
+    stray.write_bytes(b"abcd")
+    junk = root / "junk.txt"
+    junk.write_bytes(b"xyz")
+    assert cli.ok("gc") == "removed 0 unused blobs and 0 orphan files, 0 bytes\n"  # too young
+    for path in (stray, junk):
+        _age(path, 2 * GC_GRACE_S)
+    assert cli.ok("gc") == "removed 0 unused blobs and 2 orphan files, 7 bytes\n"
+    assert not (root / "ab").exists()  # the empty fan-out folder went too
+    assert cli.ok("integrity").startswith("ok: ")
