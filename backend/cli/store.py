@@ -385,9 +385,13 @@ def _state_change(
     data = _in_transaction(data_dir, work)
     text = _line(data["version"])
     if "activation" in data:
-        previous = data["activation"]["previous"]
+        previous = _id_or_none(data["activation"]["previous"])
         text += f"\n{data['activation']['action']}: previous active version: {previous}"
     return data, text
+
+
+def _id_or_none(value: int | None) -> str:
+    return "none" if value is None else str(value)
 
 
 def _approve(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
@@ -428,12 +432,20 @@ def _history(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
         return [versions.activation_dict(a) for a in found]
 
     rows = _in_transaction(data_dir, work)
-    text = "\n".join(
-        f"{r['at']}  {r['action']:<8} version {r['version']} by {r['by']} "
-        f"(previous {r['previous']})"
-        for r in rows
-    )
+    text = "\n".join(_history_line(r) for r in rows)
     return rows, text or "no activations"
+
+
+def _history_line(row: dict[str, Any]) -> str:
+    """One activation record: which version came in (or went, for a retire), and what it ended."""
+    if row["action"] == "retire":
+        what = f"version {row['version']} retired by {row['by']} (no active version after it)"
+    else:
+        what = (
+            f"version {row['version']} by {row['by']} "
+            f"(previous active: {_id_or_none(row['previous'])})"
+        )
+    return f"{row['at']}  {row['action']:<8} {what}"
 
 
 def _lineage(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:

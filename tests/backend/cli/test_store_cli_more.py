@@ -176,3 +176,26 @@ def test_gc_counts_unused_blobs_and_orphan_files_apart(cli: Cli, tmp_path: Path)
     assert cli.ok("gc") == "removed 0 unused blobs and 2 orphan files, 7 bytes\n"
     assert not (root / "ab").exists()  # the empty fan-out folder went too
     assert cli.ok("integrity").startswith("ok: ")
+
+
+# 5. no Python None in the texts
+
+
+def test_activation_and_history_texts_say_none_and_a_clear_retire(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", _stereo(tmp_path, "a.json"), "--rig", "tank")
+    cli.json("import", _stereo(tmp_path, "b.json", fx=1600.0), "--rig", "tank")
+    assert cli.ok("activate", "1", "--by", "lab").splitlines()[1] == (
+        "activate: previous active version: none"
+    )
+    assert cli.ok("activate", "2", "--by", "lab").splitlines()[1] == (
+        "activate: previous active version: 1"
+    )
+    cli.ok("retire", "2", "--by", "lab")
+    history = cli.ok("history", "--rig", "tank")
+    assert "None" not in history
+    lines = [line.split("  ", 1)[1] for line in history.splitlines()]
+    assert lines == [
+        "activate version 1 by lab (previous active: none)",
+        "activate version 2 by lab (previous active: 1)",
+        "retire   version 2 retired by lab (no active version after it)",
+    ]
