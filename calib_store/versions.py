@@ -318,8 +318,16 @@ def delete_draft(session: Session, version: Version | int, *, by: str) -> None:
     found = get_version(session, version)
     if found.state != "draft":
         raise StoreError(f"version {found.id} is {found.state}: only a draft can be deleted")
-    if session.scalar(select(exists().where(Version.parent_id == found.id))):
-        raise StoreError(f"version {found.id} has derived versions: it cannot be deleted")
+    derived = list(
+        session.scalars(
+            select(Version.id).where(Version.parent_id == found.id).order_by(Version.id)
+        )
+    )
+    if derived:
+        raise StoreError(
+            f"version {found.id} cannot be deleted: version{'s' if len(derived) > 1 else ''} "
+            f"{', '.join(map(str, derived))} derive{'' if len(derived) > 1 else 's'} from it"
+        )
     dataset_id = found.dataset_id
     session.delete(found)
     session.flush()

@@ -85,6 +85,13 @@ def add_parser(commands: Any) -> None:
     activate.add_argument("id", type=int)
     command("retire", _retire, "retire a version", who).add_argument("id", type=int)
     command(
+        "delete",
+        _delete,
+        "delete a draft that nothing derives from (and its dataset if no other version uses it; "
+        "`store gc` then removes the blobs)",
+        who,
+    ).add_argument("id", type=int, help="the draft's version id")
+    command(
         "rollback",
         _rollback,
         "re-activate the version that was active before the current one",
@@ -412,6 +419,18 @@ def _retire(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
     from calib_store import versions
 
     return _state_change(args, data_dir, lambda s: versions.retire(s, args.id, by=_by(args)))
+
+
+def _delete(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
+    from calib_store import versions
+
+    def work(session: Session, _store: Store) -> dict[str, Any]:
+        version = versions.version_dict(versions.get_version(session, args.id))
+        versions.delete_draft(session, args.id, by=_by(args))
+        return {"deleted": version}
+
+    data = _in_transaction(data_dir, work)
+    return data, f"deleted draft {_line(data['deleted']).strip()}"
 
 
 def _rollback(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:

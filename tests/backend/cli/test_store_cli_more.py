@@ -6,14 +6,16 @@ from __future__ import annotations
 
 import json
 import os
+import sqlite3
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from backend.cli.main import main
-from calib_store import blobs
+from calib_store import blobs, versions
 from calib_store.blobs import GC_GRACE_S
+from calib_store.db import open_store
 from tests.backend.calibration.test_curve import power_points
 from tests.backend.calibration.test_verged import write_verged_model
 from tests.calib_store.store_docs import stereo_doc
@@ -199,3 +201,35 @@ def test_activation_and_history_texts_say_none_and_a_clear_retire(cli: Cli, tmp_
         "activate version 2 by lab (previous active: 1)",
         "retire   version 2 retired by lab (no active version after it)",
     ]
+
+
+# 6. delete a draft
+
+
+def _audit(data_dir: Path, action: str) -> list[tuple[str, int | None]]:
+    with sqlite3.connect(data_dir / "vergecal.db") as connection:
+        rows = connection.execute(
+            "SELECT who, before_id FROM audit_log WHERE action = ? ORDER BY id", (action,)
+        ).fetchall()
+    connection.close()
+    return [(str(who), before) for who, before in rows]
+
+
+def test_delete_a_draft_only_and_audit_it(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", _stereo(tmp_path, "a.json"))
+    cli.json("import", _stereo(tmp_path, "b.json", fx=1600.0))
+    cli.json("import", _stereo(tmp_path, "c.json", fx=1590.0))
+    store = open_store(cli.data_dir)
+    with store.transaction() as session:
+        versions.derive(session, 3, created_by="ann", notes="child")
+    store.close()
+    cli.ok("approve", "1", "--by", "lab")
+    assert "version 1 is approved: only a draft can be deleted" in cli.fails("delete", "1")
+    assert "version 3 cannot be deleted: version 4 derives from it" in cli.fails("delete", "3")
+    assert "no calibration version 9" in cli.fails("delete", "9")
+    out = cli.ok("delete", "2", "--by", "bob")
+    assert out.startswith("deleted draft 2  default  stereo (chessboard)  air  draft")
+    assert [v["id"] for v in cli.json("list")] == [1, 3, 4]
+    assert _audit(cli.data_dir, "version.delete") == [("bob", 2)]
+    assert cli.ok("gc").startswith("removed 1 unused blob and 0 orphan files, ")
+    assert cli.ok("integrity").startswith("ok: 3 versions, 2 blobs")
