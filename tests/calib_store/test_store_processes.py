@@ -247,7 +247,7 @@ def child_telemetry_reader(store: Store, channels: str) -> None:
     stdin.register(sys.stdin, selectors.EVENT_READ)
     states = [counts()]
     print("ready", flush=True)
-    while not stdin.select(timeout=0):
+    while not stdin.select(timeout=0.005):  # a pause between queries: the writers need the CPU
         if (now := counts()) != states[-1]:
             states.append(now)
     sys.stdin.read()
@@ -467,9 +467,9 @@ CHILDREN: dict[str, Callable[..., None]] = {
 
 
 def main(argv: list[str]) -> None:
-    """``ROLE DATA_DIR URL ARGS...``: open the store and run the child ``ROLE``."""
+    """``ROLE DATA_DIR URL ARGS...``: open the store (migrated by the parent) and run ``ROLE``."""
     role, data_dir, url, *args = argv
-    store = open_store(data_dir, url=url or None)
+    store = open_store(data_dir, url=url or None, migrate=False)
     try:
         CHILDREN[role](store, *args)
     finally:
