@@ -325,8 +325,8 @@ def delete_draft(session: Session, version: Version | int, *, by: str) -> None:
     )
     if derived:
         raise StoreError(
-            f"version {found.id} cannot be deleted: version{'s' if len(derived) > 1 else ''} "
-            f"{', '.join(map(str, derived))} derive{'' if len(derived) > 1 else 's'} from it"
+            f"version {found.id} has derived versions ({', '.join(map(str, derived))}): "
+            "it cannot be deleted"
         )
     dataset_id = found.dataset_id
     session.delete(found)

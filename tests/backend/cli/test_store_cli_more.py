@@ -225,7 +225,7 @@ def test_delete_a_draft_only_and_audit_it(cli: Cli, tmp_path: Path) -> None:
     store.close()
     cli.ok("approve", "1", "--by", "lab")
     assert "version 1 is approved: only a draft can be deleted" in cli.fails("delete", "1")
-    assert "version 3 cannot be deleted: version 4 derives from it" in cli.fails("delete", "3")
+    assert "version 3 has derived versions (4): it cannot be deleted" in cli.fails("delete", "3")
     assert "no calibration version 9" in cli.fails("delete", "9")
     out = cli.ok("delete", "2", "--by", "bob")
     assert out.startswith("deleted draft 2  default  stereo (chessboard)  air  draft")
