@@ -15,7 +15,7 @@ does in the service. For each size, in the same run:
 
 Ratios are pairs per second of the pipeline over the bare loop's.
 
-    .venv/bin/python bench/live_pipeline.py [--pairs 4] [--range 1.5,6]
+    .venv/bin/python bench/live_pipeline.py [--pairs 3] [--repeat 3] [--range 1.5,6]
 """
 
 from __future__ import annotations
@@ -42,7 +42,6 @@ from calib_store import versions
 from calib_store.db import Store, open_store
 from hw.cameras import FramePair
 from hw.sim import SimRig
-from tests.backend.live.helpers import water_doc_from_truth
 
 SIZES = (("full", 1.0), ("half", 0.5))
 
@@ -52,6 +51,31 @@ def render(scale: float, pairs: int) -> tuple[list[tuple[np.ndarray, np.ndarray]
     rig = SimRig(medium="water", target="scene", image_scale=scale)
     frames = [rig.render() for _ in range(pairs)]
     return frames, rig.truth()
+
+
+def water_doc_from_truth(truth: dict[str, Any]) -> dict[str, Any]:
+    """The exact refractive calibration of the simulated rig in water, from its truth (as
+    ``tests/backend/live/helpers.py`` builds it; a script cannot import the tests)."""
+    rig = truth["rig"]
+    port = {key: rig["port"][key] for key in ("distance_m", "thickness_m", "n_glass")}
+    cameras = {
+        side: {
+            "K": truth[side]["K"],
+            "dist": truth[side]["dist"],
+            "rms_px": 0.0,
+            "port": {**port, "n_water": rig["n_water"]},
+        }
+        for side in ("left", "right")
+    }
+    return {
+        "kind": "stereo",
+        "model": "refractive",
+        "medium": "water",
+        "image_size": truth["left"]["image_size"],
+        **cameras,
+        "R": truth["R"],
+        "T": truth["T"],
+    }
 
 
 def bare_opencv(
@@ -123,8 +147,15 @@ def show(label: str, rate: float, stage_ms: dict[str, float] | None = None) -> N
         print(f"      stage ms: {', '.join(f'{k} {v:.1f}' for k, v in stage_ms.items())}")
 
 
-def measure_size(tmp: Path, name: str, scale: float, pairs: int, matcher: MatcherSettings) -> None:
-    """Render the frames of one size, store their calibration, print the rates and ratios."""
+def measure_size(
+    tmp: Path, name: str, scale: float, pairs: int, repeat: int, matcher: MatcherSettings
+) -> None:
+    """Render the frames of one size, store their calibration, print the rates and ratios.
+
+    The bare loop and each pipeline configuration take turns, ``repeat`` rounds, and the best
+    rate of each counts: a load that comes and goes (other processes on the machine) then
+    weighs on every configuration alike.
+    """
     frames, truth = render(scale, pairs)
     store = open_store(tmp / name)
     try:
@@ -140,10 +171,8 @@ def measure_size(tmp: Path, name: str, scale: float, pairs: int, matcher: Matche
         w, h = model.image_size
         print(
             f"{name} size {w}x{h}: {search.num_disparities} disparities from "
-            f"{search.min_disparity} px"
+            f"{search.min_disparity} px, {pairs} pairs, best of {repeat}"
         )
-        bare = bare_opencv(model, frames, matcher.range_m)
-        show("bare OpenCV remap + SGBM", bare)
         runs = {
             "rectify + SGBM, no pad": LiveSettings(
                 matcher=dataclasses.replace(matcher, full_width=False),
@@ -158,11 +187,18 @@ def measure_size(tmp: Path, name: str, scale: float, pairs: int, matcher: Matche
                 cloud=CloudSettings(),
             ),
         }
-        ratios = []
-        for label, settings in runs.items():
-            rate, stage_ms = pipeline_rate(store, frames, settings)
+        bare = 0.0
+        best: dict[str, tuple[float, dict[str, float]]] = {}
+        for _ in range(repeat):
+            bare = max(bare, bare_opencv(model, frames, matcher.range_m))
+            for label, settings in runs.items():
+                rate, stage_ms = pipeline_rate(store, frames, settings)
+                if label not in best or rate > best[label][0]:
+                    best[label] = (rate, stage_ms)
+        show("bare OpenCV remap + SGBM", bare)
+        for label, (rate, stage_ms) in best.items():
             show(f"pipeline, {label}", rate, stage_ms)
-            ratios.append(f"{rate / bare:.2f}x {label}")
+        ratios = [f"{rate / bare:.2f}x {label}" for label, (rate, _) in best.items()]
         print(f"  ratio pipeline / bare: {'; '.join(ratios)}")
     finally:
         store.close()
@@ -170,7 +206,8 @@ def measure_size(tmp: Path, name: str, scale: float, pairs: int, matcher: Matche
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--pairs", type=int, default=4, help="pairs per measurement")
+    parser.add_argument("--pairs", type=int, default=3, help="pairs per measurement")
+    parser.add_argument("--repeat", type=int, default=3, help="rounds; the best of each counts")
     parser.add_argument("--range", default="1.5,6", help="working depths MIN,MAX, metres")
     args = parser.parse_args()
     low, high = (float(v) for v in args.range.split(","))
@@ -178,7 +215,7 @@ def main() -> int:
     print(f"{cv2.getNumThreads()} OpenCV threads, working range {low:g}-{high:g} m")
     with tempfile.TemporaryDirectory() as tmp:
         for name, scale in SIZES:
-            measure_size(Path(tmp), name, scale, args.pairs, matcher)
+            measure_size(Path(tmp), name, scale, args.pairs, args.repeat, matcher)
     return 0
 
 
