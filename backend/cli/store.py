@@ -112,7 +112,15 @@ def add_parser(commands: Any) -> None:
         who,
     )
     imported.add_argument("path", type=Path)
-    imported.add_argument("--rig", default=DEFAULT_RIG, help=f"default {DEFAULT_RIG}")
+    imported.add_argument(
+        "--rig", help=f"rig name (default: {DEFAULT_RIG}; with --parent, the parent's rig)"
+    )
+    imported.add_argument(
+        "--parent",
+        type=int,
+        metavar="ID",
+        help="the version this one derives from (e.g. a water calibration from its air one)",
+    )
     imported.add_argument("--format", choices=FORMATS, help="default: guessed from the content")
     imported.add_argument(
         "--medium", choices=("air", "water"), help="for formats that do not record it"
@@ -510,12 +518,15 @@ def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
         sources = [args.path]
 
     def work(session: Session, store: Store) -> dict[str, Any]:
+        parent = None if args.parent is None else versions.get_version(session, args.parent)
+        rig = args.rig or (parent.rig.name if parent is not None else DEFAULT_RIG)
+        same = _same_documents(session, doc.kind, doc.parameters)
         dataset = blobs.put_dataset(
             session, store.blobs_dir, sources, notes=f"imported file(s) of {args.path.name}"
         )
         version = versions.save_version(
             session,
-            args.rig,
+            rig,
             doc.kind,
             doc.medium,
             doc.parameters,
@@ -525,11 +536,36 @@ def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
             code_version=str(provenance.get("code_version") or code_version()),
             verge_steps=doc.verge_steps,
             dataset=dataset,
+            parent=parent,
         )
-        return versions.version_dict(version)
+        return {**versions.version_dict(version), "same_as": same}
 
     data = _in_transaction(data_dir, work)
+    if data["same_as"]:
+        ids = data["same_as"]
+        print(
+            f"vergecal: note: the same document as version{'s' if len(ids) > 1 else ''} "
+            f"{', '.join(map(str, ids))} (stored again as version {data['id']})",
+            file=sys.stderr,
+        )
     return data, _line(data)
+
+
+def _same_documents(session: Session, kind: str, parameters: dict[str, Any]) -> list[int]:
+    """Ids of the stored versions of ``kind`` whose document equals ``parameters``."""
+    from sqlalchemy import select
+
+    from calib_store.models import Version
+
+    canonical = _canonical(parameters)
+    rows = session.execute(
+        select(Version.id, Version.parameters).where(Version.kind == kind).order_by(Version.id)
+    )
+    return [version_id for version_id, stored in rows if _canonical(stored) == canonical]
+
+
+def _canonical(document: Any) -> str:
+    return json.dumps(document, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def _backup(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:

@@ -233,3 +233,27 @@ def test_delete_a_draft_only_and_audit_it(cli: Cli, tmp_path: Path) -> None:
     assert _audit(cli.data_dir, "version.delete") == [("bob", 2)]
     assert cli.ok("gc").startswith("removed 1 unused blob and 0 orphan files, ")
     assert cli.ok("integrity").startswith("ok: 3 versions, 2 blobs")
+
+
+# 7. import --parent, and the same document twice
+
+
+def test_import_with_a_parent_and_a_note_for_the_same_document(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", _stereo(tmp_path, "air.json"), "--rig", "tank")
+    code, _, err = cli.run(
+        "import", _stereo(tmp_path, "water.json", medium="water"), "--parent", "1"
+    )
+    assert (code, err) == (0, "")
+    child = cli.json("show", "2")
+    assert (child["parent"], child["rig"], child["lineage"]) == (1, "tank", [2, 1])
+    code, _, err = cli.run("import", _stereo(tmp_path, "again.json"), "--rig", "tank")
+    assert code == 0
+    assert err == "vergecal: note: the same document as version 1 (stored again as version 3)\n"
+    assert [v["id"] for v in cli.json("list")] == [1, 2, 3]
+    assert "no calibration version 8" in cli.fails(
+        "import", _stereo(tmp_path, "x.json"), "--parent", "8"
+    )
+    assert "belongs to rig 'tank'" in cli.fails(
+        "import", _stereo(tmp_path, "x.json"), "--parent", "1", "--rig", "boat"
+    )
+    assert len(cli.json("list")) == 3
