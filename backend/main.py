@@ -18,6 +18,7 @@ from backend.auth.middleware import AuthMiddleware
 from backend.auth.startup import start_auth
 from backend.config import Settings
 from backend.live.service import start_pipeline
+from backend.monitor.rules import load_rules
 from backend.monitor.service import Monitor
 from backend.rig.service import RigService
 from backend.runtime import RigRuntime
@@ -25,7 +26,12 @@ from calib_store.db import open_store
 
 
 def create_app(settings: Settings) -> FastAPI:
-    """The service for ``settings``; the rig starts when the app does and stops with it."""
+    """The service for ``settings``; the rig starts when the app does and stops with it.
+
+    Raises:
+        RulesError: the alarm rules file is missing or invalid (checked before anything starts).
+    """
+    alarm_rules = load_rules(settings.alarm_rules)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -44,7 +50,7 @@ def create_app(settings: Settings) -> FastAPI:
             deg_per_step=settings.deg_per_step,
         )
         app.state.rig = rig_service
-        monitor = Monitor(settings, store, runtime)
+        monitor = Monitor(settings, store, runtime, rules=alarm_rules)
         monitor.start(asyncio.get_running_loop())
         app.state.monitor = monitor
         app.state.pipeline = start_pipeline(settings, store, runtime)

@@ -31,6 +31,7 @@ def run_serve(args: argparse.Namespace) -> int:
 
     from backend.config import load_settings
     from backend.main import create_app
+    from backend.monitor.rules import RulesError
 
     try:
         settings = load_settings(args.config, host=args.host, port=args.port)
@@ -39,7 +40,11 @@ def run_serve(args: argparse.Namespace) -> int:
     _check_free(settings.host, settings.port)
     if not (settings.frontend_dir / "index.html").is_file():
         raise CliError(f"no dashboard at {settings.frontend_dir} (set VERGECAL_FRONTEND_DIR)")
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
+    try:
+        app = create_app(settings)
+    except RulesError as exc:
+        raise CliError(str(exc)) from exc
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
     return 0
 
 

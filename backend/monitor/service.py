@@ -18,7 +18,7 @@ from backend.monitor.alarms import AlarmMonitor
 from backend.monitor.dives import DiveLog
 from backend.monitor.hub import Hub
 from backend.monitor.recorder import TelemetryRecorder
-from backend.monitor.rules import load_rules
+from backend.monitor.rules import Rule, load_rules
 from backend.runtime import RigRuntime
 from calib_store.db import Store
 from hw.serial.telemetry import TelemetrySample
@@ -35,15 +35,23 @@ class Monitor:
         settings: ``alarm_rules``, ``telemetry_*``, ``rig``, ``medium``, ``data_dir``.
         store: the open store.
         runtime: the started rig runtime (its telemetry reader and stepper controller).
+        rules: the alarm rules; None: ``load_rules(settings.alarm_rules)``.
 
     Raises:
         RulesError: the alarm rules file is missing or invalid.
     """
 
-    def __init__(self, settings: Settings, store: Store, runtime: RigRuntime) -> None:
+    def __init__(
+        self,
+        settings: Settings,
+        store: Store,
+        runtime: RigRuntime,
+        *,
+        rules: list[Rule] | None = None,
+    ) -> None:
         self.settings = settings
         self.runtime = runtime
-        self.rules = load_rules(settings.alarm_rules)
+        self.rules = load_rules(settings.alarm_rules) if rules is None else rules
         self.hub = Hub()
         self.dives = DiveLog(
             store, self.hub, rig=settings.rig, export_dir=settings.data_dir / "exports"

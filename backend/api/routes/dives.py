@@ -18,6 +18,8 @@ router = APIRouter(prefix="/api/dives", tags=["dives"])
 
 MAX_ID = 2**31 - 1
 DiveId = Annotated[int, Path(ge=1, le=MAX_ID)]
+NO_NUL = r"^[^\x00]*$"
+"""Text without NUL characters (PostgreSQL refuses them in text columns)."""
 
 
 class DivePublic(BaseModel):
@@ -35,7 +37,7 @@ class DivePublic(BaseModel):
 class DiveCreate(BaseModel):
     """A dive to start: notes, and the medium whose active calibration is recorded."""
 
-    notes: str = Field(default="", max_length=4000)
+    notes: str = Field(default="", max_length=4000, pattern=NO_NUL)
     medium: Literal["air", "water"] | None = None
 
 
@@ -54,7 +56,7 @@ class EventCreate(BaseModel):
     """A line to add to a dive's log: a ``note`` unless another kind is given."""
 
     kind: str = Field(default="note", pattern=r"^[a-z][a-z0-9_]{0,39}$")
-    text: str = Field(min_length=1, max_length=4000)
+    text: str = Field(min_length=1, max_length=4000, pattern=NO_NUL)
 
 
 def _dive(info: DiveInfo) -> DivePublic:

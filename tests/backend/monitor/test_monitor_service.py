@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import csv
 import io
+import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -13,6 +16,8 @@ import httpx
 import pytest
 from websockets.exceptions import InvalidStatus
 
+from backend.main import create_app
+from backend.monitor.rules import RulesError
 from tests.backend.monitor.monitor_app import (
     TIMEOUT_S,
     LiveClient,
@@ -23,7 +28,7 @@ from tests.backend.monitor.monitor_app import (
     seed_users,
     token,
 )
-from tests.backend.service_helpers import app_settings, running_app
+from tests.backend.service_helpers import app_settings, free_port, running_app
 
 
 def latest(base: str, headers: dict[str, str]) -> dict:  # type: ignore[type-arg]
@@ -207,3 +212,56 @@ def test_the_serial_port_vanishing_mid_dive_is_a_recorded_gap_and_the_service_ke
             assert times == sorted(times)
             exports = settings.data_dir / "exports"
             poll(lambda: list(exports.glob("*.csv")), lambda files: not files)  # once sent
+
+
+@pytest.mark.slow
+def test_a_leak_raises_the_rate_alarm_first_then_humidity_critical_shuts_down(
+    tmp_path: Path,
+) -> None:
+    """Rules from a file (a short rate window for the test); the simulator leaks 2 %/s."""
+    rules = tmp_path / "rules.yaml"
+    rules.write_text("rules:\n  - {name: rh_rise, threshold: 30, window_s: 8}\n")
+    seed_users(tmp_path / "var")
+    with canister(tmp_path, rh_pct=45.0) as server:
+        settings = app_settings(tmp_path, serial=server.device_path, alarm_rules=rules)
+        with running_app(settings) as base:
+            live = LiveClient(base, token(base, "sue"))
+            try:
+                live.wait(lambda m: m["type"] == "sample" and m["sample"]["rh_pct"] is not None)
+                server.sim.start_leak(120.0)
+                rise = live.wait(alarm_change("raised", "rh_rise"))["alarm"]
+                critical = live.wait(alarm_change("raised", "rh_critical"))["alarm"]
+                live.wait(lambda m: m["type"] == "shutdown")
+            finally:
+                live.close()
+            assert rise["raised_at"] < critical["raised_at"]
+            assert rise["value"] > 30.0  # %/min
+            assert 70.0 <= critical["value"] < 75.0
+            assert server.sim.shutdown_why == "host"  # before the controller's 75 %
+            sue = bearer(token(base, "sue"))
+            in_force = httpx.get(base + "/api/alarms/rules", headers=sue).json()
+            (rule,) = [r for r in in_force if r["name"] == "rh_rise"]
+            assert (rule["threshold"], rule["window_s"], rule["hysteresis"]) == (30.0, 8.0, 2.5)
+
+
+def test_a_bad_rules_file_stops_the_service_before_it_starts(tmp_path: Path) -> None:
+    rules = tmp_path / "rules.yaml"
+    rules.write_text("rules:\n  - {name: cpu_warning, threshold: hot}\n")
+    with pytest.raises(RulesError, match="cpu_warning: threshold"):
+        create_app(app_settings(tmp_path, alarm_rules=rules))
+
+
+def test_vergecal_serve_refuses_a_bad_rules_file_in_one_line(tmp_path: Path) -> None:
+    rules = tmp_path / "rules.json"
+    rules.write_text('{"rules": [{"name": "rh_rise", "window_s": -1}]}')
+    env = {**os.environ, "VERGECAL_ALARM_RULES": str(rules), "VERGECAL_DATA_DIR": str(tmp_path)}
+    done = subprocess.run(
+        [str(Path(sys.executable).parent / "vergecal"), "serve", "--port", str(free_port())],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    (line,) = done.stderr.strip().splitlines()
+    assert "rules.json" in line and "rh_rise: window_s" in line
