@@ -122,11 +122,20 @@ def export_document(kind: str, parameters: dict[str, Any], fmt: str, path: str |
     Raises:
         FormatError: a format that cannot hold the kind, or ``export_calibration``'s errors.
     """
+    check_export(kind, fmt)
     if kind not in JSON_ONLY_KINDS:
         export_calibration(parameters, fmt, path)
-    elif fmt == "json":
-        json_format.export(parameters, Path(path))
     else:
+        json_format.export(parameters, Path(path))
+
+
+def check_export(kind: str, fmt: str) -> None:
+    """Refuse a format that cannot hold the kind (before anything is written).
+
+    Raises:
+        FormatError: a verged model or a curve in another format than json.
+    """
+    if kind in JSON_ONLY_KINDS and fmt != "json":
         raise FormatError(
             f"a {kind} exports as json only (opencv, ros and kalibr hold stereo calibrations)"
         )

@@ -103,7 +103,12 @@ def add_parser(commands: Any) -> None:
     export = command("export", _export, "write a version's calibration in a format")
     export.add_argument("id", type=int)
     export.add_argument("--format", required=True, choices=FORMATS)
-    export.add_argument("--out", required=True, type=Path, help="file (ros: folder) to write")
+    export.add_argument(
+        "--out", required=True, type=Path, help="file (ros: folder) to write; a new one"
+    )
+    export.add_argument(
+        "--force", action="store_true", help="replace an existing file (ros: its two files)"
+    )
     imported = command(
         "import",
         _import,
@@ -486,19 +491,34 @@ def _lineage(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
 
 def _export(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from backend.calibration.documents import export_document
+    from backend.calibration.documents import check_export, export_document
     from calib_store import versions
 
     _existing_parent(args.out, "--out")
 
     def work(session: Session, _store: Store) -> dict[str, Any]:
         version = versions.get_version(session, args.id)
+        check_export(version.kind, args.format)
+        if not args.force:
+            _refuse_overwrite(args.out, args.format)
         export_document(version.kind, version.parameters, args.format, args.out)
         return {"version": versions.version_dict(version), "format": args.format}
 
     data = _in_transaction(data_dir, work)
     data["out"] = str(args.out)
     return data, f"version {args.id} written to {args.out} ({args.format})"
+
+
+def _refuse_overwrite(out: Path, fmt: str) -> None:
+    """Refuse an ``--out`` that exists (ros: a folder holding either camera file)."""
+    from calib_store.formats import ros
+
+    if fmt == "ros" and out.is_dir():
+        existing = [out / name for name in ros.FILES.values() if (out / name).exists()]
+    else:
+        existing = [out] if out.exists() else []
+    if existing:
+        raise CliError(f"--out: {existing[0]} exists: give --force to replace it")
 
 
 def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:

@@ -257,3 +257,22 @@ def test_import_with_a_parent_and_a_note_for_the_same_document(cli: Cli, tmp_pat
         "import", _stereo(tmp_path, "x.json"), "--parent", "1", "--rig", "boat"
     )
     assert len(cli.json("list")) == 3
+
+
+# 8. export does not overwrite silently
+
+
+def test_export_refuses_an_existing_out_unless_forced(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", _stereo(tmp_path))
+    out = tmp_path / "out.json"
+    out.write_text("the lab's file")
+    assert f"--out: {out} exists: give --force to replace it" in cli.fails(
+        "export", "1", "--format", "json", "--out", str(out)
+    )
+    assert out.read_text() == "the lab's file"
+    cli.ok("export", "1", "--format", "json", "--out", str(out), "--force")
+    assert json.loads(out.read_text())["kind"] == "stereo"
+    folder = tmp_path / "ros"
+    cli.ok("export", "1", "--format", "ros", "--out", str(folder))
+    assert "left.yaml exists" in cli.fails("export", "1", "--format", "ros", "--out", str(folder))
+    cli.ok("export", "1", "--format", "ros", "--out", str(folder), "--force")
