@@ -1,11 +1,13 @@
-"""Authentication of every request before any route, its dependencies or its body run.
+"""Authentication and the role check of every request before its route, dependencies or body.
 
-FastAPI parses a JSON or form body before it runs a route's dependencies, so a route-level check
+FastAPI parses a JSON or form body before it runs a route's dependencies, so route-level checks
 alone would answer a stranger's malformed body with 422 instead of 401, and read an upload
 before asking who sent it. This ASGI middleware answers 401 (JSON ``{"detail": ...}``,
 ``WWW-Authenticate: Bearer``) to every request without a valid token except the open ones
-(``backend.auth.policy.is_open``), unknown paths included; the user it found is left in the scope,
-so ``CurrentUser`` and the role checks (``require_role``, 403) of the routes reuse it.
+(``backend.auth.policy.is_open``), unknown paths included, and 403 to a state-changing request
+from a role its route does not admit (``backend.auth.policy.change_rule``; a state-changing route
+without a role check admits nobody). The user it found is left in the scope, so ``CurrentUser``
+and the routes' own role checks (``require_role``, the same answer again) reuse it.
 """
 
 from __future__ import annotations
@@ -18,8 +20,8 @@ from starlette.requests import HTTPConnection
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from backend.api.deps import USER_SCOPE_KEY, bearer_token
-from backend.auth.identity import AuthError, AuthUser, unauthenticated
-from backend.auth.policy import is_open
+from backend.auth.identity import AuthError, AuthUser, forbidden, unauthenticated
+from backend.auth.policy import change_rule, is_open
 
 
 class AuthMiddleware:
@@ -50,6 +52,11 @@ async def _authenticate(scope: Scope) -> AuthUser:
         raise unauthenticated("not authenticated: log in and send Authorization: Bearer TOKEN")
     state = scope["app"].state
     user: AuthUser = await to_thread.run_sync(state.auth.user_for_token, state.store, token)
+    rule = change_rule(scope)
+    if rule is not None and rule.missing:
+        raise AuthError(403, f"refused: {scope['method']} {rule.path} declares no role check")
+    if rule is not None and rule.roles is not None and user.role not in rule.roles:
+        raise forbidden(user, rule.roles)
     return user
 
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from fastapi import FastAPI
 from fastapi.dependencies.models import Dependant
 from fastapi.routing import APIRoute, APIWebSocketRoute, iter_route_contexts
-from starlette.routing import Mount
+from starlette.routing import Match, Mount
 from starlette.staticfiles import StaticFiles
 from starlette.types import Scope
 
@@ -98,6 +98,51 @@ def policy_table(app: FastAPI) -> list[PolicyRow]:
         for method in methods:
             rows.append(PolicyRow(method, path, _access(method, path, roles)))
     return rows
+
+
+@dataclass(frozen=True)
+class ChangeRule:
+    """Who may send a state-changing request to one route.
+
+    Attributes:
+        path: the route's path template.
+        roles: the roles admitted; None: every authenticated user (self-service).
+        missing: the route declares no role check (so nobody is admitted).
+    """
+
+    path: str
+    roles: frozenset[str] | None
+    missing: bool = False
+
+
+def change_rule(scope: Scope) -> ChangeRule | None:
+    """The rule of the route a state-changing HTTP request is for, found as the router would.
+
+    Lets ``backend.auth.middleware`` answer 403 before FastAPI parses the body (a malformed body
+    or an upload from the wrong role is refused unread).
+
+    Returns:
+        The rule; None for a read, a WebSocket, an open route, or a path no route matches (its
+        404/405 follows).
+    """
+    method = scope.get("method")
+    if scope["type"] != "http" or method not in STATE_CHANGING:
+        return None
+    for context in iter_route_contexts(scope["app"].routes):
+        match, _ = context.matches(scope)
+        if match is not Match.FULL:
+            continue
+        path = str(context.path)
+        if path in OPEN_PATHS:
+            return None
+        dependant = getattr(context, "dependant", None)
+        roles = declared_roles(dependant) if isinstance(dependant, Dependant) else None
+        if roles is not None:
+            return ChangeRule(path, roles)
+        if (method, path) in SELF_SERVICE:
+            return ChangeRule(path, None)
+        return ChangeRule(path, frozenset(), missing=True)
+    return None
 
 
 def _access(method: str, path: str, roles: frozenset[str] | None) -> str:

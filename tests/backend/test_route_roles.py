@@ -3,7 +3,8 @@
 - the policy table (``backend.auth.policy.policy_table``) covers every route of the OpenAPI
   document, and no state-changing route lacks a role check;
 - without a token every route but the open ones answers 401, even with a malformed body;
-- every state-changing route answers 403 to a ``support`` user (bar self-service ones);
+- every state-changing route answers 403 to a ``support`` user (bar self-service ones), even
+  with a malformed body;
 - each role is refused (403) exactly where the table says, and let through elsewhere
   (any answer but 401/403: the request bodies are deliberately invalid, so little runs);
 - WebSocket routes refuse a connection without ``?token=`` and take one with it.
@@ -114,9 +115,10 @@ def test_support_may_change_nothing(
     ]
     assert changing
     for method, path, operation in changing:
-        response = _send(client, method, _url(path, operation), support)
-        assert response.status_code == 403, f"{method} {path}: {response.status_code}"
-        assert "support" in response.json()["detail"]
+        for body in (b"[]", b"{not json"):  # refused before the body is even parsed
+            response = _send(client, method, _url(path, operation), support, body)
+            assert response.status_code == 403, f"{method} {path}: {response.status_code}"
+            assert "support" in response.json()["detail"]
 
 
 @pytest.mark.parametrize("role", ROLES)
