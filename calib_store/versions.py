@@ -48,7 +48,8 @@ def get_rig(
     """The rig called ``name``; created (and audited) when missing and ``create`` is set.
 
     Raises:
-        StoreError: no such rig and ``create`` is False, or an empty name.
+        StoreError: no such rig and ``create`` is False (the message lists the rigs there
+            are), or an empty name.
     """
     if not name or not name.strip():
         raise StoreError("a rig needs a non-empty name")
@@ -56,7 +57,9 @@ def get_rig(
     if rig is not None:
         return rig
     if not create:
-        raise StoreError(f"no rig named {name!r}")
+        names = list(session.scalars(select(Rig.name).order_by(Rig.name)))
+        known = f" (the store's rigs: {', '.join(names)})" if names else ""
+        raise StoreError(f"no rig named {name!r}{known}")
     rig = Rig(name=name, cameras=_json_copy(cameras or {}, "cameras"), notes=notes)
     try:
         with session.begin_nested():  # a savepoint: a lost race leaves the transaction usable

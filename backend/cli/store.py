@@ -225,7 +225,14 @@ def _run(args: argparse.Namespace, run: Callable[..., Any]) -> int:
             print(failed.text, file=sys.stderr)
         return 2
     except (StoreError, ValueError) as exc:  # FormatError is a ValueError
-        raise CliError(_first_line(exc)) from None
+        message = _first_line(exc)
+        if message.startswith("no rig named") and "rig" in vars(args):
+            message += (
+                ": give --rig NAME"
+                if "store's rigs" in message
+                else ": the store has no rigs yet (`store import` adds one)"
+            )
+        raise CliError(message) from None
     except SQLAlchemyError as exc:
         cause = exc.orig if isinstance(exc, DBAPIError) and exc.orig is not None else exc
         raise CliError(f"database error in {data_dir}: {_first_line(cause)}") from None

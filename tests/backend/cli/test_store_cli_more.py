@@ -276,3 +276,16 @@ def test_export_refuses_an_existing_out_unless_forced(cli: Cli, tmp_path: Path) 
     cli.ok("export", "1", "--format", "ros", "--out", str(folder))
     assert "left.yaml exists" in cli.fails("export", "1", "--format", "ros", "--out", str(folder))
     cli.ok("export", "1", "--format", "ros", "--out", str(folder), "--force")
+
+
+# 9. the default rig
+
+
+def test_a_missing_rig_names_the_rigs_there_are(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", _stereo(tmp_path, "a.json"), "--rig", "tank")
+    cli.json("import", _stereo(tmp_path, "b.json", fx=1600.0), "--rig", "boat")
+    assert cli.fails("history").endswith(
+        "no rig named 'default' (the store's rigs: boat, tank): give --rig NAME\n"
+    )
+    assert "the store's rigs: boat, tank" in cli.fails("rollback", "--rig", "reef")
+    assert "the store's rigs: boat, tank" in cli.fails("list", "--rig", "reef")
