@@ -68,3 +68,12 @@ def test_a_state_changing_request_finds_its_rule_as_the_router_would(
     method: str, path: str, rule: ChangeRule | None
 ) -> None:
     assert change_rule(_scope(_app(), method, path)) == rule
+
+
+def test_the_users_routes_know_every_role_of_the_store() -> None:
+    from typing import get_args
+
+    from backend.api.routes.users import Role
+    from calib_store.models import ROLES
+
+    assert get_args(Role) == ROLES
