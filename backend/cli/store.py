@@ -11,6 +11,7 @@ error is one line and exit 2, and a failed command has changed nothing.
 from __future__ import annotations
 
 import argparse
+import datetime
 import getpass
 import json
 import os
@@ -68,6 +69,15 @@ def add_parser(commands: Any) -> None:
     listing.add_argument("--medium", choices=("air", "water"))
     listing.add_argument("--state", choices=("draft", "approved", "active", "retired"))
     listing.add_argument("--method", choices=METHODS, help="how a stereo version was made")
+    listing.add_argument(
+        "--limit", type=_positive_int, metavar="N", help="only the newest N (after the filters)"
+    )
+    listing.add_argument(
+        "--since",
+        type=_since,
+        metavar="DATE",
+        help="only versions created on or after DATE (2026-12-01 or 2026-12-01T14:00, UTC)",
+    )
     command("show", _show, "one version with its parameters, metrics and lineage").add_argument(
         "id", type=int
     )
@@ -162,6 +172,28 @@ def _user_name(text: str) -> str:
     if not text.strip():
         raise argparse.ArgumentTypeError("the user name must not be blank")
     return text
+
+
+def _positive_int(text: str) -> int:
+    """``--limit``: a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be 1 or more, got {value}")
+    return value
+
+
+def _since(text: str) -> datetime.datetime:
+    """``--since``: an ISO date or date-time, UTC unless it says its offset."""
+    try:
+        when = datetime.datetime.fromisoformat(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"not a date: {text!r} (give 2026-12-01 or 2026-12-01T14:00)"
+        ) from None
+    return when if when.tzinfo is not None else when.replace(tzinfo=datetime.UTC)
 
 
 CREATES_STORE = ("import", "restore")
@@ -299,7 +331,57 @@ def _list(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
         return [versions.version_dict(v) for v in found]
 
     rows = _in_transaction(data_dir, work)
-    return rows, "\n".join(_line(r) for r in rows) if rows else "no versions"
+    if args.since is not None:
+        rows = [r for r in rows if datetime.datetime.fromisoformat(r["created_at"]) >= args.since]
+    if args.limit is not None:
+        rows = rows[-args.limit :]
+    return rows, _table(rows) if rows else "no versions"
+
+
+NOTES_WIDTH = 30
+"""Characters of a version's notes that ``list`` shows (cut with "...")."""
+
+COLUMNS = ("id", "rig", "kind", "medium", "verge", "state", "created", "by", "parent", "notes")
+
+
+def _table(rows: list[dict[str, Any]]) -> str:
+    """Versions as aligned columns under a header line (``list``, ``lineage``)."""
+    cells = [list(COLUMNS)]
+    for r in rows:
+        method = f" ({r['method']})" if r["method"] else ""
+        notes = " ".join(str(r["notes"] or "").split())
+        if len(notes) > NOTES_WIDTH:
+            notes = notes[: NOTES_WIDTH - 3] + "..."
+        cells.append(
+            [
+                str(r["id"]),
+                r["rig"],
+                f"{r['kind']}{method}",
+                r["medium"],
+                _verge(r["verge_steps"]),
+                r["state"],
+                r["created_at"],
+                r["created_by"],
+                "-" if r["parent"] is None else str(r["parent"]),
+                notes,
+            ]
+        )
+    widths = [max(len(row[k]) for row in cells) for k in range(len(COLUMNS))]
+    lines = []
+    for row in cells:
+        first = row[0].rjust(widths[0])
+        rest = [cell.ljust(width) for cell, width in zip(row[1:], widths[1:], strict=True)]
+        lines.append("  ".join([first, *rest]).rstrip())
+    return "\n".join(lines)
+
+
+def _verge(steps: Any) -> str:
+    """A version's verge position(s): ``-2``, ``-3..0`` (a verged model's range), ``-``."""
+    if isinstance(steps, list) and steps and all(isinstance(s, int | float) for s in steps):
+        return f"{min(steps):g}..{max(steps):g}" if len(steps) > 1 else f"{steps[0]:g}"
+    if isinstance(steps, int | float) and not isinstance(steps, bool):
+        return f"{steps:g}"
+    return "-"
 
 
 def _show(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
@@ -494,7 +576,7 @@ def _lineage(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
         return [versions.version_dict(v) for v in versions.lineage(session, args.id)]
 
     rows = _in_transaction(data_dir, work)
-    return rows, "\n".join(_line(r) for r in rows)
+    return rows, _table(rows)
 
 
 def _export(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sqlite3
 from pathlib import Path
 from typing import Any
@@ -289,3 +290,28 @@ def test_a_missing_rig_names_the_rigs_there_are(cli: Cli, tmp_path: Path) -> Non
     )
     assert "the store's rigs: boat, tank" in cli.fails("rollback", "--rig", "reef")
     assert "the store's rigs: boat, tank" in cli.fails("list", "--rig", "reef")
+
+
+# 10. list
+
+
+def test_list_is_aligned_under_a_header_with_limit_and_since(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", _stereo(tmp_path, "a.json"), "--rig", "tank", "--notes", "x" * 50)
+    cli.json("import", _stereo(tmp_path, "b.json", fx=1600.0), "--rig", "reef-boat")
+    cli.json("import", str(write_verged_model(tmp_path / "m.json")), "--rig", "tank")
+    lines = cli.ok("list").splitlines()
+    assert lines[0].split() == list(
+        ("id", "rig", "kind", "medium", "verge", "state", "created", "by", "parent", "notes")
+    )
+    starts = [m.start() for m in re.finditer(r"\S+", lines[0])][1:]
+    for line in lines[1:]:
+        assert all(line[k - 1] == " " and line[k] != " " for k in starts if k < len(line)), line
+    assert "x" * 27 + "..." in lines[1] and "x" * 28 not in lines[1]
+    assert "stereo (chessboard)" in lines[1] and "verged_model" in lines[3]
+    assert "-3..0" in lines[3]
+    assert [v["id"] for v in cli.json("list", "--limit", "2")] == [2, 3]
+    assert [line.split()[0] for line in cli.ok("list", "--limit", "1").splitlines()] == ["id", "3"]
+    assert [v["id"] for v in cli.json("list", "--since", "2000-01-01")] == [1, 2, 3]
+    assert cli.ok("list", "--since", "2999-01-01") == "no versions\n"
+    assert "not a date" in cli.fails("list", "--since", "yesterday")
+    assert "must be 1 or more" in cli.fails("list", "--limit", "0")

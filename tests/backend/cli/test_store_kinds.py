@@ -116,7 +116,7 @@ def test_stereo_versions_say_their_method_and_list_filters_on_it(
     assert [v["method"] for v in store.json("list")] == ["chessboard", "maris"]
     assert [v["id"] for v in store.json("list", "--method", "maris")] == [2]
     code, out, _ = store.run("list")
-    assert code == 0 and "stereo (maris)  water" in out
+    assert code == 0 and out.splitlines()[2].split()[2:5] == ["stereo", "(maris)", "water"]
     store.fails("list", "--method", "magic")
 
 
