@@ -398,7 +398,7 @@ def _show(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
 
 def _summary(version: dict[str, Any]) -> str:
-    """The lines ``show`` prints without ``--json``: who, what, and the main numbers."""
+    """The lines ``show`` prints without ``--json``: who, what, and the main numbers per kind."""
     params = version.get("parameters") or {}
     metrics = version.get("metrics") or {}
     parent = version["parent"] if version["parent"] is not None else "-"
@@ -407,6 +407,28 @@ def _summary(version: dict[str, Any]) -> str:
         f"{version['state']} (parent {parent})",
         f"created {version['created_at']} by {version['created_by']}",
     ]
+    if version["kind"] == "verged_model":
+        lines += _verged_summary(params)
+    elif version["kind"] == "distance_curve":
+        lines += _curve_summary(version, params)
+    else:
+        lines += _stereo_summary(version, params, metrics)
+    provenance = [
+        f"dataset {version['dataset'] if version['dataset'] is not None else 'none'}",
+        f"code version {version['code_version'] or 'not recorded'}",
+    ]
+    lines.append(", ".join(provenance))
+    if version.get("notes"):
+        lines.append(f"notes: {version['notes']}")
+    lines.append("(--json prints the whole document)")
+    return "\n".join(lines)
+
+
+def _stereo_summary(
+    version: dict[str, Any], params: dict[str, Any], metrics: dict[str, Any]
+) -> list[str]:
+    """Method, verge position, image size, fx, baseline, RMS and views of a stereo version."""
+    lines = [f"method {version['method'] or 'not recorded'}, {_verge_text(version)}"]
     size = params.get("image_size")
     if isinstance(size, list) and len(size) == 2:
         lines.append(f"image size {size[0]}x{size[1]} px")
@@ -421,12 +443,63 @@ def _summary(version: dict[str, Any]) -> str:
     if isinstance(baseline, int | float):
         lines.append(f"baseline {baseline * 1000:.2f} mm")
     rms = metrics.get("rms_px", params.get("rms_px"))
-    if isinstance(rms, int | float):
-        lines.append(f"RMS {_num(rms)} px")
-    if version.get("notes"):
-        lines.append(f"notes: {version['notes']}")
-    lines.append("(--json prints the whole document)")
-    return "\n".join(lines)
+    views = metrics.get("views_used", params.get("views_used"))
+    if _is_number(rms):
+        used = f" over {views} views used" if _is_number(views) and views else ""
+        lines.append(f"RMS {_num(rms)} px{used}")
+    return lines
+
+
+def _verged_summary(params: dict[str, Any]) -> list[str]:
+    """The positions a verged model was fitted on and its fit residual RMS per parameter."""
+    positions = params.get("positions")
+    lines = []
+    if isinstance(positions, list) and positions:
+        lines.append(
+            f"fitted on verge positions {', '.join(map(str, positions))} "
+            f"(valid from {min(positions)} to {max(positions)})"
+        )
+    rms = params.get("fit_residual_rms")
+    if isinstance(rms, dict) and rms:
+        parts = []
+        for name, value in rms.items():
+            base, _, unit = str(name).rpartition("_")
+            if _is_number(value):
+                parts.append(f"{base or name} {value:.3g} {unit}")
+        lines.append("fit residual RMS: " + ", ".join(parts))
+    return lines
+
+
+def _curve_summary(version: dict[str, Any], params: dict[str, Any]) -> list[str]:
+    """a, b, RMSE, points used, and where the curve holds (medium, verge position)."""
+    lines = []
+    a, b = params.get("a"), params.get("b")
+    if _is_number(a) and _is_number(b):
+        lines.append(f"z = a d^b: a {_num(a)}, b {_num(b)}")
+    rmse = params.get("rmse_percent")
+    points = params.get("points")
+    used = params.get("points_used")
+    if not _is_number(used) and isinstance(points, list):
+        used = sum(1 for p in points if isinstance(p, dict) and p.get("used"))
+    if _is_number(rmse):
+        lines.append(f"RMSE {rmse:.3g} % over {used} points used")
+    steps = version.get("verge_steps")
+    where = (
+        f"at verge position {_verge(steps)} only"
+        if steps is not None
+        else "(its verge position was not recorded)"
+    )
+    lines.append(f"valid in {version['medium']} {where}")
+    return lines
+
+
+def _verge_text(version: dict[str, Any]) -> str:
+    steps = version.get("verge_steps")
+    return f"verge position {_verge(steps)}" if steps is not None else "verge position not recorded"
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def _has_fx(camera: dict[str, Any]) -> bool:

@@ -315,3 +315,35 @@ def test_list_is_aligned_under_a_header_with_limit_and_since(cli: Cli, tmp_path:
     assert cli.ok("list", "--since", "2999-01-01") == "no versions\n"
     assert "not a date" in cli.fails("list", "--since", "yesterday")
     assert "must be 1 or more" in cli.fails("list", "--limit", "0")
+
+
+# 11. show, per kind
+
+
+def test_show_gives_the_numbers_of_each_kind(cli: Cli, tmp_path: Path) -> None:
+    from backend.calibration.curve import fit_curve
+
+    doc = stereo_doc()
+    doc.update(views_used=13, verge_steps=-2)
+    cli.json("import", str(_write(tmp_path / "s.json", doc)))
+    cli.json("import", str(write_verged_model(tmp_path / "m.json")))
+    curve = fit_curve(power_points([0.8, 1.2, 1.7, 2.3]), medium="water", verge_steps=-2)
+    (tmp_path / "c.json").write_text(curve.to_json(), encoding="utf-8")
+    cli.json("import", str(tmp_path / "c.json"))
+    stereo = cli.ok("show", "1")
+    for text in (
+        "method chessboard, verge position -2",
+        "fx left 1625 px, right 1625 px",
+        "baseline 290.00 mm",
+        "RMS 0.2 px over 13 views used",
+        "dataset 1, code version ",
+    ):
+        assert text in stereo
+    verged = cli.ok("show", "2")
+    assert "fitted on verge positions -3, -2, -1, 0 (valid from -3 to 0)" in verged
+    assert "fit residual RMS: yaw " in verged and " deg, " in verged and " mm" in verged
+    shown = cli.ok("show", "3")
+    assert f"z = a d^b: a {curve.a:.6g}, b {curve.b:.6g}" in shown
+    assert "RMSE " in shown and "% over 4 points used" in shown
+    assert "valid in water at verge position -2 only" in shown
+    assert "None" not in stereo + verged + shown
