@@ -92,6 +92,8 @@ def diff_versions(
     metrics_b: dict[str, Any] | None = None,
     *,
     distances_m: Sequence[float] = RANGE_DISTANCES_M,
+    rigs: tuple[str, str] | None = None,
+    verge_steps: tuple[Any, Any] | None = None,
 ) -> VersionDiff:
     """Compare two calibration documents and their metrics (A is the reference).
 
@@ -101,6 +103,9 @@ def diff_versions(
         metrics_a: metrics of A (numeric leaves compared).
         metrics_b: metrics of B.
         distances_m: depths for the range changes (stereo only), metres.
+        rigs: the rigs of A and B (a warning when they differ).
+        verge_steps: the verge positions of A and B (stereo and curves: a warning when both
+            are recorded and differ).
 
     Raises:
         StoreError: documents of different kinds, or a stereo document that lacks K, R or T, or a
@@ -123,6 +128,18 @@ def diff_versions(
         parameters = tuple(_leaf_changes(_pick(doc_a, VERGED_FIELDS), _pick(doc_b, VERGED_FIELDS)))
     else:
         parameters = tuple(_leaf_changes(doc_a, doc_b))
+    if rigs is not None and rigs[0] != rigs[1]:
+        warnings += (f"A is of rig {rigs[0]!r}, B of rig {rigs[1]!r}",)
+    if (
+        kinds[0] in ("stereo", "distance_curve")
+        and verge_steps is not None
+        and None not in verge_steps
+        and verge_steps[0] != verge_steps[1]
+    ):
+        warnings += (
+            f"A holds at verge position {verge_steps[0]}, B at {verge_steps[1]}: "
+            "the difference includes the verge",
+        )
     return VersionDiff(
         parameters=parameters,
         metrics=tuple(_leaf_changes(metrics_a or {}, metrics_b or {})),
@@ -199,6 +216,16 @@ def ypr_deg(R: np.ndarray) -> tuple[float, float, float]:
     return math.degrees(yaw) + 0.0, math.degrees(pitch) + 0.0, math.degrees(roll) + 0.0
 
 
+def rotation_angle_deg(R: np.ndarray) -> float:
+    """The angle (degrees, 0..180) of the rotation ``R``, accurate near 0.
+
+    ``atan2(|axial part|, cos part)``: ``arccos`` of the trace loses half the digits near 0
+    (an identity that is off by 1e-16 reads 1e-6 degrees).
+    """
+    axial = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    return math.degrees(math.atan2(float(np.linalg.norm(axial)) / 2.0, (np.trace(R) - 1.0) / 2.0))
+
+
 def stereo_parameter_changes(doc_a: dict[str, Any], doc_b: dict[str, Any]) -> Iterator[Change]:
     """Changes of the intrinsics per camera, then R (degrees), T and the baseline (millimetres)."""
     for side in ("left", "right"):
@@ -216,8 +243,7 @@ def stereo_parameter_changes(doc_a: dict[str, Any], doc_b: dict[str, Any]) -> It
     Ra, Rb = _rotation(doc_a), _rotation(doc_b)
     for name, a, b in zip(("yaw", "pitch", "roll"), ypr_deg(Ra), ypr_deg(Rb), strict=True):
         yield _change(f"R.{name}_deg", a, b, "deg")
-    cos = np.clip((np.trace(Rb @ Ra.T) - 1.0) / 2.0, -1.0, 1.0)
-    yield Change("R.relative_angle_deg", None, None, math.degrees(math.acos(cos)), "deg")
+    yield Change("R.relative_angle_deg", None, None, rotation_angle_deg(Rb @ Ra.T), "deg")
     Ta, Tb = _translation(doc_a) * 1000.0, _translation(doc_b) * 1000.0
     for k, axis in enumerate("xyz"):
         yield _change(f"T.{axis}_mm", Ta[k], Tb[k], "mm")
@@ -285,13 +311,48 @@ def _change(name: str, a: float | None, b: float | None, unit: str) -> Change:
     return Change(name, a, b, None if a is None or b is None else b - a, unit)
 
 
+UNIT_SUFFIXES = (
+    ("_px", "px"),
+    ("_percent", "%"),
+    ("_mm", "mm"),
+    ("_m", "m"),
+    ("_deg", "deg"),
+    ("_rad", "rad"),
+)
+"""A field's unit from its name's ending (``rms_px``: pixels)."""
+
+
+def unit_of(name: str) -> str:
+    """The unit a field's dotted name says (its last part's suffix, ``UNIT_SUFFIXES``), or ""."""
+    last = name.rsplit(".", 1)[-1]
+    if last.isdigit() and "." in name:  # a list item: the list's name says the unit
+        last = name.rsplit(".", 2)[-2]
+    return next(
+        (unit for suffix, unit in UNIT_SUFFIXES if last.endswith(suffix) or last == suffix[1:]),
+        "",
+    )
+
+
 def _leaf_changes(a: Any, b: Any) -> Iterator[Change]:
     """Numeric leaves of two JSON values, by dotted path (list items by index), sorted by path."""
     leaves_a, leaves_b = dict(_leaves(a, "")), dict(_leaves(b, ""))
     for name in sorted(set(leaves_a) | set(leaves_b)):
         va, vb = leaves_a.get(name), leaves_b.get(name)
         if va != vb or va is None:
-            yield _change(name, va, vb, "")
+            yield _change(name, va, vb, unit_of(name))
+
+
+SHOWN_TOLERANCE = 1e-9
+"""A change is worth showing when ``|delta|`` exceeds this, both absolute and relative."""
+
+
+def is_significant(change: Change, *, tolerance: float = SHOWN_TOLERANCE) -> bool:
+    """True when the change is more than rounding: ``|delta|`` above ``tolerance`` both absolute
+    and relative to the larger of ``|a|``, ``|b|``; a value only one side has always is."""
+    if change.delta is None:
+        return True
+    scale = max(abs(change.a or 0.0), abs(change.b or 0.0))
+    return abs(change.delta) > tolerance and abs(change.delta) > tolerance * scale
 
 
 def _leaves(value: Any, prefix: str) -> Iterator[tuple[str, float]]:

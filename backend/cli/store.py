@@ -518,30 +518,56 @@ def _diff(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
     def work(session: Session, _store: Store) -> dict[str, Any]:
         a, b = versions.get_version(session, args.a), versions.get_version(session, args.b)
-        result = diff.diff_versions(a.parameters, b.parameters, a.metrics, b.metrics)
+        result = diff.diff_versions(
+            a.parameters,
+            b.parameters,
+            a.metrics,
+            b.metrics,
+            rigs=(a.rig.name, b.rig.name),
+            verge_steps=(a.verge_steps, b.verge_steps),
+        )
         return {"a": a.id, "b": b.id, **result.to_dict()}
 
     data = _in_transaction(data_dir, work)
+    return data, _diff_text(data)
+
+
+def _diff_text(data: dict[str, Any]) -> str:
+    """Warnings, the range change (what it means), then what changed beyond rounding."""
+    from calib_store.diff import Change, is_significant
+
     lines = [f"warning: {w}" for w in data["warnings"]]
-    lines.append(f"version {data['a']} -> {data['b']}")
+    lines.append(f"version {data['a']} -> {data['b']} (A = {data['a']} is the reference)")
+    if data["range_changes"]:
+        lines.append("range change (A read by B): the depth B reads for a point A puts at Z")
+        for r in data["range_changes"]:
+            lines.append(
+                f"  at {r['distance_m']:g} m: reads {r['z_b_m']:.4f} m "
+                f"({r['change_m'] * 1000:+.1f} mm, {r['percent']:+.2f} %)"
+            )
+    hidden = 0
     for section in ("parameters", "metrics"):
+        shown = []
         for c in data[section]:
-            if c["delta"] == 0.0:
+            if not is_significant(Change(**c)):
+                hidden += 1
                 continue
             unit = f" {c['unit']}" if c["unit"] else ""
             if c["a"] is None and c["b"] is None:
-                lines.append(f"  {c['name']}: {_num(c['delta'])}{unit}")
+                shown.append(f"  {c['name']}: {_num(c['delta'])}{unit}")
+            elif c["a"] is None or c["b"] is None:
+                side, value = ("A", c["a"]) if c["b"] is None else ("B", c["b"])
+                shown.append(f"  {c['name']}: {_num(value)}{unit} in {side} only")
             else:
-                lines.append(
-                    f"  {c['name']}: {_num(c['a'])} -> {_num(c['b'])} "
-                    f"(delta {_num(c['delta'])}{unit})"
-                )
-    for r in data["range_changes"]:
-        lines.append(
-            f"  at {r['distance_m']:g} m: reads {r['z_b_m']:.4f} m "
-            f"({r['change_m'] * 1000:+.1f} mm, {r['percent']:+.2f} %)"
-        )
-    return data, "\n".join(lines)
+                delta = "" if c["delta"] is None else f" (delta {_num(c['delta'])}{unit})"
+                shown.append(f"  {c['name']}: {_num(c['a'])} -> {_num(c['b'])}{unit}{delta}")
+        if shown:
+            lines += [f"{section}:", *shown]
+    if hidden:
+        lines.append(f"({hidden} unchanged, within 1e-9; --json lists every value)")
+    elif not any(data[section] for section in ("parameters", "metrics")):
+        lines.append("no parameter or metric differs")
+    return "\n".join(lines)
 
 
 def _num(value: float | None) -> str:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from calib_store.db import StoreError
-from calib_store.diff import Change, diff_versions, ypr_deg
+from calib_store.diff import Change, diff_versions, is_significant, ypr_deg
 from tests.calib_store.store_docs import rotation, stereo_doc
 
 
@@ -108,3 +108,47 @@ def test_verged_models_compare_coefficients_and_other_kinds_every_leaf() -> None
 def test_different_kinds_are_not_compared() -> None:
     with pytest.raises(StoreError, match="cannot compare a stereo document with a verged_model"):
         diff_versions(stereo_doc(), {"kind": "verged_model"})
+
+
+def test_the_relative_angle_of_identical_rotations_is_zero_to_rounding() -> None:
+    R = rotation(yaw=0.2, pitch=-0.1, roll=0.05).tolist()
+    a, b = stereo_doc(), stereo_doc()
+    a["R"], b["R"] = R, R
+    changes = _by_name(diff_versions(a, b).parameters)
+    assert abs(changes["R.relative_angle_deg"].delta or 0.0) < 1e-12  # arccos gave ~1e-6
+    tiny = stereo_doc(yaw=1e-7)
+    angle = _by_name(diff_versions(stereo_doc(), tiny).parameters)["R.relative_angle_deg"]
+    assert angle.delta == pytest.approx(math.degrees(1e-7), rel=1e-6)
+
+
+def test_metric_units_follow_the_names_and_tiny_deltas_are_not_significant() -> None:
+    metrics_a = {"rms_px": 0.2, "err_percent": 1.0, "z_m": 1.0, "t_mm": 2.0, "a_deg": 1.0, "n": 3}
+    metrics_b = {k: v * 2 for k, v in metrics_a.items()}
+    units = {
+        c.name: c.unit
+        for c in diff_versions(stereo_doc(), stereo_doc(), metrics_a, metrics_b).metrics
+    }
+    assert units == {
+        "rms_px": "px",
+        "err_percent": "%",
+        "z_m": "m",
+        "t_mm": "mm",
+        "a_deg": "deg",
+        "n": "",
+    }
+    assert not is_significant(Change("x", 1000.0, 1000.0 + 1e-7, 1e-7, ""))
+    assert not is_significant(Change("x", 0.0, 1e-12, 1e-12, ""))
+    assert is_significant(Change("x", 1.0, 1.001, 0.001, ""))
+    assert is_significant(Change("x", 1.0, None, None, ""))
+
+
+def test_a_warning_for_other_rigs_and_other_verge_positions() -> None:
+    result = diff_versions(stereo_doc(), stereo_doc(), rigs=("tank", "boat"), verge_steps=(-2, 0))
+    assert result.warnings == (
+        "A is of rig 'tank', B of rig 'boat'",
+        "A holds at verge position -2, B at 0: the difference includes the verge",
+    )
+    assert (
+        diff_versions(stereo_doc(), stereo_doc(), rigs=("t", "t"), verge_steps=(None, 0)).warnings
+        == ()
+    )

@@ -347,3 +347,25 @@ def test_show_gives_the_numbers_of_each_kind(cli: Cli, tmp_path: Path) -> None:
     assert "RMSE " in shown and "% over 4 points used" in shown
     assert "valid in water at verge position -2 only" in shown
     assert "None" not in stereo + verged + shown
+
+
+# 12. diff
+
+
+def test_diff_text_puts_the_range_change_first_and_hides_rounding(cli: Cli, tmp_path: Path) -> None:
+    cli.json("import", _stereo(tmp_path, "a.json"), "--rig", "tank")
+    cli.json("import", _stereo(tmp_path, "b.json", fx=1630.0, rms_px=0.25), "--rig", "boat")
+    lines = cli.ok("diff", "1", "2").splitlines()
+    assert lines[0] == "warning: A is of rig 'tank', B of rig 'boat'"
+    assert lines[1] == "version 1 -> 2 (A = 1 is the reference)"
+    assert lines[2].startswith("range change (A read by B):")
+    assert lines[3].startswith("  at 1 m: reads ")
+    assert lines[6] == "parameters:"
+    assert "  left.fx: 1625 -> 1630 px (delta 5 px)" in lines
+    assert not any(line.startswith("  left.cx") for line in lines)  # unchanged: hidden
+    assert "metrics:" in lines and "  rms_px: 0.2 -> 0.25 px (delta 0.05 px)" in lines
+    assert lines[-1].startswith("(") and "unchanged" in lines[-1]
+    same = cli.ok("diff", "1", "1")
+    assert "R.relative_angle_deg" not in same and "parameters:" not in same
+    full = cli.json("diff", "1", "1")
+    assert any(c["name"] == "R.relative_angle_deg" for c in full["parameters"])  # JSON keeps all
