@@ -51,9 +51,9 @@ def add_parser(commands: Any) -> None:
         "--by", type=_user_name, help="user name recorded in the audit log (default: login name)"
     )
     slot = argparse.ArgumentParser(add_help=False)
-    slot.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name (default {DEFAULT_RIG})")
-    slot.add_argument("--kind", default="stereo", choices=KINDS, help="default stereo")
-    slot.add_argument("--medium", default="air", choices=("air", "water"), help="default air")
+    slot.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name (default: {DEFAULT_RIG})")
+    slot.add_argument("--kind", default="stereo", choices=KINDS, help="(default: stereo)")
+    slot.add_argument("--medium", default="air", choices=("air", "water"), help="(default: air)")
 
     sub = store.add_subparsers(dest="store_command", metavar="COMMAND", parser_class=OneLineParser)
     sub.required = True
@@ -64,10 +64,12 @@ def add_parser(commands: Any) -> None:
         return parser
 
     listing = command("list", _list, "list versions (filters optional)")
-    listing.add_argument("--rig")
-    listing.add_argument("--kind", choices=KINDS)
-    listing.add_argument("--medium", choices=("air", "water"))
-    listing.add_argument("--state", choices=("draft", "approved", "active", "retired"))
+    listing.add_argument("--rig", help="only this rig's versions")
+    listing.add_argument("--kind", choices=KINDS, help="only this kind")
+    listing.add_argument("--medium", choices=("air", "water"), help="only this medium")
+    listing.add_argument(
+        "--state", choices=("draft", "approved", "active", "retired"), help="only this state"
+    )
     listing.add_argument("--method", choices=METHODS, help="how a stereo version was made")
     listing.add_argument(
         "--limit", type=_positive_int, metavar="N", help="only the newest N (after the filters)"
@@ -79,12 +81,18 @@ def add_parser(commands: Any) -> None:
         help="only versions created on or after DATE (2026-12-01 or 2026-12-01T14:00, UTC)",
     )
     command("show", _show, "one version with its parameters, metrics and lineage").add_argument(
-        "id", type=int
+        "id", type=int, help="version id"
     )
-    diff = command("diff", _diff, "parameters, metrics and range change from version A to B")
-    diff.add_argument("a", type=int)
-    diff.add_argument("b", type=int)
-    command("approve", _approve, "approve a draft", who).add_argument("id", type=int)
+    diff = command(
+        "diff",
+        _diff,
+        "range change, parameters and metrics from version A (the reference) to B",
+    )
+    diff.add_argument("a", type=int, metavar="A", help="the reference version's id")
+    diff.add_argument("b", type=int, metavar="B", help="the version compared with it")
+    command("approve", _approve, "approve a draft", who).add_argument(
+        "id", type=int, help="the draft's version id"
+    )
     activate = command(
         "activate",
         _activate,
@@ -92,8 +100,10 @@ def add_parser(commands: Any) -> None:
         "the previous active one is retired",
         who,
     )
-    activate.add_argument("id", type=int)
-    command("retire", _retire, "retire a version", who).add_argument("id", type=int)
+    activate.add_argument("id", type=int, help="version id")
+    command("retire", _retire, "retire a version", who).add_argument(
+        "id", type=int, help="version id"
+    )
     command(
         "delete",
         _delete,
@@ -109,10 +119,17 @@ def add_parser(commands: Any) -> None:
         slot,
     )
     command("history", _history, "activations and rollbacks of a rig, kind, medium", slot)
-    command("lineage", _lineage, "a version and its ancestors").add_argument("id", type=int)
+    command("lineage", _lineage, "a version and its ancestors").add_argument(
+        "id", type=int, help="version id"
+    )
     export = command("export", _export, "write a version's calibration in a format")
-    export.add_argument("id", type=int)
-    export.add_argument("--format", required=True, choices=FORMATS)
+    export.add_argument("id", type=int, help="the id of the version to write")
+    export.add_argument(
+        "--format",
+        required=True,
+        choices=FORMATS,
+        help="opencv, ros, kalibr: stereo only; json: every kind",
+    )
     export.add_argument(
         "--out", required=True, type=Path, help="file (ros: folder) to write; a new one"
     )
@@ -126,7 +143,12 @@ def add_parser(commands: Any) -> None:
         "its dataset)",
         who,
     )
-    imported.add_argument("path", type=Path)
+    imported.add_argument(
+        "path",
+        type=Path,
+        help="calibration file (stereo in opencv/kalibr YAML or JSON, a verged model or a "
+        "distance curve JSON) or a ros export folder",
+    )
     imported.add_argument(
         "--rig", help=f"rig name (default: {DEFAULT_RIG}; with --parent, the parent's rig)"
     )
@@ -136,16 +158,20 @@ def add_parser(commands: Any) -> None:
         metavar="ID",
         help="the version this one derives from (e.g. a water calibration from its air one)",
     )
-    imported.add_argument("--format", choices=FORMATS, help="default: guessed from the content")
+    imported.add_argument("--format", choices=FORMATS, help="(default: guessed from the content)")
     imported.add_argument(
         "--medium", choices=("air", "water"), help="for formats that do not record it"
     )
-    imported.add_argument("--notes", default="")
+    imported.add_argument("--notes", default="", help="free text kept with the version")
     command(
         "backup", _backup, "online backup of the database and blobs to a new folder"
-    ).add_argument("path", type=Path)
-    restore = command("restore", _restore, "replace the store by a backup folder")
-    restore.add_argument("path", type=Path)
+    ).add_argument("path", type=Path, help="the new folder (its parent must exist)")
+    restore = command(
+        "restore",
+        _restore,
+        "replace the store by a backup folder (checked whole first; a failure changes nothing)",
+    )
+    restore.add_argument("path", type=Path, help="a folder written by `vergecal store backup`")
     restore.add_argument("--force", action="store_true", help="overwrite a non-empty store")
     command("integrity", _integrity, "check the database, the blobs and the datasets")
     command(
@@ -162,7 +188,8 @@ def _data_dir_parser(*, default: Any) -> argparse.ArgumentParser:
         "--data-dir",
         type=Path,
         default=default,
-        help=f"data directory (default: $VERGECAL_DATA_DIR, else {DEFAULT_DATA_DIR})",
+        help=f"data directory: the database and blobs/ (default: $VERGECAL_DATA_DIR, else "
+        f"{DEFAULT_DATA_DIR}); $VERGECAL_DATABASE_URL puts the database elsewhere",
     )
     return parser
 

@@ -369,3 +369,27 @@ def test_diff_text_puts_the_range_change_first_and_hides_rounding(cli: Cli, tmp_
     assert "R.relative_angle_deg" not in same and "parameters:" not in same
     full = cli.json("diff", "1", "1")
     assert any(c["name"] == "R.relative_angle_deg" for c in full["parameters"])  # JSON keeps all
+
+
+# 13. help texts
+
+
+def _help(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
+    with pytest.raises(SystemExit):
+        main(["store", *argv, "--help"])
+    return " ".join(capsys.readouterr().out.split())
+
+
+def test_help_texts_describe_the_arguments(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("COLUMNS", "200")
+    text = _help(capsys, "import")
+    assert "path calibration file (stereo in opencv/kalibr YAML or JSON" in text
+    assert "--parent ID the version this one derives from" in text
+    assert "$VERGECAL_DATABASE_URL puts the database elsewhere" in text
+    assert "--rig RIG rig name (default: default)" in _help(capsys, "history")
+    assert "A the reference version's id" in _help(capsys, "diff")
+    export = _help(capsys, "export")
+    assert "id the id of the version to write" in export and "--force" in export
+    assert "delete a draft that nothing derives from" in _help(capsys, "delete")
