@@ -5,10 +5,12 @@ queues the sample; the monitor's own thread feeds it to the ``RuleEngine`` and a
 starts and ends:
 
 - a raised alarm is stored (``calib_store.dives.raise_alarm``, with the running dive), written to
-  the dive's log and published (``{"type": "alarm", "change": "raised", "alarm": ...}``);
+  the dive's log and published (``{"type": "alarm", "change": "raised", "alarm": ...}``); if
+  the store cannot take it (busy past its timeout, three times), it is published without an id;
 - a condition that ends clears its alarm (``by="system"``), acknowledged or not;
 - ``acknowledge(alarm_id, by=user)`` records who has seen it;
-- a **critical** alarm sends the controller ``SHUTDOWN`` (``StepperController.shutdown()``) once:
+- a **critical** alarm sends the controller ``SHUTDOWN`` (``StepperController.shutdown()``),
+  before it is stored (a busy store must not delay it), once:
   not again while the controller stays in ``SHUTDOWN`` (it latches until reset), not at all when
   it is there already (its own thresholds went first); a send that fails (the link down) is
   tried again every tick while a critical alarm is active. Every attempt is recorded (audit
@@ -64,7 +66,7 @@ class AlarmInfo:
     """An alarm as the API shows it.
 
     Attributes:
-        id: the alarm's id in the store.
+        id: the alarm's id in the store; None when the store could not take it (still pushed).
         rule: the rule's name.
         level: ``warning`` or ``critical``.
         value: the reading that raised it (None for a sensor or silence rule).
@@ -74,7 +76,7 @@ class AlarmInfo:
         acknowledged_by: who acknowledged it.
     """
 
-    id: int
+    id: int | None
     rule: str
     level: str
     value: float | None
@@ -223,7 +225,7 @@ class AlarmMonitor:
             except StoreError as exc:
                 raise AlarmConflictError(str(exc)) from None
             for name, held in self._by_rule.items():
-                if held.id == info.id:
+                if held.id is not None and held.id == info.id:
                     self._by_rule[name] = info
         self._publish("acknowledged", info)
         self._dives.log_current("alarm_ack", f"{info.rule} acknowledged by {by}")
@@ -266,6 +268,9 @@ class AlarmMonitor:
             value = None
         at = datetime.datetime.fromtimestamp(transition.t_s, datetime.UTC)
         dive_id = self._dives.current_id
+        if rule.level == "critical" and self._shutdown_wanted is None:
+            self._shutdown_wanted = rule.name
+            self._try_shutdown()  # first: a busy store must not hold the shutdown up
 
         def write() -> AlarmInfo:
             with self._store.transaction() as session:
@@ -282,14 +287,23 @@ class AlarmMonitor:
 
         info = retry_store(write, what=f"alarm {rule.name}")
         log.warning("alarm %s (%s): %s", rule.name, rule.level, transition.message)
-        if info is None:
-            return  # not stored: the condition stays active in the engine, nothing to clear
+        if info is None:  # not stored: the browsers still see it (without an id to acknowledge)
+            info = AlarmInfo(
+                None,
+                rule.name,
+                rule.level,
+                value,
+                transition.message,
+                dive_id,
+                at,
+                None,
+                None,
+                None,
+            )
         with self._lock:
             self._by_rule[rule.name] = info
         self._publish("raised", info)
         self._dives.log_current("alarm", f"{rule.level}: {transition.message}", at=at)
-        if rule.level == "critical" and self._shutdown_wanted is None:
-            self._shutdown_wanted = rule.name
 
     def _clear(self, transition: Transition) -> None:
         name = transition.rule.name
@@ -299,7 +313,9 @@ class AlarmMonitor:
             return
         at = datetime.datetime.fromtimestamp(transition.t_s, datetime.UTC)
 
-        def write() -> AlarmInfo:
+        def write() -> AlarmInfo | None:
+            if held.id is None:
+                return None  # never stored
             with self._store.transaction() as session:
                 row = dives.get_alarm(session, held.id)
                 if row.cleared_at is not None:
@@ -362,12 +378,20 @@ class AlarmMonitor:
                 self._by_rule[info.rule] = info
                 continue
 
-            def write(alarm_id: int = info.id) -> None:
-                with self._store.transaction() as session:
-                    dives.clear(session, alarm_id, by="system")
+            self._clear_stored(info, "not in force, or a duplicate")
 
-            log.info("clearing alarm %d of %s: not in force, or a duplicate", info.id, info.rule)
-            retry_store(write, what=f"clearing alarm {info.id}")
+    def _clear_stored(self, info: AlarmInfo, why: str) -> None:
+        """Clear a stored alarm that no rule holds (taken over at start)."""
+        alarm_id = info.id
+        if alarm_id is None:
+            return
+
+        def write() -> None:
+            with self._store.transaction() as session:
+                dives.clear(session, alarm_id, by="system")
+
+        log.info("clearing alarm %d of %s: %s", alarm_id, info.rule, why)
+        retry_store(write, what=f"clearing alarm {alarm_id}")
 
     def _publish(self, change: str, info: AlarmInfo) -> None:
         self._hub.publish({"type": "alarm", "change": change, "alarm": info.as_json()})

@@ -21,7 +21,7 @@ MAX_ID = 2**31 - 1
 class AlarmPublic(BaseModel):
     """An alarm: raised by a rule at a level, acknowledged (by whom), cleared (UTC times)."""
 
-    id: int
+    id: int | None
     rule: str
     level: str
     value: float | None

@@ -101,27 +101,29 @@ def test_heating_the_canister_raises_alarms_pushed_live_and_shuts_the_controller
                 live.wait(lambda m: m["type"] == "sample")
                 server.sim.load = 1.0
                 warning = live.wait(alarm_change("raised", "cpu_warning"))["alarm"]
+                assert warning["level"] == "warning" and 60.0 <= warning["value"] < 65.0
+
+                # Acknowledged while the canister heats on (the warning holds until it cools).
+                url = f"{base}/api/alarms/{warning['id']}/acknowledge"
+                refused = httpx.post(url, headers=sue, timeout=TIMEOUT_S)
+                assert refused.status_code == 403
+                done = httpx.post(url, headers=olga, timeout=TIMEOUT_S)
+                assert done.status_code == 200 and done.json()["acknowledged_by"] == "olga"
+                live.wait(alarm_change("acknowledged", "cpu_warning"))
+                assert httpx.post(url, headers=olga, timeout=TIMEOUT_S).status_code == 409
+                missing = httpx.post(f"{base}/api/alarms/999999/acknowledge", headers=olga)
+                assert missing.status_code == 404
+
                 critical = live.wait(alarm_change("raised", "cpu_critical"))["alarm"]
                 shutdown = live.wait(lambda m: m["type"] == "shutdown")["shutdown"]
-                assert warning["level"] == "warning" and 60.0 <= warning["value"] < 65.0
                 assert critical["level"] == "critical" and 70.0 <= critical["value"] < 75.0
                 assert warning["raised_at"] < critical["raised_at"]
                 assert shutdown["sent"] and shutdown["rule"] == "cpu_critical"
                 assert server.sim.shutdown_why == "host"  # ours, before the firmware's 80 C
 
-                url = f"{base}/api/alarms/{critical['id']}/acknowledge"
-                refused = httpx.post(url, headers=sue, timeout=TIMEOUT_S)
-                assert refused.status_code == 403
-                done = httpx.post(url, headers=olga, timeout=TIMEOUT_S)
-                assert done.status_code == 200 and done.json()["acknowledged_by"] == "olga"
-                live.wait(alarm_change("acknowledged", "cpu_critical"))
-                assert httpx.post(url, headers=olga, timeout=TIMEOUT_S).status_code == 409
-                missing = httpx.post(f"{base}/api/alarms/999999/acknowledge", headers=olga)
-                assert missing.status_code == 404
-
                 # The computer is off: the heat sink cools below 68 C, then below 58 C.
-                cleared = live.wait(alarm_change("cleared", "cpu_critical"))["alarm"]
-                live.wait(alarm_change("cleared", "cpu_warning"))
+                live.wait(alarm_change("cleared", "cpu_critical"))
+                cleared = live.wait(alarm_change("cleared", "cpu_warning"))["alarm"]
                 assert cleared["acknowledged_by"] == "olga" and cleared["cleared_at"]
                 shutdowns = [m for m in live.messages if m["type"] == "shutdown"]
                 assert len(shutdowns) == 1  # once
@@ -132,7 +134,7 @@ def test_heating_the_canister_raises_alarms_pushed_live_and_shuts_the_controller
             history = httpx.get(base + "/api/alarms", params={"state": "all"}, headers=sue).json()
             by_rule = {a["rule"]: a for a in history}
             assert by_rule["cpu_critical"]["cleared_at"] and by_rule["cpu_warning"]["cleared_at"]
-            assert by_rule["cpu_warning"]["acknowledged_by"] is None  # cleared unacknowledged
+            assert by_rule["cpu_critical"]["acknowledged_by"] is None  # cleared unacknowledged
             sent = httpx.get(base + "/api/alarms/shutdowns", headers=sue).json()
             assert [(s["rule"], s["sent"]) for s in sent] == [("cpu_critical", True)]
             rules = httpx.get(base + "/api/alarms/rules", headers=sue).json()
