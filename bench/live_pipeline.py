@@ -97,11 +97,16 @@ def bare_opencv(
         speckleWindowSize=100,
         speckleRange=2,
     )
-    start = time.perf_counter()
-    for left, right in frames:
+
+    def one(left: np.ndarray, right: np.ndarray) -> None:
         lr = cv2.remap(left, *rect.map_left, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
         rr = cv2.remap(right, *rect.map_right, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
         sgbm.compute(lr, rr)
+
+    one(*frames[0])  # warm-up, as the pipeline's first pair is
+    start = time.perf_counter()
+    for left, right in frames:
+        one(left, right)
     return len(frames) / (time.perf_counter() - start)
 
 

@@ -5,6 +5,10 @@ regular sub-sample of the map; open3d then down-samples them to one point per vo
 statistical outliers (points whose mean distance to their neighbours is more than ``std_ratio``
 standard deviations above the average). Beyond ``max_points`` a seeded uniform sample is kept,
 so a browser or viser never gets an unbounded cloud.
+
+open3d holds Python's GIL while it works, so by default (``worker_process``) the open3d part runs
+in one shared child process (``backend.live.cloud_worker``); the points go there and back
+pickled (a few hundred KB).
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from backend.live.cloud_worker import CloudWorker, clean_cloud
 from backend.live.settings import CloudSettings
 from backend.stereo.model import StereoModel
 from backend.stereo.triangulate import points_from_disparity
@@ -44,33 +49,37 @@ def point_cloud(
         model: the stereo model the map was matched with (at the frames' size).
         disparity: (h, w) float32 rectified disparity, pixels, NaN invalid.
         left_rectified: (h, w, 3) BGR or (h, w) grey uint8 rectified left image.
-        settings: sub-sample step, voxel, outlier removal, cap.
-    """
-    import open3d as o3d  # heavy: imported when a cloud is first built
+        settings: sub-sample step, voxel, outlier removal, cap, worker process.
 
+    Raises:
+        CloudError: the worker process failed (the next call starts a new one).
+    """
     cloud = points_from_disparity(model, disparity, step=settings.step)
     n = len(cloud.points_m)
+    if n == 0:
+        return Cloud(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8), 0)
     cols = cloud.rectified_px[:, 0].astype(np.intp)
     rows = cloud.rectified_px[:, 1].astype(np.intp)
     image = left_rectified if left_rectified.ndim == 3 else left_rectified[:, :, None].repeat(3, 2)
-    rgb = image[rows, cols][:, ::-1]
-    if n == 0:
-        return Cloud(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8), 0)
-    pcd = o3d.geometry.PointCloud()
-    pcd.points = o3d.utility.Vector3dVector(cloud.points_m)
-    pcd.colors = o3d.utility.Vector3dVector(rgb.astype(np.float64) / 255.0)
-    if settings.voxel_m > 0:
-        pcd = pcd.voxel_down_sample(settings.voxel_m)
-    if settings.outlier_neighbours > 0 and len(pcd.points) > settings.outlier_neighbours:
-        pcd, _ = pcd.remove_statistical_outlier(
-            nb_neighbors=settings.outlier_neighbours, std_ratio=settings.outlier_std_ratio
-        )
-    points = np.asarray(pcd.points, dtype=np.float32)
-    colours = np.clip(np.rint(np.asarray(pcd.colors) * 255.0), 0, 255).astype(np.uint8)
+    rgb = np.ascontiguousarray(image[rows, cols][:, ::-1])
+    points = cloud.points_m.astype(np.float32)
+    if settings.worker_process:
+        points, rgb = _worker.clean(points, rgb, settings)
+    else:
+        points, rgb = clean_cloud(points, rgb, settings)
     if len(points) > settings.max_points:
         keep = np.random.default_rng(SAMPLE_SEED).choice(
             len(points), settings.max_points, replace=False
         )
         keep.sort()
-        points, colours = points[keep], colours[keep]
-    return Cloud(points, colours, n)
+        points, rgb = points[keep], rgb[keep]
+    return Cloud(points, rgb, n)
+
+
+_worker = CloudWorker()
+"""The process-wide cloud worker (one child process, started on first use)."""
+
+
+def shutdown_worker() -> None:
+    """Stop the cloud worker's child process (if started); the next cloud starts a new one."""
+    _worker.close()

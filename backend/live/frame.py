@@ -18,6 +18,7 @@ import numpy as np
 
 from backend.live.calibration import LiveCalibration
 from backend.live.cloud import Cloud, point_cloud
+from backend.live.cloud_worker import CloudError
 from backend.live.colour import DisparityScale, colourise, disparity_scale
 from backend.live.enhance import enhance, range_map, restore_attenuation
 from backend.live.match import match, search_range
@@ -157,4 +158,7 @@ class FrameProcessor:
             self._previous_range = None
         if settings.cloud.enabled:
             with _Timer(frame, "cloud"):
-                frame.cloud = point_cloud(model, disparity, frame.left, settings.cloud)
+                try:
+                    frame.cloud = point_cloud(model, disparity, frame.left, settings.cloud)
+                except CloudError as exc:  # the images and disparity stand without it
+                    frame.warnings.append(str(exc))

@@ -147,6 +147,8 @@ class CloudSettings:
         outlier_neighbours: neighbours of the statistical outlier removal (0: off).
         outlier_std_ratio: points farther than mean + ratio x std of the neighbour distances go.
         max_points: cap on the published points (a seeded uniform sample beyond it).
+        worker_process: run open3d in a worker process (it holds the GIL; see
+            ``backend.live.cloud``); False: in the pipeline thread.
     """
 
     enabled: bool = True
@@ -155,6 +157,7 @@ class CloudSettings:
     outlier_neighbours: int = 20
     outlier_std_ratio: float = 2.0
     max_points: int = 50_000
+    worker_process: bool = True
 
     def __post_init__(self) -> None:
         if self.step < 1 or self.voxel_m < 0 or self.outlier_neighbours < 0:
