@@ -5,7 +5,8 @@ The data directory is ``--data-dir``, else ``VERGECAL_DATA_DIR``, else ``./var``
 ``VERGECAL_DATABASE_URL`` points the database elsewhere (blobs stay in the data directory). The
 environment is read here, never in ``calib_store``. Each sub-command takes ``--json`` (one JSON
 value on stdout: an array for ``list``, ``history`` and ``lineage``, an object otherwise); every
-error is one line and exit 2, and a failed command has changed nothing.
+error is one line and exit 2, and a failed command has changed nothing. A failed ``integrity``
+check is a result, not an error: its problems are listed (stderr, or the JSON on stdout), exit 2.
 """
 
 from __future__ import annotations
@@ -754,7 +755,10 @@ def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
     def work(session: Session, store: Store) -> dict[str, Any]:
         parent = None if args.parent is None else versions.get_version(session, args.parent)
-        rig = args.rig or (parent.rig.name if parent is not None else DEFAULT_RIG)
+        if args.rig is not None:
+            rig = args.rig  # a blank name is refused by get_rig
+        else:
+            rig = parent.rig.name if parent is not None else DEFAULT_RIG
         same = _same_documents(session, doc.kind, doc.parameters)
         dataset = blobs.put_dataset(
             session, store.blobs_dir, sources, notes=f"imported file(s) of {args.path.name}"

@@ -257,6 +257,9 @@ def test_import_with_a_parent_and_a_note_for_the_same_document(cli: Cli, tmp_pat
     assert "belongs to rig 'tank'" in cli.fails(
         "import", _stereo(tmp_path, "x.json"), "--parent", "1", "--rig", "boat"
     )
+    assert "a rig needs a non-empty name" in cli.fails(
+        "import", _stereo(tmp_path, "x.json"), "--rig", ""
+    )
     assert len(cli.json("list")) == 3
 
 
