@@ -243,10 +243,7 @@ class LivePipeline:
                 self._stop.wait(POLL_S)
                 continue
             if pair is last_pair:
-                idle = time.monotonic() - last_new
-                if idle > self._stale_after_s and self._state != "error":
-                    self._set_state("waiting", f"no new pair for {idle:.0f} s")
-                self._stop.wait(POLL_S)
+                self._idle(last_new)
                 continue
             last_pair = pair
             try:
@@ -257,7 +254,8 @@ class LivePipeline:
                 self._stop.wait(POLL_S)
                 continue
             if last_key is not None and (seq, t_left) == last_key:
-                continue  # the same pair again, in a new object
+                self._idle(last_new)  # the same pair again, in a new object
+                continue
             if last_key is not None and seq > last_key[0] + 1:
                 self._dropped += seq - last_key[0] - 1
             last_key, last_new = (seq, t_left), time.monotonic()  # lower seq: a reopened source
@@ -266,6 +264,13 @@ class LivePipeline:
             except Exception as exc:  # a bug in a stage: report it, keep the thread alive
                 log.exception("live pipeline stage failed")
                 self._set_state("error", f"processing failed: {type(exc).__name__}: {exc}")
+
+    def _idle(self, last_new: float) -> None:
+        """Nothing new from the source: say so after ``stale_after_s``, then wait a poll."""
+        idle = time.monotonic() - last_new
+        if idle > self._stale_after_s and self._state != "error":
+            self._set_state("waiting", f"no new pair for {idle:.0f} s")
+        self._stop.wait(POLL_S)
 
     def _current_calibration(self, s: int | None, settings: LiveSettings) -> LiveCalibration:
         wanted = (s, settings.allow_extrapolation)

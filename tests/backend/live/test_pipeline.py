@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -297,3 +298,17 @@ def test_results_are_read_only_and_encode_as_jpeg(running: list[LivePipeline]) -
         assert data is not None and data[:2] == b"\xff\xd8"
     with pytest.raises(ValueError, match="image must be one of"):
         result.jpeg("cloud")
+
+
+def test_the_same_pair_in_new_objects_is_processed_once(running: list[LivePipeline]) -> None:
+    raw = pair(7)
+    calls = []
+
+    def source() -> FramePair:
+        calls.append(1)
+        return dataclasses.replace(raw)  # a new object each call, the same pair
+
+    pipeline = start(running, source, fixed(calibration()), settings=NO_CLOUD, stale_after_s=0.2)
+    until(lambda: pipeline.status().detail.startswith("no new pair for"))
+    assert pipeline.status().processed == 1 and pipeline.status().dropped == 0
+    assert len(calls) > 2
