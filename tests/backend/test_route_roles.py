@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterator
 from typing import Any
 
@@ -156,3 +157,23 @@ def test_websocket_routes_take_the_token_as_a_query_parameter(
             assert refused.value.response.status_code == 401
         with connect(f"{base}{path}?token={token}", open_timeout=10) as ws:
             assert ws.protocol.state.name == "OPEN"
+
+
+def test_a_websocket_token_never_reaches_the_log(
+    served: tuple[str, dict[str, Any]],
+    table: dict[tuple[str, str], str],
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    paths = [path for (method, path) in table if method == "WS"]
+    if not paths:
+        pytest.skip("no WebSocket route yet")
+    token = served[1]["roles"]["support"]["Authorization"].removeprefix("Bearer ")
+    caplog.set_level(logging.INFO, logger="uvicorn.error")
+    base = served[0].replace("http://", "ws://")
+    with connect(f"{base}{paths[0]}?token={token}", open_timeout=10):
+        pass
+    with pytest.raises(InvalidStatus):
+        connect(f"{base}{paths[0]}?token=not-{token}", open_timeout=10)
+    lines = [r.getMessage() for r in caplog.records if "WebSocket" in r.getMessage()]
+    assert any("token=***" in line for line in lines), lines
+    assert token not in caplog.text
