@@ -128,3 +128,26 @@ def test_a_path_that_does_not_exist_or_is_not_a_backup(tmp_path: Path) -> None:
     with pytest.raises(StoreError, match=r"no vergecal\.db"):
         restore(tmp_path / "new", tmp_path / "empty")
     assert not (tmp_path / "new").exists()
+
+
+def test_restore_to_a_sqlite_url_outside_the_data_dir(bk: Path, tmp_path: Path) -> None:
+    (tmp_path / "dbs").mkdir()
+    url = f"sqlite:///{tmp_path / 'dbs' / 'lab.db'}"
+    old = open_store(tmp_path / "data", url=url)
+    _fill(old, rig="boat")
+    old.close()
+    before = _snapshot(tmp_path / "dbs")
+    blob = next(blobs.blob_files(bk / "blobs"))
+    good = blob.read_bytes()
+    blob.write_bytes(b"edited")
+    with pytest.raises(StoreError, match="does not match"):
+        restore(tmp_path / "data", bk, force=True, url=url)
+    assert _snapshot(tmp_path / "dbs") == before
+    blob.write_bytes(good)
+    restore(tmp_path / "data", bk, force=True, url=url)
+    store = open_store(tmp_path / "data", url=url)
+    with store.sessions() as session:
+        assert [v.rig.name for v in versions.list_versions(session)] == ["tank"]
+    assert integrity(store).ok
+    store.close()
+    assert not (tmp_path / "data" / DB_FILE).exists()
