@@ -817,7 +817,8 @@ def _backup(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
     finally:
         store.close()
     data = _report(report)
-    return data, f"backup of {report.versions} versions and {report.blobs} blobs in {args.path}"
+    held = f"{_count(report.versions, 'version')} and {_count(report.blobs, 'blob')}"
+    return data, f"backup of {held} in {args.path}"
 
 
 def _restore(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
@@ -826,7 +827,8 @@ def _restore(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
     url = os.environ.get("VERGECAL_DATABASE_URL") or None
     report = backup.restore(data_dir, args.path, force=args.force, url=url)
     data = _report(report)
-    return data, f"restored {report.versions} versions and {report.blobs} blobs from {args.path}"
+    held = f"{_count(report.versions, 'version')} and {_count(report.blobs, 'blob')}"
+    return data, f"restored {held} from {args.path}"
 
 
 def _report(report: Any) -> dict[str, Any]:
