@@ -1,10 +1,11 @@
 """Dives as the service runs them: at most one running, its log, and its CSV export.
 
 ``DiveLog`` wraps ``calib_store.dives`` for the routes and for the monitor's threads: it knows the
-running dive (found again in the store after a restart), starts and stops dives (recording the
-active calibration at the start, as the store does), adds events to the log (``log_current`` for
-the service's own lines: gaps, alarms, shutdowns) and exports a dive as CSV. Every change is also
-published to the live clients (``{"type": "dive", ...}``).
+running dive (found again in the store after a restart), starts and stops dives (the store
+records the active stereo calibration at the start; the dive's first event, ``calibration``,
+lists the active version of every kind in the dive's medium), adds events to the log
+(``log_current`` for the service's own lines: gaps, alarms, shutdowns) and exports a dive as CSV.
+Every change is also published to the live clients (``{"type": "dive", ...}``).
 """
 
 from __future__ import annotations
@@ -21,11 +22,12 @@ from typing import Any, TypeVar
 
 from sqlalchemy import select
 from sqlalchemy.exc import SQLAlchemyError
+from sqlalchemy.orm import Session
 
 from backend.monitor.hub import Hub
 from calib_store import dives, versions
 from calib_store.db import Store, StoreError
-from calib_store.models import Dive, DiveEvent
+from calib_store.models import Dive, DiveEvent, Rig
 
 log = logging.getLogger(__name__)
 
@@ -185,9 +187,10 @@ class DiveLog:
                 raise DiveConflictError(f"dive {self._current} is running: stop it first")
             with self._store.transaction() as session:
                 rig = versions.get_rig(session, self.rig, create=True, by=by)
-                info = DiveInfo.of(
-                    dives.start_dive(session, rig, by=by, medium=medium, notes=notes)
-                )
+                row = dives.start_dive(session, rig, by=by, medium=medium, notes=notes)
+                info = DiveInfo.of(row)
+                text = _calibrations_text(session, rig, medium)
+                dives.add_event(session, row, "calibration", text, by="system", at=row.started_at)
             self._current = info.id
         self._hub.publish({"type": "dive", "change": "started", "dive": _json(info)})
         return info
@@ -260,6 +263,13 @@ class DiveLog:
             return dives.get_dive(session, dive_id)
         except StoreError:
             raise DiveNotFoundError(f"no dive with id {dive_id}") from None
+
+
+def _calibrations_text(session: Session, rig: Rig, medium: str) -> str:
+    """The active versions of every kind of ``rig`` in ``medium``, as the first line of a dive."""
+    active = versions.list_versions(session, rig=rig, medium=medium, state="active")
+    listed = ", ".join(f"{v.kind} #{v.id}" for v in active) or "none"
+    return f"{medium}: active calibrations {listed}"
 
 
 STORE_ATTEMPTS = 3
