@@ -106,6 +106,8 @@ def test_refusals_are_clear() -> None:
         plan(4.0)
     with pytest.raises(AutoVergeError, match="must be > 0 m"):
         plan(0.0)
+    with pytest.raises(AutoVergeError, match="appears twice"):
+        plan(1.0, table=[ErrorRow(0, 1.0, 0.1), ErrorRow(0, 1.0, 0.2)])
     no_figures = StoredVersion(4, "active", 0, stereo_at(0, {}))
     with pytest.raises(AutoVergeError, match="no range-error figures"):
         plan(1.0, stereo=[no_figures])

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -14,6 +16,14 @@ from tests.backend.rig.rig_app import TIMEOUT_S, headers, rig_audit, seed_store
 from tests.backend.service_helpers import app_settings, running_app
 
 pytestmark = pytest.mark.slow
+POLL_S = 0.02
+
+
+def _until(predicate: Callable[[], bool], what: str, timeout_s: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(POLL_S)
 
 
 @dataclass
@@ -52,10 +62,10 @@ def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[App]:
 
 @pytest.fixture
 def home(app: App) -> App:
+    body = app.ok("home", {"wait_s": 10})  # first: 0 lies inside any soft limits
+    assert body["arrived"] is True
     app.ok("limits", {"axis": "L", "min_steps": -8, "max_steps": 8})
     app.ok("limits", {"axis": "R", "min_steps": -8, "max_steps": 8})
-    body = app.ok("home", {"wait_s": 10})
-    assert body["arrived"] is True
     return app
 
 
@@ -101,15 +111,35 @@ def test_move_and_goto_one_axis(home: App) -> None:
     assert body["state"]["positions"] == {"L": 1, "R": -3}
 
 
+FAR = 40
+"""A far target (4 s at 100 ms a step): the stop comes long before the axis gets there."""
+
+
 def test_stop_mid_move_holds_where_the_axes_are(home: App) -> None:
-    home.ok("goto", {"axis": "L", "position": 8})  # 8 steps, 0.8 s: still moving at the stop
+    home.ok("limits", {"axis": "L", "min_steps": -FAR, "max_steps": FAR})
+    home.ok("goto", {"axis": "L", "position": FAR})
     body = home.ok("stop")
     assert body["action"] == "stop"
     settled = home.ok("verge", {"steps": 0, "wait_s": 10})  # waits for rest
     positions = settled["state"]["positions"]
-    assert 0 < positions["L"] < 8
+    assert 0 < positions["L"] < FAR
     assert settled["state"]["targets"] == positions
     assert settled["state"]["state"] == "IDLE"
+    home.ok("home", {"wait_s": 10})
+
+
+def test_stop_does_not_wait_for_a_move_that_waits(home: App) -> None:
+    home.ok("limits", {"axis": "R", "min_steps": -FAR, "max_steps": FAR})
+    with ThreadPoolExecutor(1) as pool:
+        waiting = pool.submit(home.post, "goto", {"axis": "R", "position": FAR, "wait_s": 20})
+        _until(lambda: home.get("state").json()["targets"]["R"] == FAR, "the goto")
+        stopped = home.ok("stop")
+        moved = waiting.result()
+    assert moved.status_code == 200 and moved.json()["arrived"] is True
+    held = moved.json()["state"]["positions"]["R"]
+    assert 0 < held < FAR  # the waiting goto ended where the stop held the axis
+    assert stopped["action"] == "stop"
+    home.ok("home", {"wait_s": 10})
 
 
 def test_home_from_anywhere(home: App) -> None:
