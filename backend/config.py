@@ -46,7 +46,7 @@ class Settings(BaseSettings):
             None: the defaults.
         telemetry_batch_s: telemetry is written to the store at least this often, seconds.
         telemetry_gap_s: no telemetry for this long is recorded as a gap, seconds.
-        telemetry_retention_days: telemetry older than this is deleted; None keeps it all.
+        telemetry_retention_days: telemetry older than this is deleted; 0 keeps it all.
         live: run the live stereo pipeline (``backend.live``) on the cameras' frames.
         live_range_m: its working depths (min, max), metres: they set the disparity search.
     """
@@ -79,7 +79,7 @@ class Settings(BaseSettings):
     alarm_rules: Path | None = None
     telemetry_batch_s: float = Field(default=1.0, gt=0.0, le=60.0)
     telemetry_gap_s: float = Field(default=2.0, gt=0.0, le=600.0)
-    telemetry_retention_days: float | None = Field(default=90.0, gt=0.0)
+    telemetry_retention_days: float = Field(default=90.0, ge=0.0)
     live: bool = True
     live_range_m: tuple[float, float] = (0.5, 10.0)
 

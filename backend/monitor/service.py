@@ -71,7 +71,7 @@ class Monitor:
             gap_s=settings.telemetry_gap_s,
             link_reason=self._link_reason,
             on_gap=self._on_gap,
-            retention_s=None if retention is None else retention * DAY_S,
+            retention_s=retention * DAY_S if retention > 0 else None,
         )
         self._running = False
 
