@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +16,15 @@ from tests.backend.rig.docs import stereo_at
 PASSWORD = "a long test password"
 USERS = {"op": "operator", "sup": "support", "lab1": "lab", "adm": "admin"}
 TIMEOUT_S = 30.0
+POLL_S = 0.02
+
+
+def wait_until(predicate: Callable[[], bool], what: str, timeout_s: float = 20.0) -> None:
+    """Poll ``predicate`` until it holds; fail naming ``what`` after ``timeout_s`` seconds."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(POLL_S)
 
 
 def seed_store(data_dir: Path, *, rig: str = "default") -> dict[str, int]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import httpx
@@ -11,18 +10,10 @@ import pytest
 from hw.protocol.framing import encode
 from hw.serial.firmware_sim import FirmwareSim
 from hw.serial.pty_server import PtyServer
-from tests.backend.rig.rig_app import TIMEOUT_S, headers, rig_audit, seed_store
+from tests.backend.rig.rig_app import TIMEOUT_S, headers, rig_audit, seed_store, wait_until
 from tests.backend.service_helpers import app_settings, running_app
 
 pytestmark = pytest.mark.slow
-POLL_S = 0.05
-
-
-def _until(predicate, what: str, timeout_s: float = 20.0) -> None:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(POLL_S)
 
 
 def test_shutdown_refuses_moves_with_409_but_stop_still_works(tmp_path: Path) -> None:
@@ -40,7 +31,7 @@ def test_shutdown_refuses_moves_with_409_but_stop_still_works(tmp_path: Path) ->
             # The controller latches SHUTDOWN (as after an over-temperature): fed as a host line.
             pty.sim.feed(encode(60000, "SHUTDOWN"), pty.now_s())
             state_url = base + "/api/rig/state"
-            _until(
+            wait_until(
                 lambda: (
                     httpx.get(state_url, headers=auth, timeout=TIMEOUT_S).json()["state"]
                     == "SHUTDOWN"
@@ -55,7 +46,7 @@ def test_shutdown_refuses_moves_with_409_but_stop_still_works(tmp_path: Path) ->
 
             # The cable is pulled: 503 with the reason; plugged back: commands work again.
             pty.vanish()
-            _until(
+            wait_until(
                 lambda: (
                     not httpx.get(state_url, headers=auth, timeout=TIMEOUT_S).json()["connected"]
                 ),
@@ -65,7 +56,7 @@ def test_shutdown_refuses_moves_with_409_but_stop_still_works(tmp_path: Path) ->
             assert response.status_code == 503
             assert "not connected" in response.json()["detail"]
             pty.reappear()
-            _until(lambda: post("stop").status_code == 200, "the link to come back")
+            wait_until(lambda: post("stop").status_code == 200, "the link to come back")
         lines = rig_audit(settings.data_dir)
     results = [(line["action"], line["result"].split(":")[0]) for line in lines]
     assert results == [

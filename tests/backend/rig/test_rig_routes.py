@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,18 +11,10 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.backend.rig.rig_app import TIMEOUT_S, headers, rig_audit, seed_store
+from tests.backend.rig.rig_app import TIMEOUT_S, headers, rig_audit, seed_store, wait_until
 from tests.backend.service_helpers import app_settings, running_app
 
 pytestmark = pytest.mark.slow
-POLL_S = 0.02
-
-
-def _until(predicate: Callable[[], bool], what: str, timeout_s: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(POLL_S)
 
 
 @dataclass
@@ -132,7 +123,7 @@ def test_stop_does_not_wait_for_a_move_that_waits(home: App) -> None:
     home.ok("limits", {"axis": "R", "min_steps": -FAR, "max_steps": FAR})
     with ThreadPoolExecutor(1) as pool:
         waiting = pool.submit(home.post, "goto", {"axis": "R", "position": FAR, "wait_s": 20})
-        _until(lambda: home.get("state").json()["targets"]["R"] == FAR, "the goto")
+        wait_until(lambda: home.get("state").json()["targets"]["R"] == FAR, "the goto")
         stopped = home.ok("stop")
         moved = waiting.result()
     assert moved.status_code == 200 and moved.json()["arrived"] is True
