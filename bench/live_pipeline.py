@@ -13,7 +13,9 @@ does in the service. For each size, in the same run:
   by ``min + num`` columns so every column gets a disparity); then with everything on (contrast
   mask, CLAHE, attenuation restoration, the open3d cloud).
 
-Ratios are pairs per second of the pipeline over the bare loop's.
+Ratios are pairs per second of the pipeline over the bare loop's, of wall time and of this
+process's CPU time (less sensitive to other processes on the machine; the cloud worker's child
+process is not in it).
 
     .venv/bin/python bench/live_pipeline.py [--pairs 3] [--repeat 3] [--range 1.5,6]
 """
@@ -26,6 +28,7 @@ import itertools
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -78,9 +81,22 @@ def water_doc_from_truth(truth: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+@dataclass(frozen=True)
+class Rates:
+    """Pairs per second of wall time, and per second of this process's CPU time (all threads;
+    the cloud worker's child process is not counted)."""
+
+    wall: float
+    cpu: float
+
+    def best(self, other: Rates) -> Rates:
+        """The higher of each."""
+        return Rates(max(self.wall, other.wall), max(self.cpu, other.cpu))
+
+
 def bare_opencv(
     model: StereoModel, frames: list[tuple[np.ndarray, np.ndarray]], range_m: tuple[float, float]
-) -> float:
+) -> Rates:
     """Pairs per second of remap + StereoSGBM (the pipeline's default SGBM parameters)."""
     rect = rectification(model)  # the maps, built once
     search = disparity_search(rect.focal_px, rect.baseline_m, range_m)
@@ -104,15 +120,17 @@ def bare_opencv(
         sgbm.compute(lr, rr)
 
     one(*frames[0])  # warm-up, as the pipeline's first pair is
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for left, right in frames:
         one(left, right)
-    return len(frames) / (time.perf_counter() - start)
+    return Rates(
+        len(frames) / (time.perf_counter() - start), len(frames) / (time.process_time() - cpu)
+    )
 
 
 def pipeline_rate(
     store: Store, frames: list[tuple[np.ndarray, np.ndarray]], settings: LiveSettings
-) -> tuple[float, dict[str, float]]:
+) -> tuple[Rates, dict[str, float]]:
     """Pairs per second of the pipeline over ``len(frames)`` pairs, and its mean stage times."""
     counter = itertools.count()
 
@@ -134,20 +152,21 @@ def pipeline_rate(
     try:
         first = pipeline.wait_result(after=0, timeout=600)  # maps built, open3d imported
         assert first is not None and first.error is None, first and first.error
-        start, index = time.perf_counter(), first.index
+        start, cpu, index = time.perf_counter(), time.process_time(), first.index
         result = first
         while result.index < index + len(frames):
             waited = pipeline.wait_result(after=result.index, timeout=600)
             assert waited is not None
             result = waited
-        rate = (result.index - index) / (time.perf_counter() - start)
+        done = result.index - index
+        rates = Rates(done / (time.perf_counter() - start), done / (time.process_time() - cpu))
     finally:
         pipeline.stop()
-    return rate, {name: float(np.mean(ms)) for name, ms in stages.items()}
+    return rates, {name: float(np.mean(ms)) for name, ms in stages.items()}
 
 
-def show(label: str, rate: float, stage_ms: dict[str, float] | None = None) -> None:
-    print(f"  {label:<36} {rate:6.2f} pairs/s")
+def show(label: str, rates: Rates, stage_ms: dict[str, float] | None = None) -> None:
+    print(f"  {label:<36} {rates.wall:6.2f} pairs/s, {rates.cpu:6.2f} pairs per CPU second")
     if stage_ms:
         print(f"      stage ms: {', '.join(f'{k} {v:.1f}' for k, v in stage_ms.items())}")
 
@@ -192,19 +211,26 @@ def measure_size(
                 cloud=CloudSettings(),
             ),
         }
-        bare = 0.0
-        best: dict[str, tuple[float, dict[str, float]]] = {}
+        bare = Rates(0.0, 0.0)
+        best: dict[str, tuple[Rates, dict[str, float]]] = {}
         for _ in range(repeat):
-            bare = max(bare, bare_opencv(model, frames, matcher.range_m))
+            bare = bare.best(bare_opencv(model, frames, matcher.range_m))
             for label, settings in runs.items():
-                rate, stage_ms = pipeline_rate(store, frames, settings)
-                if label not in best or rate > best[label][0]:
-                    best[label] = (rate, stage_ms)
+                rates, stage_ms = pipeline_rate(store, frames, settings)
+                previous = best.get(label)
+                if previous is None or rates.wall > previous[0].wall:
+                    best[label] = (rates if previous is None else previous[0].best(rates), stage_ms)
+                else:
+                    best[label] = (previous[0].best(rates), previous[1])
         show("bare OpenCV remap + SGBM", bare)
-        for label, (rate, stage_ms) in best.items():
-            show(f"pipeline, {label}", rate, stage_ms)
-        ratios = [f"{rate / bare:.2f}x {label}" for label, (rate, _) in best.items()]
-        print(f"  ratio pipeline / bare: {'; '.join(ratios)}")
+        for label, (rates, stage_ms) in best.items():
+            show(f"pipeline, {label}", rates, stage_ms)
+        for kind in ("wall", "cpu"):
+            ratios = [
+                f"{getattr(r, kind) / getattr(bare, kind):.2f}x {label}"
+                for label, (r, _) in best.items()
+            ]
+            print(f"  ratio pipeline / bare ({kind}): {'; '.join(ratios)}")
     finally:
         store.close()
 
