@@ -16,6 +16,7 @@ import logging
 import os
 import pickle
 import select
+import signal
 import struct
 import subprocess
 import sys
@@ -153,7 +154,8 @@ class CloudWorker:
 
 
 def main() -> int:
-    """The child's loop: read a request, answer it, until stdin closes."""
+    """The child's loop: read a request, answer it, until stdin closes (the parent is gone)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C of the service: the parent decides
     # answers go to the original stdout; whatever open3d prints goes to stderr instead
     answers = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
