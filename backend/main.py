@@ -11,8 +11,10 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse
 
+from backend.api.errors import validation_error_handler
 from backend.api.routes import alarms, auth, dives, health, live, rig, telemetry, users
 from backend.auth.middleware import AuthMiddleware
 from backend.auth.startup import start_auth
@@ -66,6 +68,7 @@ def create_app(settings: Settings) -> FastAPI:
 
     app = FastAPI(title="vergecal", version="0.1.0", lifespan=lifespan)
     app.add_middleware(AuthMiddleware)
+    app.add_exception_handler(RequestValidationError, validation_error_handler)
     app.include_router(health.router)
     app.include_router(rig.router)
     app.include_router(auth.router)

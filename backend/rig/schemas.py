@@ -1,6 +1,7 @@
 """Request and response models of the rig control routes (``/api/rig``; angles in degrees).
 
-Requests refuse unknown fields and out-of-range numbers with a 422 naming the field: an axis
+Requests refuse unknown fields and out-of-range numbers with a 422 naming the field (steps are
+JSON integers: ``"1"``, ``true`` or ``1.0`` are refused, not read as one step): an axis
 other than ``L``/``R``, a relative move beyond the widest soft range (``2 * LIMIT_BOUND`` = 128
 steps), an absolute position or a limit beyond ``LIMIT_BOUND`` (64), a wait beyond 30 s, a
 non-positive or non-finite distance.
@@ -39,20 +40,20 @@ class MoveRequest(_Request):
     """Move one axis by ``steps`` relative to its current target."""
 
     axis: Axis = Field(description="L (left camera) or R (right camera)")
-    steps: int = Field(ge=-MAX_MOVE, le=MAX_MOVE, description="+ outward, - inward")
+    steps: int = Field(ge=-MAX_MOVE, le=MAX_MOVE, strict=True, description="+ outward, - inward")
 
 
 class GotoRequest(_Request):
     """Move one axis to an absolute position."""
 
     axis: Axis = Field(description="L (left camera) or R (right camera)")
-    position: int = Field(ge=-MAX_POSITION, le=MAX_POSITION, description="logical steps")
+    position: int = Field(ge=-MAX_POSITION, le=MAX_POSITION, strict=True, description="steps")
 
 
 class VergeRequest(_Request):
     """Add ``steps`` to both axes: negative converges, positive diverges."""
 
-    steps: int = Field(ge=-MAX_MOVE, le=MAX_MOVE)
+    steps: int = Field(ge=-MAX_MOVE, le=MAX_MOVE, strict=True)
 
 
 class HomeRequest(_Request):
@@ -65,8 +66,8 @@ class LimitsRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     axis: Axis = Field(description="L (left camera) or R (right camera)")
-    min_steps: int = Field(ge=-MAX_POSITION, le=0)
-    max_steps: int = Field(ge=0, le=MAX_POSITION)
+    min_steps: int = Field(ge=-MAX_POSITION, le=0, strict=True)
+    max_steps: int = Field(ge=0, le=MAX_POSITION, strict=True)
 
 
 class ErrorRowIn(BaseModel):
@@ -74,7 +75,7 @@ class ErrorRowIn(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    verge_steps: int = Field(ge=-MAX_MOVE, le=MAX_MOVE)
+    verge_steps: int = Field(ge=-MAX_MOVE, le=MAX_MOVE, strict=True)
     distance_m: float = Field(gt=0.0, le=MAX_DISTANCE_M, allow_inf_nan=False)
     range_error_percent: float = Field(allow_inf_nan=False, ge=-1000.0, le=1000.0)
 

@@ -172,7 +172,10 @@ def auto_verge(
     table = (
         None
         if body.table is None
-        else [ErrorRow(r.verge_steps, r.distance_m, r.range_error_percent) for r in body.table]
+        else [
+            ErrorRow(r.verge_steps, r.distance_m, r.range_error_percent, line)
+            for line, r in enumerate(body.table, start=1)
+        ]
     )
     try:
         plan, result = service.auto_verge(

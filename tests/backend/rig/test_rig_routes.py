@@ -169,6 +169,9 @@ def test_soft_limits_are_set_and_refuse_targets_outside_them(home: App) -> None:
         ("verge", {"steps": -129}, "steps"),
         ("verge", {"steps": -1, "wait_s": 31}, "wait_s"),
         ("verge", {"step": -1}, "step"),
+        ("verge", {"steps": True}, "steps"),
+        ("verge", {"steps": "-1"}, "steps"),
+        ("verge", {"steps": -1.0}, "steps"),
         ("limits", {"axis": "L", "min_steps": 1, "max_steps": 4}, "min_steps"),
         ("limits", {"axis": "L", "min_steps": -4, "max_steps": 65}, "max_steps"),
         ("auto-verge", {"distance_m": 0}, "distance_m"),
@@ -182,6 +185,26 @@ def test_out_of_range_input_is_a_clear_422(app: App, path: str, body: Any, field
     errors = response.json()["detail"]
     assert any(field in error["loc"] for error in errors), errors
     assert all(error["msg"] for error in errors)
+
+
+def test_a_number_json_cannot_hold_is_a_422_too(app: App) -> None:
+    # 1e400 parses as inf: FastAPI's own 422 echoed it back and failed (a 500).
+    for path, text in [("verge", '{"steps": 1e400}'), ("auto-verge", '{"distance_m": -1e400}')]:
+        response = httpx.post(
+            app.base + "/api/rig/" + path,
+            content=text,
+            headers={**app.auth["op"], "content-type": "application/json"},
+            timeout=TIMEOUT_S,
+        )
+        assert response.status_code == 422, response.text
+        assert response.json()["detail"][0]["input"] in ("inf", "-inf")
+
+
+def test_a_repeated_table_row_is_named(app: App) -> None:
+    row = {"verge_steps": 0, "distance_m": 1.0, "range_error_percent": 0.5}
+    response = app.post("auto-verge", {"distance_m": 1.0, "table": [row, row]})
+    assert response.status_code == 422
+    assert response.json()["detail"] == "line 2: verge 0 at 1 m appears twice (also line 1)"
 
 
 def test_support_may_read_but_not_move(app: App) -> None:
