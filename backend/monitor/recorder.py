@@ -7,6 +7,10 @@ soon as ``batch_rows`` rows wait. A write that fails (the database busy past its
 keeps the rows for the next attempt; at most ``max_pending`` rows wait, the oldest dropped beyond
 (counted), so a long outage of the store costs memory only up to that bound.
 
+Rows: one per finite reading of a sample, but the DHT11's channels and the stepper positions
+only when they change or every ``HOLD_S`` (``HeldChannels``): about 21 rows a second instead of
+40 at 5 Hz.
+
 Gaps: when no sample has arrived for ``gap_s`` seconds, a gap starts at the last sample; the next
 sample ends it. Each end of a gap is recorded twice: in the telemetry itself, as the series
 (``canister``, ``link_up``) with 0 at the last sample before the gap and 1 at the first after it
@@ -40,6 +44,10 @@ LINK_CHANNEL = "link_up"
 """The gap marker series: 0 at the last sample before a gap, 1 at the first after it."""
 STEP_CHANNELS = ("left_steps", "right_steps")
 """Stepper positions, logical steps, stored with the readings."""
+HELD_CHANNELS = ("air_c", "rh_pct", *STEP_CHANNELS)
+"""Channels stored when they change (or every ``HOLD_S``): the DHT11's and the positions."""
+HOLD_S = 10.0
+"""A held channel is stored at least this often, seconds."""
 RETENTION_EVERY_S = 3600.0
 """Retention runs this often, seconds."""
 RETRY_S = 2.0
@@ -61,6 +69,42 @@ def sample_rows(sample: TelemetrySample) -> list[Row]:
         for name, step in zip(STEP_CHANNELS, sample.steps, strict=True)
     ]
     return rows
+
+
+class HeldChannels:
+    """Keeps the rows of slowly changing channels only when they change, or every ``hold_s``.
+
+    The DHT11 (``air_c``, ``rh_pct``) reads every 2 s and each ``TEL`` repeats its reading; the
+    stepper positions only change during a move. Storing every repeat would be nearly half the
+    rows (40 a second at 5 Hz) for no information; a row at least every ``hold_s`` keeps every
+    chart bucket of that width or wider filled. Rows of other channels pass as they are.
+
+    Args:
+        channels: the channels held.
+        hold_s: write a held channel at least this often, seconds.
+    """
+
+    def __init__(self, channels: tuple[str, ...] = HELD_CHANNELS, *, hold_s: float = HOLD_S):
+        self.channels = frozenset(channels)
+        self.hold_s = hold_s
+        self._last: dict[str, tuple[float, float]] = {}
+
+    def filter(self, rows: list[Row]) -> list[Row]:
+        """The rows to store (call in time order)."""
+        out = []
+        for row in rows:
+            t, _source, channel, value = row
+            if channel in self.channels:
+                last = self._last.get(channel)
+                if last is not None and last[1] == value and t - last[0] < self.hold_s:
+                    continue
+                self._last[channel] = (t, value)
+            out.append(row)
+        return out
+
+    def reset(self) -> None:
+        """Write every channel at its next row (after a gap)."""
+        self._last.clear()
 
 
 @dataclass(frozen=True)
@@ -144,6 +188,7 @@ class TelemetryRecorder:
         """The first sample after that gap, once it came."""
         self._retry_at = 0.0
         self.retention_s = retention_s
+        self._held = HeldChannels()
         self.retry_s = retry_s
         self._retention_at = 0.0
 
@@ -176,7 +221,8 @@ class TelemetryRecorder:
                 # The marker goes in now so it is written in time order with the samples.
                 self._back_s = sample.t_host_s
                 self._queue([(sample.t_host_s, SOURCE, LINK_CHANNEL, 1.0)])
-            self._queue(rows)
+                self._held.reset()
+            self._queue(self._held.filter(rows))
             self._samples += 1
             self._last_sample_s = sample.t_host_s
             if len(self._pending) >= self.batch_rows:

@@ -12,16 +12,25 @@ from pathlib import Path
 import pytest
 from sqlalchemy.orm import sessionmaker
 
-from backend.monitor.recorder import LINK_CHANNEL, SOURCE, TelemetryRecorder, sample_rows
+from backend.monitor.recorder import (
+    LINK_CHANNEL,
+    SOURCE,
+    HeldChannels,
+    TelemetryRecorder,
+    sample_rows,
+)
 from calib_store import telemetry
 from calib_store.db import DB_FILE, WRITE_OPTION, Store, make_engine, open_store, sqlite_url
 from hw.serial.telemetry import TelemetrySample
 
 
-def sample(t: float, *, cpu: float = 40.0, rh: float = 35.0) -> TelemetrySample:
+def sample(t: float, *, cpu: float = 40.0, held: float | None = None) -> TelemetrySample:
+    """A sample; the held channels (DHT11, positions) change with every sample unless ``held``."""
+    tick = round(t * 5.0) % 30 if held is None else held
     return TelemetrySample(
-        t_host_s=t, t_ms=int(t * 1000), cpu_c=cpu, ssd_c=30.0, bat_c=25.0, air_c=24.0,
-        rh_pct=rh, supply_v=12.5, steps=(1, -1), targets=(1, -1), state="IDLE", bad_lines=0,
+        t_host_s=t, t_ms=int(t * 1000), cpu_c=cpu, ssd_c=30.0, bat_c=25.0, air_c=20.0 + tick,
+        rh_pct=30.0 + tick, supply_v=12.5, steps=(int(tick), -int(tick)), targets=(0, 0),
+        state="IDLE", bad_lines=0,
     )  # fmt: skip
 
 
@@ -50,6 +59,30 @@ def test_sample_rows_skip_nan_and_add_the_steps() -> None:
     assert "cpu_c" not in channels
     assert {"ssd_c", "rh_pct", "supply_v", "left_steps", "right_steps"} <= set(channels)
     assert all(t == 5.0 and s == SOURCE for t, s, _c, _v in rows)
+
+
+def test_held_channels_are_stored_when_they_change_or_every_hold_s() -> None:
+    held = HeldChannels(("rh_pct",), hold_s=10.0)
+    rows = [
+        (float(t), SOURCE, "rh_pct", v)
+        for t, v in [(0, 35.0), (2, 35.0), (4, 36.0), (6, 36.0), (14, 36.0), (15, 36.0)]
+    ]
+    kept = [held.filter([row, (row[0], SOURCE, "cpu_c", 1.0)]) for row in rows]
+    assert [[r[0] for r in k if r[2] == "rh_pct"] for k in kept] == [[0], [], [4], [], [14], []]
+    assert all(len([r for r in k if r[2] == "cpu_c"]) == 1 for k in kept)  # others pass
+    held.reset()
+    assert held.filter([rows[-1]]) == [rows[-1]]
+
+
+def test_a_canister_at_rest_costs_about_half_the_rows(store: Store) -> None:
+    recorder = TelemetryRecorder(store, batch_s=0.05, gap_s=60.0)
+    recorder.start()
+    t0 = time.time()
+    for i in range(55):  # 11 s at 5 Hz, the DHT11 reading and the positions steady
+        recorder.on_sample(sample(t0 + i * 0.2, held=5.0))
+    recorder.stop()
+    assert recorder.stats().rows_written == 8 + 54 * 4 + 4  # the held ones again after 10 s
+    assert len(stored(store, "rh_pct")) == 2 and len(stored(store, "cpu_c")) == 55
 
 
 def test_samples_are_written_in_batches_and_flushed_at_stop(store: Store) -> None:
