@@ -20,44 +20,9 @@ import pytest
 from backend.cli.main import main
 from calib_store import backup, versions
 from calib_store.db import open_store
+from tests.backend.cli.store_cli import DATABASE_URL, Cli
 from tests.calib_store.pg_server import postgres_base, postgres_url  # noqa: F401 (fixtures)
 from tests.calib_store.store_docs import stereo_doc
-
-DATABASE_URL = "VERGECAL_DATABASE_URL"
-
-
-class Cli:
-    """Runs ``vergecal store ...`` in-process on one data directory; returns (code, out, err)."""
-
-    def __init__(self, data_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
-        self.data_dir = data_dir
-        self.capsys = capsys
-
-    def run(self, *argv: str) -> tuple[int, str, str]:
-        try:
-            code = main(["store", *argv, "--data-dir", str(self.data_dir)])
-        except SystemExit as exc:  # argparse's own errors
-            code = int(exc.code or 0)
-        captured = self.capsys.readouterr()
-        return code, captured.out, captured.err
-
-    def json(self, *argv: str) -> Any:
-        code, out, err = self.run(*argv, "--json")
-        assert code == 0, err
-        return json.loads(out)
-
-    def fails(self, *argv: str) -> str:
-        code, out, err = self.run(*argv)
-        assert code == 2 and out == ""
-        assert err.startswith("vergecal") and "error: " in err and err.count("\n") == 1
-        return err
-
-
-@pytest.fixture
-def cli(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> Cli:
-    """The CLI on a SQLite store in ``tmp_path/var`` (whatever the caller's environment says)."""
-    monkeypatch.delenv(DATABASE_URL, raising=False)
-    return Cli(tmp_path / "var", capsys)
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])

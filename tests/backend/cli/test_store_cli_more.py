@@ -19,43 +19,8 @@ from calib_store.blobs import GC_GRACE_S
 from calib_store.db import open_store
 from tests.backend.calibration.test_curve import power_points
 from tests.backend.calibration.test_verged import write_verged_model
+from tests.backend.cli.store_cli import Cli
 from tests.calib_store.store_docs import stereo_doc
-
-DATABASE_URL = "VERGECAL_DATABASE_URL"
-
-
-class Cli:
-    """``vergecal store ...`` in-process on one data directory; returns (code, out, err)."""
-
-    def __init__(self, data_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
-        self.data_dir, self.capsys = data_dir, capsys
-
-    def run(self, *argv: str) -> tuple[int, str, str]:
-        try:
-            code = main(["store", *argv, "--data-dir", str(self.data_dir)])
-        except SystemExit as exc:
-            code = int(exc.code or 0)
-        out, err = self.capsys.readouterr()
-        return code, out, err
-
-    def ok(self, *argv: str) -> str:
-        code, out, err = self.run(*argv)
-        assert code == 0, err
-        return out
-
-    def json(self, *argv: str) -> Any:
-        return json.loads(self.ok(*argv, "--json"))
-
-    def fails(self, *argv: str) -> str:
-        code, out, err = self.run(*argv)
-        assert (code, out, err.count("\n")) == (2, "", 1), (code, out, err)
-        return err
-
-
-@pytest.fixture
-def cli(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> Cli:
-    monkeypatch.delenv(DATABASE_URL, raising=False)
-    return Cli(tmp_path / "var", capsys)
 
 
 def _write(path: Path, data: dict[str, Any]) -> Path:

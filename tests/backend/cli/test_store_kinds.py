@@ -13,41 +13,16 @@ import pytest
 from backend.calibration.curve import DistanceCurve, fit_curve
 from backend.calibration.documents import document_from_dict, read_document
 from backend.calibration.verged import VergedModel
-from backend.cli.main import main
 from calib_store.formats import FormatError
 from tests.backend.calibration.test_curve import power_points
 from tests.backend.calibration.test_verged import write_verged_model
+from tests.backend.cli.store_cli import Cli
 from tests.calib_store.store_docs import stereo_doc
 
 
-class Store:
-    """``vergecal store ...`` in-process on one data directory."""
-
-    def __init__(self, data_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
-        self.data_dir, self.capsys = data_dir, capsys
-
-    def run(self, *argv: str) -> tuple[int, str, str]:
-        try:
-            code = main(["store", *argv, "--data-dir", str(self.data_dir)])
-        except SystemExit as exc:
-            code = int(exc.code or 0)
-        out, err = self.capsys.readouterr()
-        return code, out, err
-
-    def json(self, *argv: str) -> Any:
-        code, out, err = self.run(*argv, "--json")
-        assert code == 0, err
-        return json.loads(out)
-
-    def fails(self, *argv: str) -> str:
-        code, out, err = self.run(*argv)
-        assert (code, out, err.count("\n")) == (2, "", 1), (code, out, err)
-        return err
-
-
 @pytest.fixture
-def store(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Store:
-    return Store(tmp_path / "var", capsys)
+def store(cli: Cli) -> Cli:
+    return cli
 
 
 def _curve_file(path: Path, *, a: float = 400.0, **recorded: Any) -> Path:
@@ -61,7 +36,7 @@ def _write(path: Path, data: dict[str, Any]) -> Path:
     return path
 
 
-def test_a_verged_model_is_stored_shown_and_exported_as_json(store: Store, tmp_path: Path) -> None:
+def test_a_verged_model_is_stored_shown_and_exported_as_json(store: Cli, tmp_path: Path) -> None:
     model_file = write_verged_model(tmp_path / "model.json")
     version = store.json("import", str(model_file), "--rig", "tank")
     assert {k: version[k] for k in ("kind", "medium", "verge_steps", "method", "state")} == {
@@ -83,7 +58,7 @@ def test_a_verged_model_is_stored_shown_and_exported_as_json(store: Store, tmp_p
     assert [v["kind"] for v in store.json("list", "--kind", "verged_model")] == ["verged_model"] * 2
 
 
-def test_a_curve_records_its_medium_and_verge_position(store: Store, tmp_path: Path) -> None:
+def test_a_curve_records_its_medium_and_verge_position(store: Cli, tmp_path: Path) -> None:
     water = _curve_file(tmp_path / "water.json", medium="water", verge_steps=-2)
     version = store.json("import", str(water), "--rig", "tank")
     assert (version["kind"], version["medium"], version["verge_steps"]) == (
@@ -108,7 +83,7 @@ def test_a_curve_records_its_medium_and_verge_position(store: Store, tmp_path: P
 
 
 def test_stereo_versions_say_their_method_and_list_filters_on_it(
-    store: Store, tmp_path: Path
+    store: Cli, tmp_path: Path
 ) -> None:
     maris = {**stereo_doc(medium="water"), "underwater": {"method": "maris", "dK1": 0.1}}
     store.json("import", str(_write(tmp_path / "a.json", stereo_doc())))
@@ -129,7 +104,7 @@ def test_stereo_versions_say_their_method_and_list_filters_on_it(
     ],
 )
 def test_a_bad_verged_model_stores_nothing(
-    store: Store, tmp_path: Path, damage: Any, match: str
+    store: Cli, tmp_path: Path, damage: Any, match: str
 ) -> None:
     data = json.loads(write_verged_model(tmp_path / "m.json").read_text(encoding="utf-8"))
     damage(data)
