@@ -38,6 +38,7 @@ def run_serve(args: argparse.Namespace) -> int:
     except ValidationError as exc:
         raise CliError(f"bad settings: {_one_line(exc)}") from exc
     _check_free(settings.host, settings.port)
+    _check_key_file(settings)
     if not (settings.frontend_dir / "index.html").is_file():
         raise CliError(f"no dashboard at {settings.frontend_dir} (set VERGECAL_FRONTEND_DIR)")
     try:
@@ -61,6 +62,18 @@ def _one_line(exc: Any) -> str:
             continue
         parts.append(f"{name}: {error['msg']} (got {error.get('input')!r})")
     return "; ".join(parts)
+
+
+def _check_key_file(settings: Any) -> None:
+    """Refuse a token signing key file in the data directory that cannot be used (one line)."""
+    from backend.auth.secret import SECRET_FILE, SecretError, signing_key
+
+    if settings.secret_key is not None or not (settings.data_dir / SECRET_FILE).exists():
+        return  # a configured key was checked with the settings; a missing file is generated
+    try:
+        signing_key(None, settings.data_dir)
+    except (SecretError, OSError, UnicodeDecodeError) as exc:
+        raise CliError(f"token signing key: {exc}") from None
 
 
 def _check_free(host: str, port: int) -> None:

@@ -109,3 +109,19 @@ def test_serve_refuses_a_placeholder_secret_in_one_line(tmp_path: Path, secret: 
     assert secret not in done.stderr + done.stdout
     assert len(done.stderr.strip().splitlines()) == 1
     assert "Traceback" not in done.stderr
+
+
+def test_serve_refuses_a_damaged_key_file_in_one_line(tmp_path: Path) -> None:
+    key_file = tmp_path / "var" / "secret_key"
+    key_file.parent.mkdir()
+    key_file.write_text("garbage", encoding="utf-8")
+    key_file.chmod(0o600)
+    env = {**os.environ, "VERGECAL_DATA_DIR": str(tmp_path / "var")}
+    env.pop("VERGECAL_SECRET_KEY", None)
+    done = subprocess.run(
+        [VERGECAL, "serve", "--port", "1"], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.startswith("vergecal: error: token signing key: the key in ")
+    assert "delete the file" in done.stderr and "garbage" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
