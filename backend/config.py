@@ -49,6 +49,9 @@ class Settings(BaseSettings):
         telemetry_retention_days: telemetry older than this is deleted; 0 keeps it all.
         live: run the live stereo pipeline (``backend.live``) on the cameras' frames.
         live_range_m: its working depths (min, max), metres: they set the disparity search.
+        jobs_parallel: calibration jobs run at once, each in its own worker process.
+        jobs_upload_max_bytes: the largest pairs archive ``POST /api/jobs/uploads`` takes (also
+            its size once unpacked), bytes.
     """
 
     model_config = SettingsConfigDict(env_prefix="VERGECAL_", extra="ignore")
@@ -82,6 +85,8 @@ class Settings(BaseSettings):
     telemetry_retention_days: float = Field(default=90.0, ge=0.0)
     live: bool = True
     live_range_m: tuple[float, float] = (0.5, 10.0)
+    jobs_parallel: int = Field(default=1, ge=1, le=4)
+    jobs_upload_max_bytes: int = Field(default=500 * 2**20, ge=1)
 
     @field_validator("live_range_m")
     @classmethod

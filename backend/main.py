@@ -15,10 +15,11 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse
 
 from backend.api.errors import validation_error_handler
-from backend.api.routes import alarms, auth, dives, health, live, rig, telemetry, users
+from backend.api.routes import alarms, auth, dives, health, jobs, live, rig, telemetry, users
 from backend.auth.middleware import AuthMiddleware
 from backend.auth.startup import start_auth
 from backend.config import Settings
+from backend.jobs.runner import JobRunner
 from backend.live.service import start_pipeline
 from backend.monitor.rules import load_rules
 from backend.monitor.service import Monitor
@@ -56,9 +57,17 @@ def create_app(settings: Settings) -> FastAPI:
         monitor.start(asyncio.get_running_loop())
         app.state.monitor = monitor
         app.state.pipeline = start_pipeline(settings, store, runtime)
+        app.state.jobs = JobRunner(
+            store,
+            database_url=settings.database_url,
+            parallel=settings.jobs_parallel,
+            publish=monitor.hub.publish,
+        )
+        app.state.jobs.start()
         try:
             yield
         finally:
+            app.state.jobs.stop()
             if app.state.pipeline is not None:
                 app.state.pipeline.stop()
             monitor.stop()
@@ -78,6 +87,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(alarms.router)
     app.include_router(dives.router)
     app.include_router(live.router)
+    app.include_router(jobs.router)
 
     @app.get("/", include_in_schema=False)
     def dashboard() -> FileResponse:

@@ -322,3 +322,38 @@ class Alarm(Base):
     acknowledged_by: Mapped[str | None] = mapped_column(String(120), nullable=True)
     acknowledged_at: Mapped[datetime.datetime | None] = mapped_column(UTCDateTime, nullable=True)
     cleared_at: Mapped[datetime.datetime | None] = mapped_column(UTCDateTime, nullable=True)
+
+
+JOB_KINDS = ("stereo", "verged", "underwater", "curve")
+JOB_STATES = ("queued", "running", "finished", "failed", "cancelled")
+
+
+class Job(Base):
+    """A calibration job: what it computes from which inputs, where it is, and what it made.
+
+    ``stage``, ``percent`` and ``eta_s`` (seconds left, estimated) are the worker's progress;
+    ``result_version_id`` the draft version a finished job saved; ``error`` why it failed.
+    """
+
+    __tablename__ = "jobs"
+    __table_args__ = (
+        CheckConstraint(_one_of("kind", JOB_KINDS), name="kind"),
+        CheckConstraint(_one_of("state", JOB_STATES), name="state"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    kind: Mapped[str] = mapped_column(String(20))
+    state: Mapped[str] = mapped_column(String(10), default="queued", index=True)
+    created_by: Mapped[str] = mapped_column(String(120))
+    created_at: Mapped[datetime.datetime] = mapped_column(UTCDateTime, default=utc_now)
+    started_at: Mapped[datetime.datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    finished_at: Mapped[datetime.datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    stage: Mapped[str] = mapped_column(String(40), default="")
+    percent: Mapped[float] = mapped_column(Float, default=0.0)
+    eta_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    inputs: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    worker_pid: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    result_version_id: Mapped[int | None] = mapped_column(
+        ForeignKey("calibration_versions.id"), nullable=True
+    )
+    error: Mapped[str] = mapped_column(Text, default="")

@@ -1,0 +1,86 @@
+"""A job's worker process: ``python -m backend.jobs.worker JOB_ID``, started by the runner.
+
+The store to use comes as one JSON line on stdin, ``{"data_dir": ..., "database_url": ...}``
+(not the command line, where a database password would show in ``ps``). The worker runs the job,
+writes its progress (stage, percent, estimated seconds left) to the job's row, and saves its
+result in one transaction with the job's end; on an error it fails the job with a one-line message
+and exits 1. It ignores Ctrl-C (the terminal's SIGINT reaches the whole process group): the
+service's runner ends it (SIGKILL) when the job is cancelled or the service stops.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import signal
+import sys
+import time
+from collections.abc import Callable
+
+from calib_store import jobs
+from calib_store.db import Store, open_store
+
+log = logging.getLogger(__name__)
+
+
+class ProgressWriter:
+    """Writes a job's progress to the store, with the time left from the rate so far.
+
+    Args:
+        store: the store.
+        job_id: the job.
+        clock: seconds, monotonic.
+    """
+
+    def __init__(
+        self, store: Store, job_id: int, *, clock: Callable[[], float] = time.monotonic
+    ) -> None:
+        self.store, self.job_id, self.clock = store, job_id, clock
+        self.t0 = clock()
+
+    def __call__(self, stage: str, fraction: float) -> None:
+        """Record ``stage`` at ``fraction`` (0-1) of the job."""
+        elapsed = self.clock() - self.t0
+        eta = elapsed * (1.0 - fraction) / fraction if fraction > 0.01 else None
+        with self.store.transaction() as session:
+            jobs.update_progress(session, self.job_id, stage, 100.0 * fraction, eta_s=eta)
+
+
+def run_job(store: Store, job_id: int) -> int:
+    """Run job ``job_id`` to its end; the exit status (0 finished, 1 failed)."""
+    from backend.jobs.stereo import run_stereo
+
+    with store.sessions() as session:
+        kind = jobs.get_job(session, job_id).kind
+    try:
+        if kind != "stereo":
+            raise ValueError(f"{kind} jobs are not implemented yet (only stereo)")
+        version_id = run_stereo(store, job_id, ProgressWriter(store, job_id))
+    except Exception as exc:  # every failure becomes the job's one-line error
+        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        log.warning("job %d failed: %s", job_id, message)
+        with store.transaction() as session:
+            jobs.fail_job(session, job_id, message)
+        return 1
+    log.info("job %d finished: version %d", job_id, version_id)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the worker process."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    logging.basicConfig(level=logging.INFO, format="job worker: %(message)s")
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1 or not args[0].isdigit():
+        log.error("usage: python -m backend.jobs.worker JOB_ID (store settings on stdin)")
+        return 2
+    config = json.loads(sys.stdin.readline())
+    store = open_store(config["data_dir"], url=config.get("database_url"), migrate=False)
+    try:
+        return run_job(store, int(args[0]))
+    finally:
+        store.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
