@@ -93,7 +93,7 @@ def test_a_stereo_job_saves_a_draft_version_like_the_cli(
         assert json.loads(websocket.recv(timeout=HANG_S))["type"] == "hello"
         job = stereo_job(client, operator, dataset, medium="air", verge_steps=0)
         assert job["state"] == "queued" and job["created_by"] == "operator"
-        updates = []
+        updates: list[dict[str, Any]] = []
         while not updates or updates[-1]["state"] not in ("finished", "failed"):
             message = json.loads(websocket.recv(timeout=HANG_S))
             if message["type"] == "job" and message["job"]["id"] == job["id"]:
