@@ -158,6 +158,11 @@ def test_cancelling_a_running_job_kills_its_worker(served: dict[str, Any], datas
     assert job["state"] == "running", job  # the worker needs seconds: it cannot be done yet
     pid = job["worker_pid"]
     os.kill(pid, signal.SIGSTOP)  # frozen: it cannot finish between here and the cancel
+    waiting = stereo_job(client, operator, dataset)  # one job at a time (jobs_parallel = 1)
+    assert client.get(f"/api/jobs/{waiting['id']}", headers=operator).json()["state"] == "queued"
+    response = client.post(f"/api/jobs/{waiting['id']}/cancel", headers=operator)
+    assert response.status_code == 200 and response.json()["state"] == "cancelled"
+    assert response.json()["worker_pid"] is None  # it never started
     response = client.post(f"/api/jobs/{job['id']}/cancel", headers=operator)
     assert response.status_code == 200, response.text
     assert response.json()["state"] == "cancelled"
