@@ -13,8 +13,9 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from backend.api.errors import validation_error_handler
+from backend.api.errors import http_error_handler, validation_error_handler
 from backend.api.routes import alarms, auth, dives, health, jobs, live, rig, telemetry, users
 from backend.auth.middleware import AuthMiddleware
 from backend.auth.startup import start_auth
@@ -78,6 +79,7 @@ def create_app(settings: Settings) -> FastAPI:
     app = FastAPI(title="vergecal", version="0.1.0", lifespan=lifespan)
     app.add_middleware(AuthMiddleware)
     app.add_exception_handler(RequestValidationError, validation_error_handler)
+    app.add_exception_handler(StarletteHTTPException, http_error_handler)
     app.include_router(health.router)
     app.include_router(rig.router)
     app.include_router(auth.router)

@@ -32,6 +32,7 @@ class _Request(BaseModel):
         0.0,
         ge=0.0,
         le=MAX_WAIT_S,
+        strict=True,
         description="wait up to this long for the motors to reach their targets, seconds",
     )
 
@@ -76,14 +77,14 @@ class ErrorRowIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     verge_steps: int = Field(ge=-MAX_MOVE, le=MAX_MOVE, strict=True)
-    distance_m: float = Field(gt=0.0, le=MAX_DISTANCE_M, allow_inf_nan=False)
-    range_error_percent: float = Field(allow_inf_nan=False, ge=-1000.0, le=1000.0)
+    distance_m: float = Field(gt=0.0, le=MAX_DISTANCE_M, allow_inf_nan=False, strict=True)
+    range_error_percent: float = Field(allow_inf_nan=False, ge=-1000.0, le=1000.0, strict=True)
 
 
 class AutoVergeRequest(_Request):
     """Verge for a target distance; ``table``: measured range errors (default: the store's)."""
 
-    distance_m: float = Field(gt=0.0, le=MAX_DISTANCE_M, allow_inf_nan=False)
+    distance_m: float = Field(gt=0.0, le=MAX_DISTANCE_M, allow_inf_nan=False, strict=True)
     table: list[ErrorRowIn] | None = Field(None, max_length=MAX_TABLE_ROWS)
 
 

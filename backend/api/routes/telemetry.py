@@ -6,11 +6,12 @@ import asyncio
 import time
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, Query, WebSocket, WebSocketDisconnect
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel
 
 from backend.api.deps import CurrentUser, StoreDep
+from backend.api.errors import invalid
 from backend.api.routes.rig import TelemetryPublic
 from backend.monitor.deps import MonitorDep
 from backend.monitor.recorder import LINK_CHANNEL, SOURCE, STEP_CHANNELS
@@ -101,11 +102,16 @@ def history(
     """Stored telemetry of each ``channel`` in ``[start, end)``, min/max/mean per bucket."""
     unknown = [name for name in channel if name not in UNITS]
     if unknown:
-        raise HTTPException(422, f"unknown channel {unknown[0]!r}: one of {', '.join(UNITS)}")
+        raise invalid(
+            "query",
+            "channel",
+            f"unknown channel {unknown[0]!r}: one of {', '.join(UNITS)}",
+            value=unknown[0],
+        )
     t1 = time.time() if end is None else end
     t0 = t1 - DEFAULT_SPAN_S if start is None else start
     if not 0.0 <= t0 < t1 or t1 - t0 > MAX_SPAN_S or t1 > 1e11:
-        raise HTTPException(422, "need 0 <= start < end, at most a year apart (UTC seconds)")
+        raise invalid("query", "start", "need 0 <= start < end, at most a year apart (UTC seconds)")
     series = []
     for name in dict.fromkeys(channel):
         s = telemetry.query(store, SOURCE, name, t0, t1, max_points=points)

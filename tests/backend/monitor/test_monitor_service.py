@@ -76,7 +76,7 @@ def test_samples_reach_the_store_in_batches_and_every_client_gets_them_live(
             assert all(lo <= mean <= hi for lo, mean, hi in zip(cpu["min"], cpu["mean"],
                                                               cpu["max"], strict=True))  # fmt: skip
             bad = httpx.get(base + "/api/telemetry", params={"channel": "cpu"}, headers=sue)
-            assert bad.status_code == 422 and "unknown channel" in bad.json()["detail"]
+            assert bad.status_code == 422 and "unknown channel" in bad.json()["detail"][0]["msg"]
             backwards = httpx.get(base + "/api/telemetry", params={"start": t1, "end": t0},
                                   headers=sue)  # fmt: skip
             assert backwards.status_code == 422
