@@ -168,14 +168,24 @@ class JobRunner:
             self._launch(job_id)
 
     def _launch(self, job_id: int) -> None:
-        process = subprocess.Popen(
-            [sys.executable, "-m", "backend.jobs.worker", str(job_id)],
-            stdin=subprocess.PIPE,
-        )
-        assert process.stdin is not None
         config = {"data_dir": str(self.store.data_dir), "database_url": self.database_url}
-        process.stdin.write((json.dumps(config) + "\n").encode())
-        process.stdin.close()
+        process: subprocess.Popen[bytes] | None = None
+        try:
+            process = subprocess.Popen(
+                [sys.executable, "-m", "backend.jobs.worker", str(job_id)],
+                stdin=subprocess.PIPE,
+            )
+            assert process.stdin is not None
+            process.stdin.write((json.dumps(config) + "\n").encode())
+            process.stdin.close()
+        except OSError as exc:  # no process (or it died at once): the job must not stay running
+            log.error("job %d: cannot start its worker: %s", job_id, exc)
+            if process is not None:
+                process.kill()
+                process.wait()
+            with self.store.transaction() as session:
+                jobs.fail_job(session, job_id, f"cannot start the worker process: {exc}")
+            return
         with self.store.transaction() as session:
             job = jobs.set_worker(session, job_id, process.pid)
             data = None if job is None else jobs.job_dict(job)
