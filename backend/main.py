@@ -22,6 +22,7 @@ from backend.auth.startup import start_auth
 from backend.config import Settings
 from backend.jobs.runner import JobRunner
 from backend.live.service import start_pipeline
+from backend.live.stream import LiveStream
 from backend.monitor.rules import load_rules
 from backend.monitor.service import Monitor
 from backend.rig.service import RigService
@@ -65,10 +66,16 @@ def create_app(settings: Settings) -> FastAPI:
             publish=monitor.hub.publish,
         )
         app.state.jobs.start()
+        app.state.live_stream = None
+        if app.state.pipeline is not None:
+            app.state.live_stream = LiveStream(app.state.pipeline)
+            app.state.live_stream.start(asyncio.get_running_loop())
         try:
             yield
         finally:
             app.state.jobs.stop()
+            if app.state.live_stream is not None:
+                app.state.live_stream.stop()
             if app.state.pipeline is not None:
                 app.state.pipeline.stop()
             monitor.stop()
@@ -90,6 +97,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(dives.router)
     app.include_router(live.router)
     app.include_router(jobs.router)
+    app.include_router(live.ws_router)
 
     @app.get("/", include_in_schema=False)
     def dashboard() -> FileResponse:
