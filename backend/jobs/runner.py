@@ -7,9 +7,11 @@ as ``python -m backend.jobs.worker JOB_ID`` child processes: plain subprocesses,
 the service. The worker writes its progress to the job's row; the thread watches its children,
 publishes every change of a job (``{"type": "job", "job": {...}}``) to ``publish`` (the monitor's
 live hub, so WebSocket clients of ``/api/ws/telemetry`` see it), and fails the job of a worker
-that ended without finishing it (killed from outside: "worker killed by SIGKILL"). ``cancel``
-marks a job cancelled and kills its worker. At start, ``fail_interrupted`` fails what a previous
-service left queued or running; at stop, running workers are killed and their jobs failed.
+that ended without finishing it (killed from outside: "killed by SIGKILL"). ``cancel`` marks
+a job cancelled and kills its worker. Each worker's stdin stays open: if this process dies, the
+pipe closes and the worker exits without saving (``backend.jobs.worker``). At start,
+``fail_interrupted`` fails what a previous service left queued or running; at stop, running
+workers are killed and their jobs failed.
 """
 
 from __future__ import annotations
@@ -177,12 +179,13 @@ class JobRunner:
             )
             assert process.stdin is not None
             process.stdin.write((json.dumps(config) + "\n").encode())
-            process.stdin.close()
+            process.stdin.flush()  # kept open: the worker ends when it closes (this process died)
         except OSError as exc:  # no process (or it died at once): the job must not stay running
             log.error("job %d: cannot start its worker: %s", job_id, exc)
             if process is not None:
                 process.kill()
                 process.wait()
+                _close_stdin(process)
             with self.store.transaction() as session:
                 jobs.fail_job(session, job_id, f"cannot start the worker process: {exc}")
             return
@@ -203,6 +206,7 @@ class JobRunner:
             if returncode is not None:
                 with self._lock:
                     self._workers.pop(job_id, None)
+                _close_stdin(worker.process)
                 with self.store.transaction() as session:
                     jobs.fail_job(session, job_id, exit_message(returncode))
             with self.store.sessions() as session:
@@ -224,3 +228,12 @@ class JobRunner:
         if worker.process.poll() is None:
             worker.process.kill()
         worker.process.wait(timeout=30)
+        _close_stdin(worker.process)
+
+
+def _close_stdin(process: subprocess.Popen[bytes]) -> None:
+    if process.stdin is not None:
+        try:
+            process.stdin.close()
+        except OSError:  # the worker is gone: the pipe is broken
+            pass

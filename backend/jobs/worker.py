@@ -5,15 +5,19 @@ The store to use comes as one JSON line on stdin, ``{"data_dir": ..., "database_
 writes its progress (stage, percent, estimated seconds left) to the job's row, and saves its
 result in one transaction with the job's end; on an error it fails the job with a one-line message
 and exits 1. It ignores Ctrl-C (the terminal's SIGINT reaches the whole process group): the
-service's runner ends it (SIGKILL) when the job is cancelled or the service stops.
+service's runner ends it (SIGKILL) when the job is cancelled or the service stops. The service
+keeps the worker's stdin open; when it closes (the service died, even by SIGKILL) the worker
+exits at once with ``ABANDONED``, saving nothing: the next service start fails the job.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 
@@ -21,6 +25,9 @@ from calib_store import jobs
 from calib_store.db import Store, open_store
 
 log = logging.getLogger(__name__)
+
+ABANDONED = 3
+"""Exit status of a worker whose service went away (its stdin closed) before the job ended."""
 
 
 class ProgressWriter:
@@ -74,12 +81,21 @@ def main(argv: list[str] | None = None) -> int:
     if len(args) != 1 or not args[0].isdigit():
         log.error("usage: python -m backend.jobs.worker JOB_ID (store settings on stdin)")
         return 2
-    config = json.loads(sys.stdin.readline())
+    config = json.loads(sys.stdin.buffer.readline())
+    threading.Thread(target=_exit_with_the_service, name="stdin", daemon=True).start()
     store = open_store(config["data_dir"], url=config.get("database_url"), migrate=False)
     try:
         return run_job(store, int(args[0]))
     finally:
         store.close()
+
+
+def _exit_with_the_service() -> None:
+    """Wait for the end of stdin (the service closed it or died), then end the process."""
+    while os.read(0, 4096):  # the raw descriptor: a buffered read would block the exit
+        pass
+    log.warning("the service went away: the job is abandoned, nothing is saved")
+    os._exit(ABANDONED)
 
 
 if __name__ == "__main__":
