@@ -17,7 +17,7 @@ import logging
 import tarfile
 import tempfile
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -117,7 +117,7 @@ def _check_count(count: int) -> None:
 def _check_total(total: int, max_bytes: int) -> None:
     if total > max_bytes:
         raise UploadError(
-            f"the archive unpacks to {total} bytes, more than the limit of {max_bytes}",
+            f"the files hold {total} bytes, more than the limit of {max_bytes}",
             status=413,
         )
 
@@ -145,8 +145,17 @@ def read_archive(data: bytes, *, max_bytes: int) -> dict[str, bytes]:
     Raises:
         UploadError: see the module docstring.
     """
+    return pairs_folder(_members(data, max_bytes))
+
+
+def pairs_folder(members: Iterable[tuple[str, bytes]]) -> dict[str, bytes]:
+    """Check the files of an uploaded folder (path, bytes); path inside the pairs folder -> bytes.
+
+    Raises:
+        UploadError: see the module docstring.
+    """
     files: dict[PurePosixPath, bytes] = {}
-    for name, content in _members(data, max_bytes):
+    for name, content in members:
         path = _safe_path(name)
         if path is None:
             continue
@@ -155,9 +164,11 @@ def read_archive(data: bytes, *, max_bytes: int) -> dict[str, bytes]:
                 raise UploadError(f"{name}: named like an image but it is not one")
         elif path.name not in METADATA_FILES:
             raise UploadError(f"{name}: not an image (only images and {_metadata()} are taken)")
+        if path in files:
+            raise UploadError(f"{name}: given twice")
         files[path] = content
     if not files:
-        raise UploadError("the archive holds no images")
+        raise UploadError("the upload holds no images")
     tops = {p.parts[0] for p in files}
     if len(tops) == 1 and all(len(p.parts) > 1 for p in files):
         top = next(iter(tops))
@@ -186,7 +197,29 @@ def store_upload(store: Store, data: bytes, *, max_bytes: int, notes: str = "") 
         raise UploadError(
             f"the archive is {len(data)} bytes, more than the limit of {max_bytes}", status=413
         )
-    files = read_archive(data, max_bytes=max_bytes)
+    return store_folder(store, read_archive(data, max_bytes=max_bytes), notes=notes)
+
+
+def store_files(
+    store: Store, members: list[tuple[str, bytes]], *, max_bytes: int, notes: str = ""
+) -> Upload:
+    """Check the files of an uploaded folder (a browser's folder upload: path, bytes) and store
+    them as one dataset, as ``store_upload`` does an archive's.
+
+    Raises:
+        UploadError: see the module docstring; nothing is stored.
+    """
+    _check_count(len(members))
+    _check_total(sum(len(content) for _, content in members), max_bytes)
+    return store_folder(store, pairs_folder(members), notes=notes)
+
+
+def store_folder(store: Store, files: dict[str, bytes], *, notes: str = "") -> Upload:
+    """Match checked files (``pairs_folder``) into pairs and store them as one dataset.
+
+    Raises:
+        UploadError: an image without a partner, or no pair.
+    """
     with tempfile.TemporaryDirectory(prefix="vergecal-upload-") as tmp:
         root = Path(tmp)
         for name, content in files.items():

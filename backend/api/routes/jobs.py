@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import re
+from pathlib import PurePosixPath
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, File, HTTPException, Path, Query, Request, UploadFile
@@ -14,10 +15,11 @@ from pydantic import BaseModel, Field, field_validator
 from backend.api.deps import CurrentUser, OperatorUser, SettingsDep, StoreDep
 from backend.jobs.runner import JobRunner
 from backend.jobs.stereo import StereoInputs
-from backend.jobs.uploads import UploadError, store_upload
+from backend.jobs.uploads import UploadError, store_files, store_upload
 from calib_store import jobs
 from calib_store.db import StoreError
 from calib_store.models import JOB_STATES, Dataset
+from hw.cameras.pairs import IMAGE_EXTENSIONS
 
 router = APIRouter(prefix="/api/jobs", tags=["jobs"])
 
@@ -92,20 +94,34 @@ def upload_pairs(
     user: OperatorUser,
     store: StoreDep,
     settings: SettingsDep,
-    file: Annotated[UploadFile, File(description="a zip or tar archive of a pairs folder")],
+    file: Annotated[
+        list[UploadFile],
+        File(
+            description="a zip or tar archive of a pairs folder; or the files of a pairs "
+            "folder (a browser's folder upload), each named by its path in the folder"
+        ),
+    ],
 ) -> UploadPublic:
-    """Store an archive of a pairs folder as a dataset (413 too large, 400 not a pairs folder)."""
+    """Store a pairs folder (an archive, or its files) as a dataset (413 too large, 400 bad)."""
     limit = settings.jobs_upload_max_bytes
-    data = file.file.read(limit + 1)
+    names = ", ".join(f.filename or "upload" for f in file[:3]) + (", ..." if len(file) > 3 else "")
+    notes = f"upload of {names} by {user.name}"
     try:
-        upload = store_upload(
-            store, data, max_bytes=limit, notes=f"upload {file.filename or ''} by {user.name}"
-        )
+        if len(file) == 1 and not _is_image_name(file[0].filename):
+            data = file[0].file.read(limit + 1)
+            upload = store_upload(store, data, max_bytes=limit, notes=notes)
+        else:
+            members = [(f.filename or "", f.file.read(limit + 1)) for f in file]
+            upload = store_files(store, members, max_bytes=limit, notes=notes)
     except UploadError as exc:
-        raise HTTPException(exc.status, f"{file.filename or 'upload'}: {exc}") from None
+        raise HTTPException(exc.status, f"{names}: {exc}") from None
     return UploadPublic(
         dataset=upload.dataset_id, pairs=upload.pairs, files=upload.files, layout=upload.layout
     )
+
+
+def _is_image_name(name: str | None) -> bool:
+    return PurePosixPath(name or "").suffix.lower() in IMAGE_EXTENSIONS
 
 
 @router.post("", status_code=http.HTTP_201_CREATED)

@@ -27,9 +27,9 @@ def zip_folder(folder: Path, *, prefix: str = "", only: str = "*.jpg") -> bytes:
 
 
 def zip_of(files: dict[str, bytes]) -> bytes:
-    """A zip holding ``files`` (archive name -> bytes), names taken as they are."""
+    """A deflated zip holding ``files`` (archive name -> bytes), names taken as they are."""
     buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w") as archive:
+    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
         for name, data in files.items():
             archive.writestr(name, data)
     return buffer.getvalue()

@@ -219,7 +219,7 @@ def test_bad_archives_are_refused_and_nothing_is_stored(
         "unpacks too large": (
             zip_of({"left01.png": b"\x89PNG" + bytes(UPLOAD_LIMIT)}),
             413,
-            "unpacks to",
+            "the files hold",
         ),
     }
     for name, (data, status, text) in cases.items():
@@ -263,3 +263,23 @@ def test_support_may_not_upload_start_or_cancel(
     assert _counts(served["store"]) == before
     admin = served["roles"]["admin"]
     assert client.get("/api/jobs", headers=admin).status_code == 200
+
+
+def test_a_folder_upload_takes_the_files_of_a_pairs_folder(
+    served: dict[str, Any], opencv_pairs: Path
+) -> None:
+    client, operator = served["client"], served["roles"]["operator"]
+    paths = sorted(opencv_pairs.glob("*0[1-3].jpg"))
+    folder = [("file", (f"chess/{p.name}", p.read_bytes())) for p in paths]
+    response = client.post("/api/jobs/uploads", files=folder, headers=operator)
+    assert response.status_code == 201, response.text
+    assert response.json()["pairs"] == ["01", "02", "03"]
+    assert response.json()["files"][0] == "left01.jpg"
+    before = _counts(served["store"])
+    climbing = [("file", ("../" + name, data)) for _, (name, data) in folder]
+    response = client.post("/api/jobs/uploads", files=climbing, headers=operator)
+    assert response.status_code == 400 and "climbs out" in response.json()["detail"]
+    unpaired = folder[:-1]
+    response = client.post("/api/jobs/uploads", files=unpaired, headers=operator)
+    assert response.status_code == 400 and "partner of the same name: left03.jpg" in response.text
+    assert _counts(served["store"]) == before
