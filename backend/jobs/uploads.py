@@ -1,10 +1,11 @@
 """Uploaded pairs folders: a zip or tar archive checked, matched into pairs and stored as a dataset.
 
-An archive holds a pairs folder (``left/NAME.ext`` + ``right/NAME.ext``, or ``leftNN.ext`` +
-``rightNN.ext``; ``hw.cameras.pairs``), at its top or inside one folder. Refused, with nothing
-stored: something that is not a zip or tar archive; a member whose path is absolute, climbs out
-with ``..``, or is a link or a device; a file that is neither an image (checked by its first
-bytes, not only its name) nor the folder's metadata (``frames.csv``, ``steps.json``,
+A browser's folder upload (the folder's files, each named by its path) is checked the same way
+(``store_files``). An archive holds a pairs folder (``left/NAME.ext`` + ``right/NAME.ext``, or
+``leftNN.ext`` + ``rightNN.ext``; ``hw.cameras.pairs``), at its top or inside one folder. Refused,
+with nothing stored: something that is not a zip or tar archive; a member whose path is absolute,
+climbs out with ``..``, or is a link or a device; a file that is neither an image (checked by its
+first bytes, not only its name) nor the folder's metadata (``frames.csv``, ``steps.json``,
 ``truth.json``); more than ``max_bytes`` once unpacked or ``MAX_FILES`` files; an image without a
 partner of the same name; no pair at all. Hidden files and ``__MACOSX/`` are skipped. The dataset
 names each file by its path inside the pairs folder (``left01.jpg``, ``left/0001.png``).
