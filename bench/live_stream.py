@@ -10,7 +10,9 @@ in this process (one thread each), reading every message and decoding nothing.
    JPEGs) having arrived here, beside the pipeline's own processing time (``total_ms``);
 2. fan-out: N viewers (default 20) for the same span; the frames each received per second against
    the results the pipeline produced in that span (``/api/live/status`` before and after), and
-   the pipeline's rate with N viewers against its rate with one.
+   the pipeline's rate with N viewers against its rate with one (measured before and after: the
+   machine's load drifts), and the CPU the viewers themselves took here (on a small machine they
+   compete with the service for the cores).
 
     .venv/bin/python bench/live_stream.py [--viewers 20] [--seconds 20] [--scale 0.25] [--fps 5]
 """
@@ -105,20 +107,49 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of process ``pid`` so far, seconds (Linux ``/proc``)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def last_index(client: httpx.Client, headers: dict[str, str]) -> int:
     """The index of the pipeline's newest result (they count 1, 2, 3, ...)."""
     last = client.get("/api/live/status", headers=headers).json()["last"]
     return 0 if last is None else int(last["index"])
 
 
+@dataclass(frozen=True)
+class Phase:
+    """One span of viewing.
+
+    Attributes:
+        viewers: each with only the frames the pipeline produced during the span.
+        rate: the pipeline's results per second.
+        server_cpu_ms: the service process's CPU per result, ms (the cloud worker child's not in).
+        viewers_cpu: this process's CPU (the viewers), cores.
+    """
+
+    viewers: list[Viewer]
+    rate: float
+    server_cpu_ms: float
+    viewers_cpu: float
+
+
 def run_viewers(
-    base: str, token: str, client: httpx.Client, headers: dict[str, str], n: int, seconds: float
-) -> tuple[list[Viewer], float]:
+    base: str,
+    token: str,
+    client: httpx.Client,
+    headers: dict[str, str],
+    n: int,
+    seconds: float,
+    *,
+    server: int,
+) -> Phase:
     """N viewers for ``seconds``.
 
-    Returns:
-        The viewers, each with only the frames the pipeline produced during the span, and the
-        pipeline's results per second in it.
+    Args:
+        server: the service's process id.
     """
     url = base.replace("http://", "ws://") + f"/api/ws/live?token={token}"
     viewers = [Viewer() for _ in range(n)]
@@ -132,8 +163,10 @@ def run_viewers(
     before, t0 = last_index(client, headers), time.monotonic()
     span.until = t0 + seconds
     span.start.set()
+    cpu0, server0 = time.process_time(), cpu_seconds(server)
     time.sleep(seconds)
     after, t1 = last_index(client, headers), time.monotonic()
+    cpu, server_cpu = time.process_time() - cpu0, cpu_seconds(server) - server0
     for thread in threads:
         thread.join(GRACE_S + 60.0)
     for viewer in viewers:
@@ -141,7 +174,12 @@ def run_viewers(
         viewer.indices = [viewer.indices[k] for k in inside]
         viewer.latencies_ms = [viewer.latencies_ms[k] for k in inside]
         viewer.pipeline_ms = [viewer.pipeline_ms[k] for k in inside]
-    return viewers, (after - before) / (t1 - t0)
+    return Phase(
+        viewers,
+        (after - before) / (t1 - t0),
+        1000.0 * server_cpu / max(after - before, 1),
+        cpu / (t1 - t0),
+    )
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -205,7 +243,7 @@ def main() -> int:
                 headers = {"Authorization": f"Bearer {token}"}
                 while last_index(client, headers) < 3:  # warm: maps, cloud worker
                     time.sleep(0.2)
-                report(args, base, token, client, headers)
+                report(args, base, token, client, headers, server.pid)
         finally:
             server.terminate()
             server.wait(30)
@@ -213,12 +251,18 @@ def main() -> int:
 
 
 def report(
-    args: argparse.Namespace, base: str, token: str, client: httpx.Client, headers: dict[str, str]
+    args: argparse.Namespace,
+    base: str,
+    token: str,
+    client: httpx.Client,
+    headers: dict[str, str],
+    server: int,
 ) -> None:
     """Both measurements, printed."""
     size = f"{round(1292 * args.scale)}x{round(964 * args.scale)}"
     print(f"simulated tank in water, {size} at {args.fps:g} fps, {args.seconds:g} s per phase")
-    (one,), rate_one = run_viewers(base, token, client, headers, 1, args.seconds)
+    first = run_viewers(base, token, client, headers, 1, args.seconds, server=server)
+    (one,), rate_one = first.viewers, first.rate
     lat, pipe = one.latencies_ms, one.pipeline_ms
     print("\n1 viewer: capture-to-browser latency (ms)")
     print(
@@ -235,13 +279,27 @@ def report(
         f"  pipeline {rate_one:.2f} results/s; the viewer got {len(one.indices)} of the "
         f"~{produced:.0f} results ({len(one.indices) / produced:.2f}x), missed {one.missed}"
     )
-    viewers, rate_n = run_viewers(base, token, client, headers, args.viewers, args.seconds)
+    many = run_viewers(base, token, client, headers, args.viewers, args.seconds, server=server)
+    viewers, rate_n = many.viewers, many.rate
     produced = rate_n * args.seconds
     fps = [len(v.indices) / args.seconds for v in viewers]
     shares = [len(v.indices) / produced for v in viewers]
     lat_n = [x for v in viewers for x in v.latencies_ms]
+    again = run_viewers(base, token, client, headers, 1, args.seconds, server=server)
+    rate_again = again.rate
+    rate_ref = (rate_one + rate_again) / 2
+    cpu_ref = (first.server_cpu_ms + again.server_cpu_ms) / 2
     print(f"\n{args.viewers} viewers at once")
-    print(f"  pipeline {rate_n:.2f} results/s ({rate_n / rate_one:.2f}x its rate with 1 viewer)")
+    print(
+        f"  pipeline {rate_n:.2f} results/s ({rate_n / rate_ref:.2f}x its rate with 1 viewer: "
+        f"{rate_one:.2f} before, {rate_again:.2f} after; the machine is shared)"
+    )
+    print(
+        f"  service CPU per result {many.server_cpu_ms:.0f} ms against {cpu_ref:.0f} ms with 1 "
+        f"viewer ({many.server_cpu_ms / cpu_ref:.2f}x; {first.server_cpu_ms:.0f} before, "
+        f"{again.server_cpu_ms:.0f} after); the viewers' own CPU here "
+        f"{many.viewers_cpu:.2f} cores"
+    )
     print(
         f"  frames/s per viewer: min {min(fps):.2f}, median {statistics.median(fps):.2f}, "
         f"max {max(fps):.2f}; share of the pipeline's results received: median "
