@@ -27,6 +27,9 @@ from backend.stereo.measure import DEFAULT_WINDOW, Measurement, measure_pixel
 
 _SETTINGS = TypeAdapter(LiveSettings)
 
+C_INT_MAX = 2**31 - 1
+"""Largest integer setting taken (the matchers' parameters are C ints)."""
+
 
 class SettingsChangeError(ValueError):
     """A settings change that was refused; ``errors`` as FastAPI's 422 lists them.
@@ -52,16 +55,12 @@ def change_settings(pipeline: LivePipeline, change: dict[str, Any]) -> LiveSetti
         The settings now in force.
 
     Raises:
-        SettingsChangeError: unknown fields, wrong types, non-finite numbers, or values a
-            section's checks refuse; nothing changes.
+        SettingsChangeError: unknown fields, wrong types, non-finite numbers, integers beyond
+            a C int, or values a section's checks refuse; nothing changes.
     """
     current = pipeline.settings.get()
     merged = current.as_dict()
-    errors = list(_unknown_fields(change, merged))
-    errors += [
-        {"loc": loc, "msg": "must be a finite number", "type": "finite_number"}
-        for loc in _non_finite(change, [])
-    ]
+    errors = [*_unknown_fields(change, merged), *_bad_numbers(change, [])]
     if errors:
         raise SettingsChangeError(errors)
     for name, value in change.items():
@@ -104,15 +103,18 @@ def _unknown_fields(change: dict[str, Any], known: dict[str, Any]) -> Iterator[d
                     }
 
 
-def _non_finite(value: Any, loc: list[str | int]) -> Iterator[list[str | int]]:
+def _bad_numbers(value: Any, loc: list[str | int]) -> Iterator[dict[str, Any]]:
+    """Non-finite floats, and integers OpenCV's matchers cannot take (a C int)."""
     if isinstance(value, float) and not math.isfinite(value):
-        yield loc
+        yield {"loc": loc, "msg": "must be a finite number", "type": "finite_number"}
+    elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > C_INT_MAX:
+        yield {"loc": loc, "msg": f"must be within +-{C_INT_MAX}", "type": "int_range"}
     elif isinstance(value, dict):
         for key, item in value.items():
-            yield from _non_finite(item, [*loc, key])
+            yield from _bad_numbers(item, [*loc, key])
     elif isinstance(value, list):
         for i, item in enumerate(value):
-            yield from _non_finite(item, [*loc, i])
+            yield from _bad_numbers(item, [*loc, i])
 
 
 class NotReadyError(RuntimeError):

@@ -179,6 +179,7 @@ def test_settings_are_read_by_anyone_and_changed_by_operators(served: dict[str, 
         ({"speed": 1}, "unknown live setting 'speed'"),
         ({"enhance": {"attenuation_per_m": 9}}, "within 0..5"),
         ({"enhance": {"clahe": "yes"}}, "valid boolean"),
+        ({"matcher": {"speckle_window_px": 10**12}}, "must be within +-2147483647"),
     ],
 )
 def test_bad_settings_are_422_with_a_clear_message(
