@@ -16,9 +16,22 @@ from fastapi.responses import FileResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from backend.api.errors import http_error_handler, validation_error_handler
-from backend.api.routes import alarms, auth, dives, health, jobs, live, rig, telemetry, users
+from backend.api.routes import (
+    alarms,
+    auth,
+    capture,
+    dives,
+    health,
+    jobs,
+    live,
+    rig,
+    telemetry,
+    users,
+    versions,
+)
 from backend.auth.middleware import AuthMiddleware
 from backend.auth.startup import start_auth
+from backend.capture.session import CaptureSessions
 from backend.config import Settings
 from backend.jobs.runner import JobRunner
 from backend.live.service import start_pipeline
@@ -58,6 +71,7 @@ def create_app(settings: Settings) -> FastAPI:
         monitor = Monitor(settings, store, runtime, rules=alarm_rules)
         monitor.start(asyncio.get_running_loop())
         app.state.monitor = monitor
+        app.state.capture = CaptureSessions(runtime.latest_pair, publish=monitor.hub.publish)
         app.state.pipeline = start_pipeline(settings, store, runtime)
         app.state.jobs = JobRunner(
             store,
@@ -97,7 +111,9 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(dives.router)
     app.include_router(live.router)
     app.include_router(jobs.router)
+    app.include_router(capture.router)
     app.include_router(live.ws_router)
+    app.include_router(versions.router)
 
     @app.get("/", include_in_schema=False)
     def dashboard() -> FileResponse:

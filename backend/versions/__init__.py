@@ -1,0 +1,1 @@
+"""Calibration versions: what ``vergecal store`` and ``/api/versions`` share."""

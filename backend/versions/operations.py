@@ -1,0 +1,183 @@
+"""What ``vergecal store`` and ``/api/versions`` do with calibration versions, once.
+
+Each function takes an open session (one transaction: the caller commits or rolls back) and
+returns the plain JSON data both shells print or send: version objects are
+``calib_store.versions.version_dict``'s. Errors are ``calib_store.db.StoreError`` (refused by the
+store) or ``ValueError`` (``FormatError``: a bad file), one line each; the shells turn them into
+exit 2 or a 4xx.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from backend.calibration.documents import Document
+from calib_store import blobs, diff, versions
+from calib_store.models import Activation, Version
+
+if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
+
+DEFAULT_RIG = "default"
+FORMATS = ("opencv", "ros", "kalibr", "json")
+KINDS = ("intrinsics", "stereo", "verged_model", "underwater", "distance_curve")
+METHODS = ("chessboard", "scale", "maris", "refractive", "verged_prediction", "imported")
+STATES = ("draft", "approved", "active", "retired")
+
+
+def list_rows(
+    session: Session,
+    *,
+    rig: str | None = None,
+    kind: str | None = None,
+    medium: str | None = None,
+    state: str | None = None,
+    method: str | None = None,
+    since: datetime.datetime | None = None,
+    limit: int | None = None,
+) -> list[dict[str, Any]]:
+    """The versions that pass the filters, oldest first; ``limit`` keeps the newest N of them."""
+    found = versions.list_versions(
+        session, rig=rig, kind=kind, medium=medium, state=state, method=method
+    )
+    rows = [versions.version_dict(v) for v in found]
+    if since is not None:
+        rows = [r for r in rows if datetime.datetime.fromisoformat(r["created_at"]) >= since]
+    if limit is not None:
+        rows = rows[-limit:]
+    return rows
+
+
+def show(session: Session, version_id: int) -> dict[str, Any]:
+    """One version with its ``parameters``, ``metrics`` and ``lineage`` (ids, itself first)."""
+    version = versions.get_version(session, version_id)
+    data = versions.version_dict(version, parameters=True)
+    data["lineage"] = [v.id for v in versions.lineage(session, version)]
+    return data
+
+
+def diff_pair(session: Session, a_id: int, b_id: int) -> dict[str, Any]:
+    """``calib_store.diff`` from version A (the reference) to B, with the rig and verge warnings."""
+    a, b = versions.get_version(session, a_id), versions.get_version(session, b_id)
+    result = diff.diff_versions(
+        a.parameters,
+        b.parameters,
+        a.metrics,
+        b.metrics,
+        rigs=(a.rig.name, b.rig.name),
+        verge_steps=(a.verge_steps, b.verge_steps),
+    )
+    return {"a": a.id, "b": b.id, **result.to_dict()}
+
+
+def change_result(session: Session, result: Version | Activation) -> dict[str, Any]:
+    """``{"version": ...}`` after a state change, plus ``"activation"`` when it made a record."""
+    if isinstance(result, Activation):
+        version = versions.get_version(session, result.version_id)
+        return {
+            "version": versions.version_dict(version),
+            "activation": versions.activation_dict(result),
+        }
+    return {"version": versions.version_dict(result)}
+
+
+def approve(session: Session, version_id: int, *, by: str) -> dict[str, Any]:
+    """Approve a draft."""
+    return change_result(session, versions.approve(session, version_id, by=by))
+
+
+def activate(session: Session, version_id: int, *, by: str) -> dict[str, Any]:
+    """Make a version the active one of its slot (a draft is approved first)."""
+    return change_result(session, versions.activate(session, version_id, by=by, approve=True))
+
+
+def retire(session: Session, version_id: int, *, by: str) -> dict[str, Any]:
+    """Retire a version (the active one leaves its slot without an active version)."""
+    return change_result(session, versions.retire(session, version_id, by=by))
+
+
+def rollback(session: Session, rig: str, kind: str, medium: str, *, by: str) -> dict[str, Any]:
+    """Re-activate the version that was active before the slot's current one."""
+    return change_result(session, versions.rollback(session, rig, kind, medium, by=by))
+
+
+def history_rows(session: Session, rig: str, kind: str, medium: str) -> list[dict[str, Any]]:
+    """The activation records of a slot (activate, rollback, retire), oldest first."""
+    return [versions.activation_dict(a) for a in versions.history(session, rig, kind, medium)]
+
+
+def import_document(
+    session: Session,
+    blobs_dir: Path,
+    doc: Document,
+    sources: Sequence[Path],
+    *,
+    source_name: str,
+    by: str,
+    code_version: str,
+    rig: str | None = None,
+    parent_id: int | None = None,
+    notes: str = "",
+) -> dict[str, Any]:
+    """Store a validated document as a draft, its source file(s) kept as the dataset.
+
+    Args:
+        session: an open transaction.
+        blobs_dir: the store's blob folder.
+        doc: the document ``read_document`` validated.
+        sources: the file(s) it was read from (a ros export: its two camera files).
+        source_name: the name the notes and the dataset mention (the file's name).
+        by: the user recorded as its creator.
+        code_version: recorded when the document's provenance does not say its own.
+        rig: the rig; default the parent's, else ``DEFAULT_RIG``.
+        parent_id: the version it derives from.
+        notes: free text (default "imported from NAME").
+
+    Returns:
+        The new version's object plus ``same_as``: ids of stored versions of the same kind whose
+        document is the same.
+    """
+    provenance = doc.parameters.get("provenance")
+    if not isinstance(provenance, dict):
+        provenance = {}
+    parent = None if parent_id is None else versions.get_version(session, parent_id)
+    if rig is None:
+        rig = parent.rig.name if parent is not None else DEFAULT_RIG
+    same = same_documents(session, doc.kind, doc.parameters)
+    dataset = blobs.put_dataset(
+        session, blobs_dir, list(sources), notes=f"imported file(s) of {source_name}"
+    )
+    version = versions.save_version(
+        session,
+        rig,
+        doc.kind,
+        doc.medium,
+        doc.parameters,
+        doc.metrics,
+        created_by=by,
+        notes=notes or f"imported from {source_name}",
+        code_version=str(provenance.get("code_version") or code_version),
+        verge_steps=doc.verge_steps,
+        dataset=dataset,
+        parent=parent,
+    )
+    return {**versions.version_dict(version), "same_as": same}
+
+
+def same_documents(session: Session, kind: str, parameters: dict[str, Any]) -> list[int]:
+    """Ids of the stored versions of ``kind`` whose document equals ``parameters``."""
+    from sqlalchemy import select
+
+    canonical = _canonical(parameters)
+    rows = session.execute(
+        select(Version.id, Version.parameters).where(Version.kind == kind).order_by(Version.id)
+    )
+    return [version_id for version_id, stored in rows if _canonical(stored) == canonical]
+
+
+def _canonical(document: Any) -> str:
+    return json.dumps(document, sort_keys=True, separators=(",", ":"), allow_nan=False)
