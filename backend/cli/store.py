@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from backend.cli.errors import CliError, OneLineParser
+from backend.versions import DEFAULT_RIG, FORMATS, KINDS, METHODS, STATES
 
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session
@@ -29,10 +30,6 @@ if TYPE_CHECKING:
     from calib_store.db import Store
 
 DEFAULT_DATA_DIR = "./var"
-DEFAULT_RIG = "default"
-FORMATS = ("opencv", "ros", "kalibr", "json")
-KINDS = ("intrinsics", "stereo", "verged_model", "underwater", "distance_curve")
-METHODS = ("chessboard", "scale", "maris", "refractive", "verged_prediction", "imported")
 
 
 def add_parser(commands: Any) -> None:
@@ -68,9 +65,7 @@ def add_parser(commands: Any) -> None:
     listing.add_argument("--rig", help="only this rig's versions")
     listing.add_argument("--kind", choices=KINDS, help="only this kind")
     listing.add_argument("--medium", choices=("air", "water"), help="only this medium")
-    listing.add_argument(
-        "--state", choices=("draft", "approved", "active", "retired"), help="only this state"
-    )
+    listing.add_argument("--state", choices=STATES, help="only this state")
     listing.add_argument("--method", choices=METHODS, help="how a stereo version was made")
     listing.add_argument(
         "--limit", type=_positive_int, metavar="N", help="only the newest N (after the filters)"
@@ -345,24 +340,21 @@ def _line(version: dict[str, Any]) -> str:
 
 
 def _list(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from calib_store import versions
+    from backend.versions import operations
 
     def work(session: Session, _store: Store) -> list[dict[str, Any]]:
-        found = versions.list_versions(
+        return operations.list_rows(
             session,
             rig=args.rig,
             kind=args.kind,
             medium=args.medium,
             state=args.state,
             method=args.method,
+            since=args.since,
+            limit=args.limit,
         )
-        return [versions.version_dict(v) for v in found]
 
     rows = _in_transaction(data_dir, work)
-    if args.since is not None:
-        rows = [r for r in rows if datetime.datetime.fromisoformat(r["created_at"]) >= args.since]
-    if args.limit is not None:
-        rows = rows[-args.limit :]
     return rows, _table(rows) if rows else "no versions"
 
 
@@ -413,13 +405,10 @@ def _verge(steps: Any) -> str:
 
 
 def _show(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from calib_store import versions
+    from backend.versions import operations
 
     def work(session: Session, _store: Store) -> dict[str, Any]:
-        version = versions.get_version(session, args.id)
-        data = versions.version_dict(version, parameters=True)
-        data["lineage"] = [v.id for v in versions.lineage(session, version)]
-        return data
+        return operations.show(session, args.id)
 
     data = _in_transaction(data_dir, work)
     return data, _summary(data)
@@ -542,19 +531,10 @@ def _has_fx(camera: dict[str, Any]) -> bool:
 
 
 def _diff(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from calib_store import diff, versions
+    from backend.versions import operations
 
     def work(session: Session, _store: Store) -> dict[str, Any]:
-        a, b = versions.get_version(session, args.a), versions.get_version(session, args.b)
-        result = diff.diff_versions(
-            a.parameters,
-            b.parameters,
-            a.metrics,
-            b.metrics,
-            rigs=(a.rig.name, b.rig.name),
-            verge_steps=(a.verge_steps, b.verge_steps),
-        )
-        return {"a": a.id, "b": b.id, **result.to_dict()}
+        return operations.diff_pair(session, args.a, args.b)
 
     data = _in_transaction(data_dir, work)
     return data, _diff_text(data)
@@ -605,18 +585,8 @@ def _num(value: float | None) -> str:
 def _state_change(
     args: argparse.Namespace, data_dir: Path, change: Callable[[Session], Any]
 ) -> tuple[Any, str]:
-    from calib_store import versions
-    from calib_store.models import Activation
-
     def work(session: Session, _store: Store) -> dict[str, Any]:
-        result = change(session)
-        if isinstance(result, Activation):
-            version = versions.get_version(session, result.version_id)
-            return {
-                "version": versions.version_dict(version),
-                "activation": versions.activation_dict(result),
-            }
-        return {"version": versions.version_dict(result)}
+        return change(session)
 
     data = _in_transaction(data_dir, work)
     text = _line(data["version"])
@@ -631,23 +601,21 @@ def _id_or_none(value: int | None) -> str:
 
 
 def _approve(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from calib_store import versions
+    from backend.versions import operations
 
-    return _state_change(args, data_dir, lambda s: versions.approve(s, args.id, by=_by(args)))
+    return _state_change(args, data_dir, lambda s: operations.approve(s, args.id, by=_by(args)))
 
 
 def _activate(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from calib_store import versions
+    from backend.versions import operations
 
-    return _state_change(
-        args, data_dir, lambda s: versions.activate(s, args.id, by=_by(args), approve=True)
-    )
+    return _state_change(args, data_dir, lambda s: operations.activate(s, args.id, by=_by(args)))
 
 
 def _retire(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from calib_store import versions
+    from backend.versions import operations
 
-    return _state_change(args, data_dir, lambda s: versions.retire(s, args.id, by=_by(args)))
+    return _state_change(args, data_dir, lambda s: operations.retire(s, args.id, by=_by(args)))
 
 
 def _delete(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
@@ -663,21 +631,20 @@ def _delete(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
 
 def _rollback(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from calib_store import versions
+    from backend.versions import operations
 
     return _state_change(
         args,
         data_dir,
-        lambda s: versions.rollback(s, args.rig, args.kind, args.medium, by=_by(args)),
+        lambda s: operations.rollback(s, args.rig, args.kind, args.medium, by=_by(args)),
     )
 
 
 def _history(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from calib_store import versions
+    from backend.versions import operations
 
     def work(session: Session, _store: Store) -> list[dict[str, Any]]:
-        found = versions.history(session, args.rig, args.kind, args.medium)
-        return [versions.activation_dict(a) for a in found]
+        return operations.history_rows(session, args.rig, args.kind, args.medium)
 
     rows = _in_transaction(data_dir, work)
     text = "\n".join(_history_line(r) for r in rows)
@@ -740,44 +707,28 @@ def _refuse_overwrite(out: Path, fmt: str) -> None:
 def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
     from backend.calibration.documents import read_document
     from backend.cli.outputs import code_version
-    from calib_store import blobs, versions
+    from backend.versions import operations
     from calib_store.formats import ros
 
     doc = read_document(args.path, args.format, medium=args.medium)
-    provenance = doc.parameters.get("provenance")
-    if not isinstance(provenance, dict):
-        provenance = {}
-
     if args.path.is_dir():  # a ros export: the two camera_info files, not the rest of the folder
         sources = [args.path / name for name in ros.FILES.values()]
     else:
         sources = [args.path]
 
     def work(session: Session, store: Store) -> dict[str, Any]:
-        parent = None if args.parent is None else versions.get_version(session, args.parent)
-        if args.rig is not None:
-            rig = args.rig  # a blank name is refused by get_rig
-        else:
-            rig = parent.rig.name if parent is not None else DEFAULT_RIG
-        same = _same_documents(session, doc.kind, doc.parameters)
-        dataset = blobs.put_dataset(
-            session, store.blobs_dir, sources, notes=f"imported file(s) of {args.path.name}"
-        )
-        version = versions.save_version(
+        return operations.import_document(
             session,
-            rig,
-            doc.kind,
-            doc.medium,
-            doc.parameters,
-            doc.metrics,
-            created_by=_by(args),
-            notes=args.notes or f"imported from {args.path.name}",
-            code_version=str(provenance.get("code_version") or code_version()),
-            verge_steps=doc.verge_steps,
-            dataset=dataset,
-            parent=parent,
+            store.blobs_dir,
+            doc,
+            sources,
+            source_name=args.path.name,
+            by=_by(args),
+            code_version=code_version(),
+            rig=args.rig,  # a blank name is refused by get_rig
+            parent_id=args.parent,
+            notes=args.notes,
         )
-        return {**versions.version_dict(version), "same_as": same}
 
     data = _in_transaction(data_dir, work)
     if data["same_as"]:
@@ -788,23 +739,6 @@ def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
             file=sys.stderr,
         )
     return data, _line(data)
-
-
-def _same_documents(session: Session, kind: str, parameters: dict[str, Any]) -> list[int]:
-    """Ids of the stored versions of ``kind`` whose document equals ``parameters``."""
-    from sqlalchemy import select
-
-    from calib_store.models import Version
-
-    canonical = _canonical(parameters)
-    rows = session.execute(
-        select(Version.id, Version.parameters).where(Version.kind == kind).order_by(Version.id)
-    )
-    return [version_id for version_id, stored in rows if _canonical(stored) == canonical]
-
-
-def _canonical(document: Any) -> str:
-    return json.dumps(document, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def _backup(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:

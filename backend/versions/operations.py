@@ -16,17 +16,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from backend.calibration.documents import Document
+from backend.versions import DEFAULT_RIG
 from calib_store import blobs, diff, versions
 from calib_store.models import Activation, Version
 
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session
-
-DEFAULT_RIG = "default"
-FORMATS = ("opencv", "ros", "kalibr", "json")
-KINDS = ("intrinsics", "stereo", "verged_model", "underwater", "distance_curve")
-METHODS = ("chessboard", "scale", "maris", "refractive", "verged_prediction", "imported")
-STATES = ("draft", "approved", "active", "retired")
 
 
 def list_rows(
