@@ -1,0 +1,354 @@
+"""Capture sessions: pairs grabbed from the live source, kept when both cameras see the board.
+
+A session lives in the service's memory (``CaptureSessions``, one open session at a time: the
+service drives one rig); it is lost when the service stops. Each grab takes the newest pair of the
+source (a newer one than the last grab's, waiting up to ``GRAB_WAIT_S`` for it), finds the board in
+both images (``backend.capture.detection``) and keeps the pair only when the whole board shows in
+both. ``finish`` stores the kept pairs as a dataset, the same as an upload of a pairs folder
+(``left/NNNN.png`` + ``right/NNNN.png`` + ``frames.csv``, ``backend.jobs.uploads.store_folder``), so
+a stereo job runs on it.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime
+import io
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from backend.calibration.board import ChessBoard
+from backend.calibration.coverage import Coverage, coverage
+from backend.capture.detection import PairCorners, detect_pair
+from backend.jobs.uploads import store_folder
+from backend.live.calibration import verge_position
+from calib_store.db import Store
+from hw.cameras import FramePair
+from hw.cameras.pairs import FRAMES_COLUMNS, FRAMES_CSV, frames_csv_row
+
+MIN_PAIRS = 3
+"""Kept pairs a session needs to be finished (the stereo calibration's own minimum)."""
+
+MAX_PAIRS = 200
+"""Kept pairs a session holds at most (each pair stays in memory until ``finish``)."""
+
+GRAB_WAIT_S = 5.0
+"""How long a grab waits for a pair newer than the last grab's, seconds."""
+
+_POLL_S = 0.01
+SIDES = ("left", "right")
+
+Publish = Callable[[dict[str, Any]], None]
+PairSource = Callable[[], FramePair | None]
+
+
+class CaptureError(Exception):
+    """A request a session cannot take; one line, with the HTTP status it deserves."""
+
+    def __init__(self, message: str, *, status: int) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+@dataclass(frozen=True)
+class KeptPair:
+    """One kept pair: its images and the corners found in them.
+
+    Attributes:
+        pair: the frame pair as the source gave it.
+        corners: the detection (both sides found).
+    """
+
+    pair: FramePair
+    corners: PairCorners
+
+
+@dataclass(frozen=True)
+class GrabResult:
+    """What one grab found.
+
+    Attributes:
+        session: the session's id.
+        seq: the grabbed pair's ``seq``, or None when no new pair came.
+        kept: the pair was kept (the whole board in both images).
+        reason: why it was not kept ("" when kept).
+        corners: side -> (N, 2) float64 pixels, or None where the board was not found.
+        pairs: kept pairs of the session after this grab.
+        coverage: side -> coverage of the kept views, or None before the first kept pair.
+        verge_steps: (left, right) stepper positions of the pair, logical steps, or None.
+    """
+
+    session: int
+    seq: int | None
+    kept: bool
+    reason: str
+    corners: dict[str, np.ndarray | None]
+    pairs: int
+    coverage: dict[str, Coverage | None]
+    verge_steps: tuple[int, int] | None
+
+    def to_dict(self, *, with_corners: bool = True) -> dict[str, Any]:
+        """JSON form (corners as lists of [x, y] pixels unless ``with_corners`` is False)."""
+        data: dict[str, Any] = {
+            "session": self.session,
+            "seq": self.seq,
+            "kept": self.kept,
+            "reason": self.reason,
+            "found": {s: c is not None for s, c in self.corners.items()},
+            "pairs": self.pairs,
+            "coverage": coverage_dict(self.coverage),
+            "verge_steps": None if self.verge_steps is None else list(self.verge_steps),
+        }
+        if with_corners:
+            data["corners"] = {
+                s: None if c is None else c.round(3).tolist() for s, c in self.corners.items()
+            }
+        return data
+
+
+@dataclass(frozen=True)
+class Finished:
+    """A finished session's dataset.
+
+    Attributes:
+        session: the session's id.
+        dataset: the store's dataset id (for ``POST /api/jobs``).
+        pairs: the pair names in the dataset.
+        verge_steps: the symmetric verge position S of every pair, or None if they differ or
+            are unknown.
+    """
+
+    session: int
+    dataset: int
+    pairs: list[str]
+    verge_steps: int | None
+
+
+def coverage_dict(by_side: dict[str, Coverage | None]) -> dict[str, Any]:
+    """JSON form of side -> coverage."""
+    return {s: None if c is None else c.to_dict() for s, c in by_side.items()}
+
+
+def _utc_now() -> datetime.datetime:
+    return datetime.datetime.now(datetime.UTC)
+
+
+@dataclass
+class CaptureSession:
+    """One capture session (mutable; guarded by its lock).
+
+    Attributes:
+        id: the session's id (1, 2, ... per service run).
+        board: the chessboard (``square`` in metres).
+        medium: ``"air"`` or ``"water"``: what the pairs are taken through.
+        created_by: user name.
+    """
+
+    id: int
+    board: ChessBoard
+    medium: str
+    created_by: str
+    created_at: datetime.datetime = field(default_factory=_utc_now)
+    grabs: int = 0
+    kept: list[KeptPair] = field(default_factory=list)
+    last_seq: int | None = None
+    lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    def coverage(self) -> dict[str, Coverage | None]:
+        """Side -> coverage of the kept views, or None before the first kept pair."""
+        if not self.kept:
+            return {side: None for side in SIDES}
+        size = self.kept[0].corners.image_size
+        views = {
+            "left": [k.corners.left for k in self.kept if k.corners.left is not None],
+            "right": [k.corners.right for k in self.kept if k.corners.right is not None],
+        }
+        return {side: coverage(views[side], self.board, size) for side in SIDES}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (without images)."""
+        return {
+            "id": self.id,
+            "board": f"{self.board.cols}x{self.board.rows}",
+            "square_m": self.board.square,
+            "medium": self.medium,
+            "created_by": self.created_by,
+            "created_at": self.created_at.isoformat(),
+            "grabs": self.grabs,
+            "pairs": len(self.kept),
+            "min_pairs": MIN_PAIRS,
+            "coverage": coverage_dict(self.coverage()),
+            "kept": [
+                {
+                    "seq": k.pair.seq,
+                    "verge_steps": None if k.pair.verge_steps is None else list(k.pair.verge_steps),
+                }
+                for k in self.kept
+            ],
+        }
+
+
+class CaptureSessions:
+    """The service's capture sessions: at most one open at a time.
+
+    Args:
+        source: returns the newest frame pair, or None before the first (``latest_pair``).
+        publish: called with a ``{"type": "capture", ...}`` message after every grab (the hub).
+    """
+
+    def __init__(self, source: PairSource, *, publish: Publish | None = None) -> None:
+        self._source = source
+        self._publish = publish
+        self._lock = threading.Lock()
+        self._sessions: dict[int, CaptureSession] = {}
+        self._next_id = 1
+
+    def open(self, board: ChessBoard, *, medium: str, by: str) -> CaptureSession:
+        """Open a session (409 while another one is open)."""
+        with self._lock:
+            if self._sessions:
+                other = next(iter(self._sessions.values()))
+                raise CaptureError(
+                    f"capture session {other.id} (by {other.created_by}) is open: finish or "
+                    "delete it first (one session at a time)",
+                    status=409,
+                )
+            session = CaptureSession(self._next_id, board, medium, by)
+            self._sessions[session.id] = session
+            self._next_id += 1
+            return session
+
+    def get(self, session_id: int) -> CaptureSession:
+        """The open session with this id (404 if none)."""
+        with self._lock:
+            found = self._sessions.get(session_id)
+        if found is None:
+            raise CaptureError(f"no capture session {session_id}", status=404)
+        return found
+
+    def drop(self, session_id: int) -> CaptureSession:
+        """Close a session and forget its pairs (404 if none)."""
+        with self._lock:
+            found = self._sessions.pop(session_id, None)
+        if found is None:
+            raise CaptureError(f"no capture session {session_id}", status=404)
+        return found
+
+    def _newer_pair(self, last_seq: int | None) -> FramePair | None:
+        deadline = time.monotonic() + GRAB_WAIT_S
+        while True:
+            pair = self._source()
+            if pair is not None and pair.seq != last_seq:
+                return pair
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(_POLL_S)
+
+    def grab(self, session_id: int) -> GrabResult:
+        """Grab the newest pair into the session (503 no camera pairs; 409 session full)."""
+        session = self.get(session_id)
+        with session.lock:
+            if len(session.kept) >= MAX_PAIRS:
+                raise CaptureError(
+                    f"capture session {session_id} holds {MAX_PAIRS} pairs, the most it takes: "
+                    "finish it",
+                    status=409,
+                )
+            if self._source() is None:
+                raise CaptureError("no pairs from the cameras yet (see /api/health)", status=503)
+            pair = self._newer_pair(session.last_seq)
+            session.grabs += 1
+            if pair is None:
+                result = self._result(session, None, None, "no new pair from the cameras")
+            else:
+                session.last_seq = pair.seq
+                corners = detect_pair(pair.left, pair.right, session.board)
+                reason = _why_not(corners, session)
+                if not reason:
+                    session.kept.append(KeptPair(pair, corners))
+                result = self._result(session, pair, corners, reason)
+        if self._publish is not None:
+            self._publish({"type": "capture", "capture": result.to_dict(with_corners=False)})
+        return result
+
+    @staticmethod
+    def _result(
+        session: CaptureSession, pair: FramePair | None, corners: PairCorners | None, reason: str
+    ) -> GrabResult:
+        return GrabResult(
+            session=session.id,
+            seq=None if pair is None else pair.seq,
+            kept=not reason,
+            reason=reason,
+            corners={
+                "left": None if corners is None else corners.left,
+                "right": None if corners is None else corners.right,
+            },
+            pairs=len(session.kept),
+            coverage=session.coverage(),
+            verge_steps=None if pair is None else pair.verge_steps,
+        )
+
+    def finish(self, session_id: int, store: Store, *, by: str) -> Finished:
+        """Store the kept pairs as a dataset and close the session (409 too few pairs)."""
+        session = self.get(session_id)
+        with session.lock:
+            if len(session.kept) < MIN_PAIRS:
+                raise CaptureError(
+                    f"capture session {session_id} has {len(session.kept)} kept pair(s), a "
+                    f"stereo calibration needs at least {MIN_PAIRS}: grab more views of the board",
+                    status=409,
+                )
+            files = dataset_files(session.kept)
+            notes = f"capture session {session_id} by {by}: {len(session.kept)} pairs"
+            upload = store_folder(store, files, notes=notes)
+            positions = {verge_position(k.pair.verge_steps) for k in session.kept}
+        self.drop(session_id)
+        return Finished(
+            session=session_id,
+            dataset=upload.dataset_id,
+            pairs=upload.pairs,
+            verge_steps=positions.pop() if len(positions) == 1 else None,
+        )
+
+
+def _why_not(corners: PairCorners, session: CaptureSession) -> str:
+    if corners.both:
+        if session.kept and corners.image_size != session.kept[0].corners.image_size:
+            return (
+                f"the images are {corners.image_size}, the session's are "
+                f"{session.kept[0].corners.image_size}"
+            )
+        return ""
+    missing = [s for s, c in (("left", corners.left), ("right", corners.right)) if c is None]
+    board = f"{session.board.cols}x{session.board.rows}"
+    return f"the {board} board is not whole in the {' and '.join(missing)} image"
+
+
+def _png(image: np.ndarray) -> bytes:
+    ok, data = cv2.imencode(".png", image)
+    if not ok:
+        raise CaptureError("cannot encode a pair as PNG", status=500)
+    return data.tobytes()
+
+
+def dataset_files(kept: list[KeptPair]) -> dict[str, bytes]:
+    """The files of a pairs folder of ``kept`` (``hw.cameras.recorder``'s layout): name -> bytes."""
+    files: dict[str, bytes] = {}
+    table = io.StringIO()
+    writer = csv.writer(table)
+    writer.writerow(FRAMES_COLUMNS)
+    for index, item in enumerate(kept):
+        name = f"{index:04d}"
+        pair = item.pair
+        files[f"left/{name}.png"] = _png(pair.left)
+        files[f"right/{name}.png"] = _png(pair.right)
+        writer.writerow(frames_csv_row(name, pair.seq, pair.t_left, pair.t_right, pair.verge_steps))
+    files[FRAMES_CSV] = table.getvalue().encode()
+    return files
