@@ -39,7 +39,8 @@ MAX_PAIRS = 200
 """Kept pairs a session holds at most (each pair stays in memory until ``finish``)."""
 
 GRAB_WAIT_S = 5.0
-"""How long a grab waits for a pair newer than the last grab's, seconds."""
+"""How long a grab waits for a pair newer than the last grab's, seconds (the simulated rig
+renders one in about 1.5 s at half size)."""
 
 _POLL_S = 0.01
 SIDES = ("left", "right")
@@ -200,10 +201,14 @@ class CaptureSessions:
     Args:
         source: returns the newest frame pair, or None before the first (``latest_pair``).
         publish: called with a ``{"type": "capture", ...}`` message after every grab (the hub).
+        wait_s: how long a grab waits for a pair newer than the last grab's, seconds.
     """
 
-    def __init__(self, source: PairSource, *, publish: Publish | None = None) -> None:
+    def __init__(
+        self, source: PairSource, *, publish: Publish | None = None, wait_s: float = GRAB_WAIT_S
+    ) -> None:
         self._source = source
+        self._wait_s = wait_s
         self._publish = publish
         self._lock = threading.Lock()
         self._sessions: dict[int, CaptureSession] = {}
@@ -241,7 +246,7 @@ class CaptureSessions:
         return found
 
     def _newer_pair(self, last_seq: int | None) -> FramePair | None:
-        deadline = time.monotonic() + GRAB_WAIT_S
+        deadline = time.monotonic() + self._wait_s
         while True:
             pair = self._source()
             if pair is not None and pair.seq != last_seq:
@@ -260,9 +265,9 @@ class CaptureSessions:
                     "finish it",
                     status=409,
                 )
-            if self._source() is None:
-                raise CaptureError("no pairs from the cameras yet (see /api/health)", status=503)
             pair = self._newer_pair(session.last_seq)
+            if pair is None and self._source() is None:
+                raise CaptureError("no pairs from the cameras yet (see /api/health)", status=503)
             session.grabs += 1
             if pair is None:
                 result = self._result(session, None, None, "no new pair from the cameras")

@@ -44,7 +44,7 @@ def _blank(seq: int) -> FramePair:
 def test_a_pair_without_a_board_is_not_kept_and_not_an_error() -> None:
     feed = Feed()
     messages: list[dict[str, Any]] = []
-    sessions = CaptureSessions(feed, publish=messages.append)
+    sessions = CaptureSessions(feed, publish=messages.append, wait_s=0.1)
     session = sessions.open(BOARD, medium="air", by="olga")
     feed.pair = _blank(1)
     result = sessions.grab(session.id)
@@ -57,7 +57,7 @@ def test_a_pair_without_a_board_is_not_kept_and_not_an_error() -> None:
 
 
 def test_one_session_at_a_time_and_unknown_ids() -> None:
-    sessions = CaptureSessions(Feed())
+    sessions = CaptureSessions(Feed(), wait_s=0.1)
     first = sessions.open(BOARD, medium="air", by="olga")
     with pytest.raises(CaptureError, match=r"session 1 \(by olga\) is open") as exc:
         sessions.open(BOARD, medium="air", by="ivan")
@@ -77,7 +77,7 @@ def test_kept_pairs_grow_coverage_and_finish_into_a_pairs_dataset(
     rendered: list[FramePair], tmp_path: Path
 ) -> None:
     feed = Feed()
-    sessions = CaptureSessions(feed)
+    sessions = CaptureSessions(feed, wait_s=0.1)
     session = sessions.open(BOARD, medium="air", by="olga")
     store = open_store(tmp_path / "var")
     try:
