@@ -88,6 +88,7 @@ def create_app(settings: Settings) -> FastAPI:
             yield
         finally:
             app.state.jobs.stop()
+            app.state.capture.close()
             if app.state.live_stream is not None:
                 app.state.live_stream.stop()
             if app.state.pipeline is not None:

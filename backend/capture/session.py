@@ -7,6 +7,9 @@ both images (``backend.capture.detection``) and keeps the pair only when the who
 both. ``finish`` stores the kept pairs as a dataset, the same as an upload of a pairs folder
 (``left/NNNN.png`` + ``right/NNNN.png`` + ``frames.csv``, ``backend.jobs.uploads.store_folder``), so
 a stereo job runs on it.
+
+In ``auto`` mode a thread of the session watches every new pair and keeps one by itself when the
+board is steady and the view adds coverage (``backend.capture.auto``); manual grabs still work.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import csv
 import datetime
 import io
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -25,6 +29,7 @@ import numpy as np
 
 from backend.calibration.board import ChessBoard
 from backend.calibration.coverage import Coverage, coverage
+from backend.capture.auto import auto_reason
 from backend.capture.detection import PairCorners, detect_pair
 from backend.jobs.uploads import store_folder
 from backend.live.calibration import verge_position
@@ -42,7 +47,11 @@ GRAB_WAIT_S = 5.0
 """How long a grab waits for a pair newer than the last grab's, seconds (the simulated rig
 renders one in about 1.5 s at half size)."""
 
+AUTO_PERIOD_S = 0.2
+"""The auto mode looks at a new pair at most this often, seconds (bounds its CPU)."""
+
 _POLL_S = 0.01
+log = logging.getLogger(__name__)
 SIDES = ("left", "right")
 
 Publish = Callable[[dict[str, Any]], None]
@@ -83,6 +92,7 @@ class GrabResult:
         pairs: kept pairs of the session after this grab.
         coverage: side -> coverage of the kept views, or None before the first kept pair.
         verge_steps: (left, right) stepper positions of the pair, logical steps, or None.
+        auto: kept by the auto mode (not by a grab request).
     """
 
     session: int
@@ -93,6 +103,7 @@ class GrabResult:
     pairs: int
     coverage: dict[str, Coverage | None]
     verge_steps: tuple[int, int] | None
+    auto: bool = False
 
     def to_dict(self, *, with_corners: bool = True) -> dict[str, Any]:
         """JSON form (corners as lists of [x, y] pixels unless ``with_corners`` is False)."""
@@ -105,6 +116,7 @@ class GrabResult:
             "pairs": self.pairs,
             "coverage": coverage_dict(self.coverage),
             "verge_steps": None if self.verge_steps is None else list(self.verge_steps),
+            "auto": self.auto,
         }
         if with_corners:
             data["corners"] = {
@@ -149,6 +161,7 @@ class CaptureSession:
         board: the chessboard (``square`` in metres).
         medium: ``"air"`` or ``"water"``: what the pairs are taken through.
         created_by: user name.
+        auto_checked: pairs the auto mode has looked at.
     """
 
     id: int
@@ -159,6 +172,8 @@ class CaptureSession:
     grabs: int = 0
     kept: list[KeptPair] = field(default_factory=list)
     last_seq: int | None = None
+    auto_checked: int = 0
+    auto_stop: threading.Event | None = field(default=None, repr=False)
     lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def coverage(self) -> dict[str, Coverage | None]:
@@ -184,6 +199,8 @@ class CaptureSession:
             "grabs": self.grabs,
             "pairs": len(self.kept),
             "min_pairs": MIN_PAIRS,
+            "auto": self.auto_stop is not None,
+            "auto_checked": self.auto_checked,
             "coverage": coverage_dict(self.coverage()),
             "kept": [
                 {
@@ -243,7 +260,17 @@ class CaptureSessions:
             found = self._sessions.pop(session_id, None)
         if found is None:
             raise CaptureError(f"no capture session {session_id}", status=404)
+        with found.lock:
+            _stop_auto(found)
         return found
+
+    def close(self) -> None:
+        """Stop the auto mode of every session (the service is stopping)."""
+        with self._lock:
+            sessions = list(self._sessions.values())
+        for session in sessions:
+            with session.lock:
+                _stop_auto(session)
 
     def _newer_pair(self, last_seq: int | None) -> FramePair | None:
         deadline = time.monotonic() + self._wait_s
@@ -259,12 +286,7 @@ class CaptureSessions:
         """Grab the newest pair into the session (503 no camera pairs; 409 session full)."""
         session = self.get(session_id)
         with session.lock:
-            if len(session.kept) >= MAX_PAIRS:
-                raise CaptureError(
-                    f"capture session {session_id} holds {MAX_PAIRS} pairs, the most it takes: "
-                    "finish it",
-                    status=409,
-                )
+            _check_room(session)
             pair = self._newer_pair(session.last_seq)
             if pair is None and self._source() is None:
                 raise CaptureError("no pairs from the cameras yet (see /api/health)", status=503)
@@ -274,17 +296,96 @@ class CaptureSessions:
             else:
                 session.last_seq = pair.seq
                 corners = detect_pair(pair.left, pair.right, session.board)
-                reason = _why_not(corners, session)
-                if not reason:
-                    session.kept.append(KeptPair(pair, corners))
-                result = self._result(session, pair, corners, reason)
+                result = self._keep(session, pair, corners, _why_not(corners, session))
+        self._send(result)
+        return result
+
+    def set_auto(self, session_id: int, on: bool) -> CaptureSession:
+        """Start or stop the session's auto mode (404 no session; 409 session full)."""
+        session = self.get(session_id)
+        with session.lock:
+            if not on:
+                _stop_auto(session)
+            elif session.auto_stop is None:
+                _check_room(session)
+                stop = threading.Event()
+                session.auto_stop = stop
+                thread = threading.Thread(
+                    target=self._auto_loop,
+                    args=(session, stop),
+                    name=f"capture-auto-{session.id}",
+                    daemon=True,
+                )
+                thread.start()
+        return session
+
+    def _auto_loop(self, session: CaptureSession, stop: threading.Event) -> None:
+        previous: PairCorners | None = None
+        seen: int | None = None
+        while not stop.is_set():
+            pair = self._source()
+            if pair is None or pair.seq == seen:
+                stop.wait(_POLL_S)
+                continue
+            seen = pair.seq
+            try:
+                result = self._auto_step(session, stop, pair, previous)
+            except Exception:  # a bug or a library error: say so, keep watching
+                log.exception("capture session %d: the auto mode failed on a pair", session.id)
+                result = None
+            previous = None if result is None else result[0]
+            if result is not None and result[1] is not None:
+                self._send(result[1])
+            stop.wait(AUTO_PERIOD_S)
+
+    def _auto_step(
+        self,
+        session: CaptureSession,
+        stop: threading.Event,
+        pair: FramePair,
+        previous: PairCorners | None,
+    ) -> tuple[PairCorners, GrabResult | None]:
+        corners = detect_pair(pair.left, pair.right, session.board)
+        with session.lock:
+            if stop.is_set():
+                return corners, None
+            session.auto_checked += 1
+            if len(session.kept) >= MAX_PAIRS:
+                _stop_auto(session)
+                return corners, None
+            kept_left = [k.corners.left for k in session.kept if k.corners.left is not None]
+            reason = auto_reason(previous, corners, kept_left, session.board)
+            if reason or _why_not(corners, session):
+                return corners, None
+            session.grabs += 1
+            session.last_seq = pair.seq
+            return corners, self._keep(session, pair, corners, "", auto=True)
+
+    def _keep(
+        self,
+        session: CaptureSession,
+        pair: FramePair,
+        corners: PairCorners,
+        reason: str,
+        *,
+        auto: bool = False,
+    ) -> GrabResult:
+        if not reason:
+            session.kept.append(KeptPair(pair, corners))
+        return self._result(session, pair, corners, reason, auto=auto)
+
+    def _send(self, result: GrabResult) -> None:
         if self._publish is not None:
             self._publish({"type": "capture", "capture": result.to_dict(with_corners=False)})
-        return result
 
     @staticmethod
     def _result(
-        session: CaptureSession, pair: FramePair | None, corners: PairCorners | None, reason: str
+        session: CaptureSession,
+        pair: FramePair | None,
+        corners: PairCorners | None,
+        reason: str,
+        *,
+        auto: bool = False,
     ) -> GrabResult:
         return GrabResult(
             session=session.id,
@@ -298,6 +399,7 @@ class CaptureSessions:
             pairs=len(session.kept),
             coverage=session.coverage(),
             verge_steps=None if pair is None else pair.verge_steps,
+            auto=auto,
         )
 
     def finish(self, session_id: int, store: Store, *, by: str) -> Finished:
@@ -310,6 +412,7 @@ class CaptureSessions:
                     f"stereo calibration needs at least {MIN_PAIRS}: grab more views of the board",
                     status=409,
                 )
+            _stop_auto(session)
             files = dataset_files(session.kept)
             notes = f"capture session {session_id} by {by}: {len(session.kept)} pairs"
             upload = store_folder(store, files, notes=notes)
@@ -320,6 +423,21 @@ class CaptureSessions:
             dataset=upload.dataset_id,
             pairs=upload.pairs,
             verge_steps=positions.pop() if len(positions) == 1 else None,
+        )
+
+
+def _stop_auto(session: CaptureSession) -> None:
+    """Stop the session's auto mode (the caller holds its lock)."""
+    if session.auto_stop is not None:
+        session.auto_stop.set()
+        session.auto_stop = None
+
+
+def _check_room(session: CaptureSession) -> None:
+    if len(session.kept) >= MAX_PAIRS:
+        raise CaptureError(
+            f"capture session {session.id} holds {MAX_PAIRS} pairs, the most it takes: finish it",
+            status=409,
         )
 
 

@@ -75,6 +75,8 @@ class SessionPublic(BaseModel):
     grabs: int
     pairs: int
     min_pairs: int
+    auto: bool
+    auto_checked: int
     coverage: dict[str, CoveragePublic | None]
     kept: list[KeptPublic]
 
@@ -90,7 +92,14 @@ class GrabPublic(BaseModel):
     pairs: int
     coverage: dict[str, CoveragePublic | None]
     verge_steps: list[int] | None
+    auto: bool
     corners: dict[str, list[list[float]] | None]
+
+
+class AutoRequest(BaseModel):
+    """Turn the auto mode on (keep a pair when the board is steady and adds coverage) or off."""
+
+    on: bool = Field(strict=True)
 
 
 class FinishedPublic(BaseModel):
@@ -144,6 +153,17 @@ def grab(session_id: SessionId, user: OperatorUser, sessions: SessionsDep) -> Gr
     """Grab the newest pair: kept when the whole board shows in both images (not an error else)."""
     try:
         return GrabPublic.model_validate(sessions.grab(session_id).to_dict())
+    except CaptureError as exc:
+        raise _http(exc) from None
+
+
+@router.post("/sessions/{session_id}/auto")
+def auto(
+    session_id: SessionId, body: AutoRequest, user: OperatorUser, sessions: SessionsDep
+) -> SessionPublic:
+    """Start or stop the auto mode; its kept pairs are published on the hub (``"auto": true``)."""
+    try:
+        return _session(sessions.set_auto(session_id, body.on).to_dict())
     except CaptureError as exc:
         raise _http(exc) from None
 

@@ -56,6 +56,7 @@ def test_support_may_not_open_grab_finish_or_drop(served: dict[str, Any]) -> Non
         ("POST", "/api/capture/sessions"),
         ("POST", "/api/capture/sessions/1/grab"),
         ("POST", "/api/capture/sessions/1/finish"),
+        ("POST", "/api/capture/sessions/1/auto"),
         ("DELETE", "/api/capture/sessions/1"),
     ):
         response = client.request(method, url, json=SESSION, headers=support)
@@ -84,6 +85,13 @@ def test_bad_input_is_answered_clearly(served: dict[str, Any]) -> None:
     early = client.post(f"/api/capture/sessions/{session['id']}/finish", headers=operator)
     assert early.status_code == 409
     assert f"needs at least {MIN_PAIRS}" in early.json()["detail"]
+    auto_url = f"/api/capture/sessions/{session['id']}/auto"
+    for bad in ({}, {"on": "yes"}, {"on": 1}):
+        assert client.post(auto_url, json=bad, headers=operator).status_code == 422
+    started = client.post(auto_url, json={"on": True}, headers=operator)
+    assert started.status_code == 200 and started.json()["auto"] is True
+    stopped = client.post(auto_url, json={"on": False}, headers=operator)
+    assert stopped.status_code == 200 and stopped.json()["auto"] is False
     dropped = client.delete(f"/api/capture/sessions/{session['id']}", headers=operator)
     assert dropped.status_code == 200 and dropped.json()["id"] == session["id"]
     gone = client.get(f"/api/capture/sessions/{session['id']}", headers=operator)

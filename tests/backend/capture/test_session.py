@@ -13,17 +13,9 @@ from backend.capture.session import MIN_PAIRS, CaptureError, CaptureSessions
 from calib_store import blobs
 from calib_store.db import open_store
 from calib_store.models import Dataset
-from hw.cameras import FramePair, open_source
+from hw.cameras import FramePair
 
 BOARD = ChessBoard(9, 6, 0.034)
-
-
-@pytest.fixture(scope="module")
-def rendered() -> list[FramePair]:
-    """Four pairs of the simulated rig's chessboard, a new pose each."""
-    url = "sim://?target=chessboard&medium=air&scale=0.5&view_every=1"
-    with open_source(url) as source:
-        return [source.read(timeout=60) for _ in range(4)]
 
 
 class Feed:

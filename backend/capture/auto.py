@@ -1,0 +1,59 @@
+"""When the ``auto`` mode of a capture session keeps a pair: the board is steady and adds coverage.
+
+As ROS's calibrator does (``is_slow_moving`` and ``is_good_sample``): the board is **steady** when
+no corner moved more than ``STEADY_PX`` pixels since the previous pair, in either image; a view
+**adds coverage** when its (x, y, size, skew) parameters (``backend.calibration.coverage``) differ
+from those of every kept view by more than ``NOVELTY`` (sum of absolute differences, left image).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from backend.calibration.board import ChessBoard
+from backend.calibration.coverage import view_parameters
+from backend.capture.detection import PairCorners
+
+STEADY_PX = 2.0
+"""Largest corner motion between two pairs of a steady board, pixels."""
+
+NOVELTY = 0.2
+"""Smallest parameter distance of a new view from every kept one (ROS's threshold)."""
+
+
+def _moved_px(before: np.ndarray | None, after: np.ndarray | None) -> float:
+    if before is None or after is None or before.shape != after.shape:
+        return float("inf")
+    return float(np.max(np.linalg.norm(after - before, axis=1)))
+
+
+def auto_reason(
+    previous: PairCorners | None,
+    current: PairCorners,
+    kept_left: Sequence[np.ndarray],
+    board: ChessBoard,
+) -> str:
+    """Why the auto mode does not keep ``current`` ("" = keep it).
+
+    Args:
+        previous: the detection of the pair before, or None.
+        current: this pair's detection.
+        kept_left: (N, 2) float64 pixel corners of the kept views, left image.
+        board: the chessboard.
+    """
+    if not current.both:
+        return "the board is not whole in both images"
+    if previous is None or previous.image_size != current.image_size:
+        return "the board is moving"
+    moved = max(_moved_px(previous.left, current.left), _moved_px(previous.right, current.right))
+    if moved > STEADY_PX:
+        return "the board is moving"
+    assert current.left is not None
+    params = np.array(view_parameters(current.left, board, current.image_size))
+    for corners in kept_left:
+        other = np.array(view_parameters(corners, board, current.image_size))
+        if float(np.abs(params - other).sum()) <= NOVELTY:
+            return "the view adds no coverage"
+    return ""
