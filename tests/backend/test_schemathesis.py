@@ -73,8 +73,9 @@ EXCLUDED = [
 ]
 """Schemathesis checks not run, with the reason for each."""
 
-SHADOWED = {"/api/jobs/uploads"}
-"""Literal paths that a sibling template also matches (``/api/jobs/{job_id}``): a method the
+SHADOWED = {"/api/jobs/uploads", "/api/versions/rollback", "/api/versions/import"}
+"""Literal paths that a sibling template also matches (``/api/jobs/{job_id}``,
+``/api/versions/{version_id}``): a method the
 literal path lacks (GET) goes to the sibling, which refuses ``uploads`` as a job id with a 422
 naming the field, a clear 4xx, where Schemathesis' ``unsupported_method`` wants a 405."""
 

@@ -5,12 +5,12 @@ is its command-line one).
 Reads are open to every user; state changes and imports need ``lab`` (or admin), and the user's
 name goes to the audit log. After an activation, rollback or retirement the live pipeline (when it
 runs) re-reads its calibration before the next pair. Store refusals are one line: 404 for an
-unknown version or rig, 409 for a transition the store refuses, 422 for a file it cannot read.
+unknown version or rig, 409 for a transition the store refuses, 422 for a file it cannot read
+(the documented 422 shape, naming the ``file`` field: ``backend.api.errors.invalid``).
 """
 
 from __future__ import annotations
 
-import datetime
 import io
 import tempfile
 import zipfile
@@ -25,6 +25,7 @@ from fastapi.responses import Response
 from pydantic import BaseModel, Field
 
 from backend.api.deps import CurrentUser, LabUser, StoreDep
+from backend.api.errors import invalid
 from backend.calibration.documents import check_export, export_document, read_document
 from backend.versions import operations
 from calib_store import versions
@@ -67,8 +68,16 @@ class Slot(BaseModel):
     medium: Medium = "air"
 
 
-def _in_transaction(store: Any, work: Callable[[Session], T]) -> T:
-    """Run ``work`` in one store transaction; a ``StoreError`` or ``ValueError`` is a 4xx."""
+def _in_transaction(
+    store: Any, work: Callable[[Session], T], *, field: tuple[str, str] = ("body", "file")
+) -> T:
+    """Run ``work`` in one store transaction; a ``StoreError`` or ``ValueError`` is a 4xx.
+
+    Args:
+        store: the calibration store.
+        work: what to do in the transaction.
+        field: (location, name) a ``ValueError``'s 422 names (the uploaded file, the format).
+    """
     try:
         with store.transaction() as session:
             return work(session)
@@ -78,7 +87,7 @@ def _in_transaction(store: Any, work: Callable[[Session], T]) -> T:
         code = status.HTTP_404_NOT_FOUND if missing else status.HTTP_409_CONFLICT
         raise HTTPException(code, message) from None
     except ValueError as exc:  # FormatError (a bad file, a format the kind cannot take)
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, _first_line(exc)) from None
+        raise invalid(*field, _first_line(exc)) from None
 
 
 def _first_line(exc: BaseException) -> str:
@@ -102,12 +111,9 @@ def list_versions(
     medium: Medium | None = None,
     state: State | None = None,
     method: Method | None = None,
-    since: datetime.datetime | None = None,
     limit: Annotated[int | None, Query(ge=1, le=100_000)] = None,
 ) -> list[dict[str, Any]]:
     """Versions passing the filters, oldest first (``limit``: the newest N of them)."""
-    if since is not None and since.tzinfo is None:
-        since = since.replace(tzinfo=datetime.UTC)
     return _in_transaction(
         store,
         lambda s: operations.list_rows(
@@ -117,7 +123,6 @@ def list_versions(
             medium=medium,
             state=state,
             method=method,
-            since=since,
             limit=limit,
         ),
     )
@@ -177,7 +182,7 @@ def import_version(
             doc = read_document(path, format, medium=medium)
         except ValueError as exc:
             message = _first_line(exc).replace(f"{path.parent}/", "")
-            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, message) from None
+            raise invalid("body", "file", message) from None
         return _in_transaction(
             store,
             lambda s: operations.import_document(
@@ -222,8 +227,9 @@ def _unzip_ros(name: str, data: bytes, base: FsPath) -> None:
         members = {PurePosixPath(i.filename).name: i for i in archive.infolist() if not i.is_dir()}
         missing = sorted(wanted - members.keys())
         if missing:
-            raise HTTPException(
-                status.HTTP_422_UNPROCESSABLE_CONTENT,
+            raise invalid(
+                "body",
+                "file",
                 f"{name}: a zip must hold a ros export ({' and '.join(sorted(wanted))}); "
                 f"missing {', '.join(missing)}",
             )
@@ -299,7 +305,7 @@ def export(
                     archive.write(out / name, arcname=name)
             return buffer.getvalue()
 
-    content = _in_transaction(store, work)
+    content = _in_transaction(store, work, field=("query", "format"))
     return Response(
         content,
         media_type=media_type,

@@ -176,8 +176,9 @@ def test_bad_files_are_one_4xx_and_store_nothing(served: Served) -> None:
     for name, content in bad.items():
         response = _import(served, name, content)
         assert response.status_code == 422, f"{name}: {response.status_code} {response.text}"
-        detail = response.json()["detail"]
-        assert isinstance(detail, str) and "\n" not in detail and "vergecal-import" not in detail
+        [error] = response.json()["detail"]  # one error, naming the file field
+        assert error["loc"] == ["body", "file"], error
+        assert "\n" not in error["msg"] and "vergecal-import" not in error["msg"], error
     assert _import(served, "a.json", _doc_bytes(), medium="water").status_code == 422
     assert _import(served, "big.json", b" " * (4 * 1024 * 1024 + 1)).status_code == 413
     assert _import(served, "a.json", _doc_bytes(), parent="999999").status_code == 404
