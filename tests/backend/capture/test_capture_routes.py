@@ -86,8 +86,9 @@ def test_bad_input_is_answered_clearly(served: dict[str, Any]) -> None:
     assert early.status_code == 409
     assert f"needs at least {MIN_PAIRS}" in early.json()["detail"]
     auto_url = f"/api/capture/sessions/{session['id']}/auto"
-    for bad in ({}, {"on": "yes"}, {"on": 1}):
-        assert client.post(auto_url, json=bad, headers=operator).status_code == 422
+    bad_auto: list[dict[str, Any]] = [{}, {"on": "yes"}, {"on": 1}]
+    for body in bad_auto:
+        assert client.post(auto_url, json=body, headers=operator).status_code == 422
     started = client.post(auto_url, json={"on": True}, headers=operator)
     assert started.status_code == 200 and started.json()["auto"] is True
     stopped = client.post(auto_url, json={"on": False}, headers=operator)
