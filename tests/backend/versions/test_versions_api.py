@@ -18,6 +18,7 @@ from backend.config import Settings
 from calib_store import audit
 from calib_store.db import open_store
 from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
+from tests.backend.calibration.test_verged import write_verged_model
 from tests.backend.service_helpers import app_settings, running_app
 from tests.calib_store.store_docs import stereo_doc
 
@@ -160,6 +161,19 @@ def test_export_each_format_and_import_back(served: Served, tmp_path: Path) -> N
         assert shown["parameters"]["left"]["K"][0][0] == pytest.approx(1610.5), fmt
         assert shown["dataset"] is not None
     assert _get(served, url, params={"format": "pdf"}).status_code == 422
+
+
+def test_a_verged_model_exports_as_json_only(served: Served, tmp_path: Path) -> None:
+    model = write_verged_model(tmp_path / "m.json").read_bytes()
+    version = _import(served, "m.json", model, rig="verged").json()
+    assert (version["kind"], version["verge_steps"]) == ("verged_model", [-3, -2, -1, 0])
+    url = f"/api/versions/{version['id']}/export"
+    assert _get(served, url, params={"format": "json"}).json()["kind"] == "verged_model"
+    for fmt in ("opencv", "ros", "kalibr"):
+        response = _get(served, url, params={"format": fmt})
+        assert response.status_code == 422, response.text
+        [error] = response.json()["detail"]
+        assert error["loc"] == ["query", "format"] and "json only" in error["msg"]
 
 
 def test_bad_files_are_one_4xx_and_store_nothing(served: Served) -> None:
