@@ -12,7 +12,13 @@ from backend.cli.errors import CliError
 def add_parser(commands: Any) -> None:
     """Add ``serve`` to the top-level sub-parser action ``commands``."""
     serve = commands.add_parser(
-        "serve", help="start the dashboard and API (simulated rig by default)"
+        "serve",
+        help="start the dashboard and API (simulated rig by default)",
+        description="Serve the dashboard and the API on http://HOST:PORT with the simulated rig, "
+        "the data under $VERGECAL_DATA_DIR (default ./var). Settings are VERGECAL_* variables "
+        "or a --config file (docs/service.md): VERGECAL_CAMERAS and VERGECAL_SERIAL for real "
+        "hardware, VERGECAL_DATABASE_URL for PostgreSQL, VERGECAL_ADMIN_PASSWORD for the first "
+        "admin (else a random password is printed once on the first start).",
     )
     serve.add_argument("--host", help="address to bind (default 127.0.0.1)")
     serve.add_argument("--port", type=int, help="HTTP port (default 8000)")
