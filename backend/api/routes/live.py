@@ -120,7 +120,7 @@ def live_measure(
     except NoCalibrationError as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
     except MeasurementError as exc:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY, str(exc)) from None
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None
 
 
 @ws_router.websocket("/live")
