@@ -9,13 +9,12 @@ from fastapi import APIRouter, HTTPException, Path, Query
 from pydantic import BaseModel
 
 from backend.api.deps import CurrentUser, OperatorUser
+from backend.api.params import MAX_ID
 from backend.monitor.alarms import AlarmConflictError, AlarmInfo, AlarmNotFoundError
 from backend.monitor.deps import MonitorDep
 from backend.monitor.rules import Rule
 
 router = APIRouter(prefix="/api/alarms", tags=["alarms"])
-
-MAX_ID = 2**31 - 1
 
 
 class AlarmPublic(BaseModel):

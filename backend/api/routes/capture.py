@@ -3,22 +3,20 @@ dataset for a stereo job, or drop."""
 
 from __future__ import annotations
 
-import re
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, HTTPException, Path, Request
 from fastapi import status as http
-from pydantic import BaseModel, Field, field_validator
+from pydantic import BaseModel, Field
 
 from backend.api.deps import CurrentUser, OperatorUser, StoreDep
+from backend.api.params import MAX_ID, BoardText
 from backend.calibration.board import ChessBoard
 from backend.capture.session import CaptureError, CaptureSessions
 
 router = APIRouter(prefix="/api/capture", tags=["capture"])
 
-MAX_ID = 2**31 - 1
 SessionId = Annotated[int, Path(ge=1, le=MAX_ID)]
-BOARD = re.compile(r"^([1-9][0-9]?)x([1-9][0-9]?)$")
 
 
 def get_sessions(request: Request) -> CaptureSessions:
@@ -33,17 +31,9 @@ SessionsDep = Annotated[CaptureSessions, Depends(get_sessions)]
 class SessionCreate(BaseModel):
     """A capture session: board (inner corners ``COLSxROWS``), square (metres), medium."""
 
-    board: str = Field(examples=["9x6"])
+    board: BoardText
     square_m: float = Field(gt=0.0, le=10.0, allow_inf_nan=False)
     medium: Literal["air", "water"] = "air"
-
-    @field_validator("board")
-    @classmethod
-    def _board(cls, value: str) -> str:
-        match = BOARD.match(value)
-        if not match or int(match.group(1)) < 2 or int(match.group(2)) < 2:
-            raise ValueError("board must be inner corners COLSxROWS, each 2-99, e.g. 9x6")
-        return value
 
 
 class CoveragePublic(BaseModel):

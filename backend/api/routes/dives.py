@@ -11,12 +11,12 @@ from pydantic import BaseModel, Field
 from starlette.background import BackgroundTask
 
 from backend.api.deps import CurrentUser, OperatorUser, SettingsDep
+from backend.api.params import MAX_ID
 from backend.monitor.deps import MonitorDep
 from backend.monitor.dives import DiveConflictError, DiveInfo, DiveNotFoundError, EventInfo
 
 router = APIRouter(prefix="/api/dives", tags=["dives"])
 
-MAX_ID = 2**31 - 1
 DiveId = Annotated[int, Path(ge=1, le=MAX_ID)]
 NO_NUL = r"^[^\x00]*$"
 """Text without NUL characters (PostgreSQL refuses them in text columns)."""

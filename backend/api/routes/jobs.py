@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import re
 from pathlib import PurePosixPath
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, File, HTTPException, Path, Query, Request, UploadFile
 from fastapi import status as http
-from pydantic import BaseModel, Field, field_validator
+from pydantic import BaseModel, Field
 
 from backend.api.deps import CurrentUser, OperatorUser, SettingsDep, StoreDep
+from backend.api.params import MAX_ID, BoardText
 from backend.jobs.runner import JobRunner
 from backend.jobs.stereo import StereoInputs
 from backend.jobs.uploads import UploadError, store_files, store_upload
@@ -23,9 +23,7 @@ from hw.cameras.pairs import IMAGE_EXTENSIONS
 
 router = APIRouter(prefix="/api/jobs", tags=["jobs"])
 
-MAX_ID = 2**31 - 1
 JobId = Annotated[int, Path(ge=1, le=MAX_ID)]
-BOARD = re.compile(r"^([1-9][0-9]?)x([1-9][0-9]?)$")
 
 
 def get_runner(request: Request) -> JobRunner:
@@ -55,19 +53,11 @@ class JobCreate(BaseModel):
 
     kind: Literal["stereo"]
     dataset: int = Field(ge=1, le=MAX_ID)
-    board: str = Field(examples=["9x6"])
+    board: BoardText
     square_m: float = Field(gt=0.0, le=10.0, allow_inf_nan=False)
     medium: Literal["air", "water"] = "air"
     verge_steps: int | None = Field(default=None, ge=-10000, le=10000, strict=True)
     rig: str | None = Field(default=None, min_length=1, max_length=120, pattern=r"^[^\x00]*$")
-
-    @field_validator("board")
-    @classmethod
-    def _board(cls, value: str) -> str:
-        match = BOARD.match(value)
-        if not match or int(match.group(1)) < 2 or int(match.group(2)) < 2:
-            raise ValueError("board must be inner corners COLSxROWS, each 2-99, e.g. 9x6")
-        return value
 
 
 class JobPublic(BaseModel):

@@ -26,6 +26,7 @@ from pydantic import BaseModel, Field
 
 from backend.api.deps import CurrentUser, LabUser, StoreDep
 from backend.api.errors import invalid
+from backend.api.params import MAX_ID
 from backend.calibration.documents import check_export, export_document, read_document
 from backend.versions import operations
 from calib_store import versions
@@ -37,7 +38,6 @@ if TYPE_CHECKING:
 
 router = APIRouter(prefix="/api/versions", tags=["versions"])
 
-MAX_ID = 2**31 - 1
 VersionId = Annotated[int, Path(ge=1, le=MAX_ID)]
 Kind = Literal["intrinsics", "stereo", "verged_model", "underwater", "distance_curve"]
 Medium = Literal["air", "water"]
