@@ -6,34 +6,13 @@ import argparse
 import datetime
 import json
 import os
-import subprocess
 import sys
 import tempfile
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 from backend.cli.errors import CliError
-
-
-def code_version() -> str:
-    """The installed vergecal version plus the git commit of the checkout, if there is one."""
-    try:
-        version = metadata.version("vergecal")
-    except metadata.PackageNotFoundError:
-        version = "unknown"
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return version
-    return f"{version}+g{commit}"
+from backend.provenance import code_version
 
 
 def run_record() -> dict[str, Any]:

@@ -706,7 +706,7 @@ def _refuse_overwrite(out: Path, fmt: str) -> None:
 
 def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
     from backend.calibration.documents import read_document
-    from backend.cli.outputs import code_version
+    from backend.provenance import code_version
     from backend.versions import operations
     from calib_store.formats import ros
 

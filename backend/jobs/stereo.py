@@ -25,7 +25,7 @@ from backend.calibration import (
 )
 from backend.calibration.board import ChessBoard
 from backend.calibration.documents import document_from_dict
-from backend.cli.outputs import code_version
+from backend.provenance import code_version
 from calib_store import blobs, jobs, versions
 from calib_store.db import Store
 from calib_store.models import Dataset

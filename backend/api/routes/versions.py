@@ -168,7 +168,7 @@ def import_version(
     notes: Annotated[str, Form(max_length=4000, pattern=r"^[^\x00]*$")] = "",
 ) -> dict[str, Any]:
     """Validate a calibration file and store it as a draft (422 a bad file, nothing stored)."""
-    from backend.cli.outputs import code_version
+    from backend.provenance import code_version
 
     name = PurePosixPath(file.filename or "upload").name or "upload"
     data = file.file.read(IMPORT_MAX_BYTES + 1)
