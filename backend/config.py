@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import difflib
+import re
 from pathlib import Path
 from typing import Literal
 
@@ -96,9 +98,56 @@ class Settings(BaseSettings):
         return value
 
 
+class ConfigFileError(ValueError):
+    """A ``--config`` file that cannot be used: missing, unreadable, a bad line or unknown key."""
+
+
+_CONFIG_LINE = re.compile(r"^(?:export\s+)?([A-Za-z_][A-Za-z0-9_]*)\s*=")
+
+
+def check_config_file(path: Path) -> None:
+    """Refuse an env-style settings file that is missing, malformed or names an unknown setting.
+
+    The file holds ``VERGECAL_NAME=value`` lines (``export`` before the name is allowed), blank
+    lines and ``#`` comments. Values are checked by ``Settings`` itself.
+
+    Raises:
+        ConfigFileError: one line naming the file, the line number and, for a misspelt key, the
+            nearest valid one (``VERGECAL_CAMERA`` -> ``VERGECAL_CAMERAS``).
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigFileError(f"config file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigFileError(f"config file {path} cannot be read: {exc}") from None
+    known = [f"VERGECAL_{name.upper()}" for name in Settings.model_fields]
+    for number, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        match = _CONFIG_LINE.match(stripped)
+        if match is None:
+            raise ConfigFileError(f"{path}:{number}: expected VERGECAL_NAME=value, got {line!r}")
+        key = match.group(1)
+        if key not in known:
+            guess = (
+                key.upper() if key.upper().startswith("VERGECAL_") else f"VERGECAL_{key.upper()}"
+            )
+            nearest = difflib.get_close_matches(guess, known, n=1, cutoff=0.6)
+            hint = f" (did you mean {nearest[0]}?)" if nearest else ""
+            raise ConfigFileError(f"{path}:{number}: unknown setting {key}{hint}")
+
+
 def load_settings(config_file: Path | None = None, **overrides: object) -> Settings:
-    """Settings from the environment, an optional env-style ``config_file``, then ``overrides``."""
+    """Settings from the environment, an optional env-style ``config_file``, then ``overrides``.
+
+    Raises:
+        ConfigFileError: ``check_config_file`` refused the file.
+        pydantic.ValidationError: a value is bad (the error's ``loc`` names the setting).
+    """
     if config_file is not None:
+        check_config_file(config_file)
         base = Settings(_env_file=config_file)  # type: ignore[call-arg]
     else:
         base = Settings()

@@ -4,7 +4,10 @@
 (``hw.serial``), or, by default, the simulated rig and the firmware simulator on a
 pseudo-terminal, wired together so the simulated cameras turn when the simulated steppers do.
 Hardware that is missing or broken never stops the service: each part records what is wrong
-(``status()``) and keeps retrying.
+and what to check (``status()``, ``backend.hardware_checks``) and keeps retrying; a watcher
+thread logs one line each time a part breaks or works again. A malformed URL is a configuration
+error instead: the camera thread reports it and stops trying (``vergecal serve`` refuses it
+before the app starts).
 """
 
 from __future__ import annotations
@@ -17,6 +20,13 @@ from dataclasses import dataclass
 import cv2
 
 from backend.config import SIMULATED, Settings
+from backend.hardware_checks import (
+    SILENT_AFTER_S,
+    camera_problem,
+    check_serial_url,
+    port_problem,
+    silent_problem,
+)
 from hw.cameras import FramePair, open_source
 from hw.cameras.base import SourceClosed, SourceError, StereoSource
 from hw.serial.errors import LinkDown
@@ -30,6 +40,8 @@ log = logging.getLogger(__name__)
 
 CAMERA_RETRY_S = 2.0
 STALE_AFTER_S = 5.0
+WATCH_INTERVAL_S = 0.5
+"""The watcher thread looks at each part this often, seconds."""
 JPEG_QUALITY = 85
 
 
@@ -58,9 +70,15 @@ class RigRuntime:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._latest: FramePair | None = None
-        self._camera_status = PartStatus(False, f"{settings.cameras}: not started")
+        self._camera_status = PartStatus(False, f"{settings.cameras}: opening")
         self._serial_status = PartStatus(False, f"{settings.serial}: not started")
+        self._serial_problem = ""
+        self._rx_seen = -1
+        self._rx_since = time.monotonic()
+        self._was_connected = False
+        self._logged: dict[str, PartStatus] = {}
         self._camera_thread: threading.Thread | None = None
+        self._watch_thread: threading.Thread | None = None
         self._pty: PtyServer | None = None
         self.link: SerialLink | None = None
         self.stepper: StepperController | None = None
@@ -74,12 +92,17 @@ class RigRuntime:
         thread = threading.Thread(target=self._camera_loop, name="cameras", daemon=True)
         thread.start()
         self._camera_thread = thread
+        self._watch_thread = threading.Thread(
+            target=self._watch_loop, name="rig watch", daemon=True
+        )
+        self._watch_thread.start()
 
     def stop(self) -> None:
         """Stop the camera thread, the link and the simulator (if any)."""
         self._stop.set()
-        if self._camera_thread is not None:
-            self._camera_thread.join(timeout=5)
+        for thread in (self._camera_thread, self._watch_thread):
+            if thread is not None:
+                thread.join(timeout=5)
         if self.link is not None:
             self.link.close()
         if self._pty is not None:
@@ -92,8 +115,15 @@ class RigRuntime:
                 self._pty = PtyServer(FirmwareSim())
                 self._pty.start()
                 url = self._pty.device_path
+            else:
+                check_serial_url(url)
         except OSError as exc:
             self._serial_status = PartStatus(False, f"firmware simulator: {exc}")
+            return
+        except ValueError as exc:  # a malformed URL: nothing to retry
+            self._serial_status = PartStatus(
+                False, f"{url}: configuration error: {exc}; fix VERGECAL_SERIAL and restart"
+            )
             return
         link = SerialLink(url)
         try:
@@ -101,8 +131,8 @@ class RigRuntime:
             label = "firmware simulator" if self._pty is not None else url
             self._serial_status = PartStatus(True, f"{label} on {url}")
         except LinkDown as exc:  # a missing port must not stop the service: keep trying
-            log.warning("canister controller unavailable: %s", exc)
-            self._serial_status = PartStatus(False, f"{url}: {exc}")
+            self._serial_problem = str(exc)
+            self._serial_status = PartStatus(False, port_problem(url, str(exc)))
             link = SerialLink(url)
             link.start(require_port=False)
         self.link = link
@@ -131,14 +161,41 @@ class RigRuntime:
                         with self._lock:
                             self._latest = pair
             except SourceClosed:
-                self._camera_status = PartStatus(False, f"{url}: the source ended")
-            except (SourceError, ValueError, OSError) as exc:
-                log.warning("cameras: %s", exc)
-                self._camera_status = PartStatus(False, f"{url}: {exc}")
+                self._camera_status = PartStatus(False, camera_problem(url, "the source ended"))
+            except ValueError as exc:  # a malformed URL or option: waiting will not fix it
+                self._camera_status = PartStatus(
+                    False, f"{url}: configuration error: {exc}; fix VERGECAL_CAMERAS and restart"
+                )
+                return
+            except (SourceError, OSError) as exc:
+                self._camera_status = PartStatus(False, camera_problem(url, str(exc)))
             except Exception as exc:  # a bug or a library error: report it, never die silently
                 log.exception("camera source failed")
-                self._camera_status = PartStatus(False, f"{url}: {type(exc).__name__}: {exc}")
+                reason = f"{type(exc).__name__}: {exc}"
+                self._camera_status = PartStatus(False, camera_problem(url, reason))
             self._stop.wait(CAMERA_RETRY_S)
+
+    # -- the watcher ------------------------------------------------------------------------------
+
+    def _watch_loop(self) -> None:
+        while True:
+            self._log_changes(self.status())
+            if self._stop.wait(WATCH_INTERVAL_S):
+                return
+
+    def _log_changes(self, parts: dict[str, PartStatus]) -> None:
+        """One log line when a part breaks, works again or is broken another way."""
+        for name, part in parts.items():
+            if part.detail.endswith(": opening"):
+                continue  # the camera thread has not tried yet
+            before = self._logged.get(name)
+            if before is not None and before.ok == part.ok and _kind(before) == _kind(part):
+                continue
+            self._logged[name] = part
+            if part.ok:
+                log.info("%s: ok (%s)", name, part.detail)
+            else:
+                log.warning("%s: %s", name, part.detail)
 
     # -- what routes ask --------------------------------------------------------------------------
 
@@ -158,15 +215,39 @@ class RigRuntime:
 
     def status(self) -> dict[str, PartStatus]:
         """Health of each part: ``cameras`` and ``controller``."""
-        serial = self._serial_status
-        if self.link is not None:
-            if self.link.connected and not serial.ok:
-                serial = self._serial_status = PartStatus(True, self.link.url)
-            elif not self.link.connected and serial.ok:
-                serial = PartStatus(False, f"{serial.detail}: disconnected, reconnecting")
         camera = self._camera_status
         pair = self.latest_pair()
         age_s = time.time() - pair.t_left if pair is not None else 0.0
         if camera.ok and age_s > STALE_AFTER_S:
             camera = PartStatus(False, f"{camera.detail}: no frame for {age_s:.0f} s")
-        return {"cameras": camera, "controller": serial}
+        return {"cameras": camera, "controller": self._controller_status()}
+
+    def _controller_status(self) -> PartStatus:
+        """The link's state: open and answering, open and silent (not the controller), or down."""
+        link = self.link
+        if link is None:
+            return self._serial_status
+        with self._lock:
+            now = time.monotonic()
+            connected = link.connected
+            stats = link.stats
+            if connected and (not self._was_connected or stats.lines_rx != self._rx_seen):
+                self._rx_seen, self._rx_since = stats.lines_rx, now
+            self._was_connected = connected
+            silent_s = now - self._rx_since
+        if not connected:
+            if self._serial_status.ok:
+                self._serial_problem = "disconnected, reconnecting"
+            reason = self._serial_problem or "not connected"
+            return PartStatus(False, port_problem(link.url, reason))
+        if silent_s > SILENT_AFTER_S:
+            bad = stats.bad_total
+            return PartStatus(False, silent_problem(link.url, silent_s=silent_s, bad_lines=bad))
+        if not self._serial_status.ok:
+            self._serial_status = PartStatus(True, link.url)
+        return self._serial_status
+
+
+def _kind(part: PartStatus) -> str:
+    """A part's detail without its numbers: what a change of must be logged."""
+    return "".join(c for c in part.detail if not c.isdigit())

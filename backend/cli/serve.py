@@ -22,27 +22,46 @@ def add_parser(commands: Any) -> None:
     )
     serve.add_argument("--host", help="address to bind (default 127.0.0.1)")
     serve.add_argument("--port", type=int, help="HTTP port (default 8000)")
-    serve.add_argument("--config", type=Path, help="env-style file of VERGECAL_* settings")
+    serve.add_argument(
+        "--config",
+        type=Path,
+        help="env-style file of VERGECAL_* settings (config/real-rig.env is an example); "
+        "VERGECAL_* variables in the environment take precedence",
+    )
+    serve.add_argument(
+        "--check",
+        action="store_true",
+        help="try the cameras and the controller once, print a table and exit "
+        "(0: both work, 1: not) without serving",
+    )
     serve.set_defaults(run=run_serve)
 
 
 def run_serve(args: argparse.Namespace) -> int:
-    """Run uvicorn on the application until interrupted."""
-    if args.config is not None and not args.config.is_file():
-        raise CliError(f"config file {args.config} does not exist")
+    """Run uvicorn on the application until interrupted (or, with ``--check``, probe the rig)."""
     if args.port is not None and not 0 < args.port < 65536:
         raise CliError(f"port {args.port} is not between 1 and 65535")
     import uvicorn
     from pydantic import ValidationError
 
-    from backend.config import load_settings
-    from backend.main import create_app
-    from backend.monitor.rules import RulesError
+    from backend.config import ConfigFileError, load_settings
+    from backend.hardware_checks import ConfigError, check_urls
 
     try:
         settings = load_settings(args.config, host=args.host, port=args.port)
+    except ConfigFileError as exc:
+        raise CliError(str(exc)) from None
     except ValidationError as exc:
         raise CliError(f"bad settings: {_one_line(exc)}") from exc
+    try:
+        check_urls(settings)
+    except ConfigError as exc:
+        raise CliError(f"bad settings: {exc}") from None
+    if args.check:
+        return _run_check(settings)
+    from backend.main import create_app
+    from backend.monitor.rules import RulesError
+
     _check_free(settings.host, settings.port)
     _check_key_file(settings)
     if not (settings.frontend_dir / "index.html").is_file():
@@ -51,8 +70,39 @@ def run_serve(args: argparse.Namespace) -> int:
         app = create_app(settings)
     except RulesError as exc:
         raise CliError(str(exc)) from exc
+    _log_to_console()
     uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
     return 0
+
+
+def _log_to_console() -> None:
+    """Send vergecal's own log lines (``backend``, ``hw``, ``calib_store``; INFO and up) to stderr.
+
+    Uvicorn configures only its own loggers; without this, only warnings reach the console and
+    without their level (e.g. a part of the rig working again would not be seen).
+    """
+    import logging
+    import sys
+
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(levelname)s:  %(name)s: %(message)s"))
+    for name in ("backend", "hw", "calib_store"):
+        logger = logging.getLogger(name)
+        logger.addHandler(handler)
+        logger.setLevel(logging.INFO)
+        logger.propagate = False
+
+
+def _run_check(settings: Any) -> int:
+    """Print a ``part  ok  detail`` table of one try of each part; 0 if all work, else 1."""
+    from backend.hardware_checks import probe
+
+    results = probe(settings)
+    width = max(len(r.part) for r in results)
+    print(f"{'part':<{width}}  ok   detail")
+    for r in results:
+        print(f"{r.part:<{width}}  {'yes' if r.ok else 'NO ':<3}  {r.detail}")
+    return 0 if all(r.ok for r in results) else 1
 
 
 _SECRET_SETTINGS = frozenset({"VERGECAL_SECRET_KEY", "VERGECAL_ADMIN_PASSWORD"})

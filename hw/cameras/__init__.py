@@ -26,6 +26,7 @@ __all__ = [
     "SourceClosed",
     "SourceError",
     "StereoSource",
+    "check_url",
     "find_pairs",
     "open_source",
     "register_scheme",
@@ -63,6 +64,25 @@ def open_source(url: str, **kwargs: Any) -> StereoSource:
         ValueError: malformed URL, unknown scheme, unknown or bad option.
         SourceError: the URL is fine but the source cannot be opened.
     """
+    parsed, module = _backend(url)
+    source: StereoSource = module.open_url(parsed, **kwargs)
+    return source
+
+
+def check_url(url: str) -> None:
+    """Check ``url`` as ``open_source`` would, without opening any camera or building a rig.
+
+    Raises:
+        ValueError: malformed URL, unknown scheme, unknown or bad option (the errors
+            ``open_source`` raises before it touches a device).
+    """
+    parsed, module = _backend(url)
+    checker = getattr(module, "check_url", None)
+    if checker is not None:
+        checker(parsed)
+
+
+def _backend(url: str) -> tuple[SourceUrl, Any]:
     parsed = SourceUrl.parse(url)
     module_name = SCHEMES.get(parsed.scheme)
     if module_name is None:
@@ -70,6 +90,4 @@ def open_source(url: str, **kwargs: Any) -> StereoSource:
         raise ValueError(
             f"unknown camera source scheme {parsed.scheme}:// in {url!r} (known: {known})"
         )
-    module = importlib.import_module(module_name)
-    source: StereoSource = module.open_url(parsed, **kwargs)
-    return source
+    return parsed, importlib.import_module(module_name)

@@ -135,6 +135,17 @@ class FolderSource(StereoSource):
 
 def open_url(url: SourceUrl, **kwargs: Any) -> FolderSource:
     """``file://DIR?fps=&loop=&skip_bad=`` -> ``FolderSource`` (keyword arguments override)."""
+    directory, options = _parse(url)
+    options.update(kwargs)
+    return FolderSource(directory, url=url.url, **options)
+
+
+def check_url(url: SourceUrl) -> None:
+    """Raise ``ValueError`` if ``open_url`` would refuse ``url`` as malformed; opens nothing."""
+    _parse(url)
+
+
+def _parse(url: SourceUrl) -> tuple[str, dict[str, Any]]:
     url.check_options(OPTIONS)
     directory = url.single_target(what="folder path")
     options: dict[str, Any] = {
@@ -143,5 +154,4 @@ def open_url(url: SourceUrl, **kwargs: Any) -> FolderSource:
         "skip_bad": url.get_bool("skip_bad", False),
         "timeout_s": url.get_float("timeout", DEFAULT_TIMEOUT_S, minimum=1e-3),
     }
-    options.update(kwargs)
-    return FolderSource(directory, url=url.url, **options)
+    return directory, options

@@ -217,6 +217,18 @@ def _device_id(aravis: Any, target: str) -> str:
 
 def open_url(url: SourceUrl, **kwargs: Any) -> AravisSource:
     """``aravis://LEFT,RIGHT?...`` -> ``AravisSource``; ``SourceError`` if Aravis is missing."""
+    left, right, options = _parse(url)
+    options.update(kwargs)
+    aravis = _aravis()
+    return AravisSource(_device_id(aravis, left), _device_id(aravis, right), url=url.url, **options)
+
+
+def check_url(url: SourceUrl) -> None:
+    """Raise ``ValueError`` if ``open_url`` would refuse ``url`` as malformed; opens nothing."""
+    _parse(url)
+
+
+def _parse(url: SourceUrl) -> tuple[str, str, dict[str, Any]]:
     url.check_options(OPTIONS)
     left, right = url.split_targets(2, what="Aravis device ids or indices")
     exposure = url.get_float("exposure_us", -1.0)
@@ -233,6 +245,4 @@ def open_url(url: SourceUrl, **kwargs: Any) -> AravisSource:
         "fps": url.get_float("fps", 0.0, minimum=0.0),
         "timeout_s": url.get_float("timeout", DEFAULT_TIMEOUT_S, minimum=1e-3),
     }
-    options.update(kwargs)
-    aravis = _aravis()
-    return AravisSource(_device_id(aravis, left), _device_id(aravis, right), url=url.url, **options)
+    return left, right, options

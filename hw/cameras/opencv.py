@@ -406,6 +406,17 @@ def _specs(url: SourceUrl, api: int) -> tuple[CameraSpec, CameraSpec]:
 def open_url(url: SourceUrl, **kwargs: Any) -> OpenCvSource:
     """``v4l2://``, ``video://`` or ``opencv://`` -> ``OpenCvSource`` (keyword arguments override
     the URL's options; ``capture_factory=`` and ``settings=`` only as keyword arguments)."""
+    left, right, options = _parse(url)
+    options.update(kwargs)
+    return OpenCvSource(left, right, url=url.url, **options)
+
+
+def check_url(url: SourceUrl) -> None:
+    """Raise ``ValueError`` if ``open_url`` would refuse ``url`` as malformed; opens nothing."""
+    _parse(url)
+
+
+def _parse(url: SourceUrl) -> tuple[CameraSpec, CameraSpec, dict[str, Any]]:
     known = (*OPTIONS, "left", "right") if url.scheme == "opencv" else OPTIONS
     url.check_options(known)
     api = APIS[url.get_choice("api", APIS, "any")]
@@ -426,5 +437,4 @@ def open_url(url: SourceUrl, **kwargs: Any) -> OpenCvSource:
             width or None, height or None, fourcc, None, buffersize or None
         ),
     }
-    options.update(kwargs)
-    return OpenCvSource(left, right, url=url.url, **options)
+    return left, right, options

@@ -136,26 +136,40 @@ def _verge_steps(url: SourceUrl) -> tuple[int, int] | None:
     return (values[0], values[-1])
 
 
+def check_url(url: SourceUrl) -> None:
+    """Raise ``ValueError`` if ``open_url`` would refuse ``url`` as malformed; builds no rig."""
+    _parse(url)
+
+
+def _parse(
+    url: SourceUrl,
+) -> tuple[dict[str, Any], tuple[int, int] | None, dict[str, Any]]:
+    """(``SimRig`` keyword arguments, start position, ``SimSource`` options) of ``url``."""
+    url.check_options(OPTIONS)
+    if url.targets.strip():
+        raise ValueError(f"{url.url!r}: sim:// takes options only, e.g. sim://?target=scene")
+    rig_options: dict[str, Any] = {
+        "medium": url.get_choice("medium", MEDIA, "air"),
+        "target": url.get_choice("target", TARGETS, "scene"),
+        "seed": url.get_int("seed", 0),
+        "image_scale": url.get_float("scale", 1.0, minimum=1e-3),
+        "supersample": url.get_int("supersample", 1, minimum=1),
+    }
+    options: dict[str, Any] = {
+        "fps": url.get_float("fps", 0.0, minimum=0.0),
+        "view_every": url.get_int("view_every", 0, minimum=0),
+        "timeout_s": url.get_float("timeout", DEFAULT_TIMEOUT_S, minimum=1e-3),
+    }
+    return rig_options, _verge_steps(url), options
+
+
 def open_url(url: SourceUrl, **kwargs: Any) -> SimSource:
     """``sim://?...`` -> ``SimSource`` over a new ``hw.sim.SimRig``.
 
     Keyword arguments: ``steps`` (callback), ``sim_rig`` (use this rig instead of making one;
     then the rig options of the URL must be absent), and any ``SimSource`` argument.
     """
-    url.check_options(OPTIONS)
-    if url.targets.strip():
-        raise ValueError(f"{url.url!r}: sim:// takes options only, e.g. sim://?target=scene")
-    target = url.get_choice("target", TARGETS, "scene")
-    medium = url.get_choice("medium", MEDIA, "air")
-    scale = url.get_float("scale", 1.0, minimum=1e-3)
-    supersample = url.get_int("supersample", 1, minimum=1)
-    seed = url.get_int("seed", 0)
-    start = _verge_steps(url)
-    options: dict[str, Any] = {
-        "fps": url.get_float("fps", 0.0, minimum=0.0),
-        "view_every": url.get_int("view_every", 0, minimum=0),
-        "timeout_s": url.get_float("timeout", DEFAULT_TIMEOUT_S, minimum=1e-3),
-    }
+    rig_options, start, options = _parse(url)
     rig = kwargs.pop("sim_rig", None)
     if rig is None:
         from hw.sim import SimRig
@@ -163,14 +177,7 @@ def open_url(url: SourceUrl, **kwargs: Any) -> SimSource:
 
         try:
             description = load_rig(url.get_str("rig"))
-            rig = SimRig(
-                description,
-                medium=medium,
-                target=target,
-                seed=seed,
-                image_scale=scale,
-                supersample=supersample,
-            )
+            rig = SimRig(description, **rig_options)
         except (OSError, ValueError) as exc:
             raise SourceError(f"{url.url}: cannot set up the simulated rig: {exc}") from exc
     elif set(url.options) & {"target", "medium", "scale", "supersample", "seed", "rig"}:

@@ -6,90 +6,17 @@ import json
 import os
 import socket
 import subprocess
-import sys
 import time
-import urllib.error
-import urllib.request
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
-VERGECAL = str(Path(sys.executable).with_name("vergecal"))
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-ADMIN_PASSWORD = "serve-test-admin"
-"""The first admin's password of the served store (``VERGECAL_ADMIN_PASSWORD``)."""
-
-
-def _get(url: str, token: str | None = None) -> tuple[int, bytes]:
-    headers = {"Authorization": f"Bearer {token}"} if token else {}
-    try:
-        with urllib.request.urlopen(
-            urllib.request.Request(url, headers=headers), timeout=5
-        ) as response:
-            return response.status, response.read()
-    except urllib.error.HTTPError as exc:
-        return exc.code, exc.read()
-
-
-@contextmanager
-def serving(tmp_path: Path, **env: str) -> Iterator[str]:
-    """Run ``vergecal serve`` on a free port until the block ends; yields the base URL."""
-    port = _free_port()
-    environment = {
-        **os.environ,
-        "VERGECAL_DATA_DIR": str(tmp_path / "var"),
-        "VERGECAL_ADMIN_PASSWORD": ADMIN_PASSWORD,
-        **env,
-    }
-    log = (tmp_path / "serve.log").open("w")
-    proc = subprocess.Popen(
-        [VERGECAL, "serve", "--port", str(port)], env=environment, stdout=log, stderr=log
-    )
-    base = f"http://127.0.0.1:{port}"
-    try:
-        for _ in range(600):
-            try:
-                if _get(base + "/api/health")[0] == 200:
-                    break
-            except OSError:
-                pass
-            assert proc.poll() is None, (tmp_path / "serve.log").read_text()
-            time.sleep(0.1)
-        yield base
-    finally:
-        proc.terminate()
-        proc.wait(timeout=20)
-        log.close()
-
-
-def _login(base: str) -> str:
-    """A token of the first admin."""
-    body = json.dumps({"username": "admin", "password": ADMIN_PASSWORD}).encode()
-    request = urllib.request.Request(
-        base + "/api/auth/login", data=body, headers={"Content-Type": "application/json"}
-    )
-    with urllib.request.urlopen(request, timeout=10) as response:
-        return str(json.loads(response.read())["access_token"])
-
-
-def _wait_for(base: str, path: str, token: str | None = None) -> bytes:
-    for _ in range(300):
-        status, body = _get(base + path, token)
-        if status == 200:
-            return body
-        time.sleep(0.1)
-    raise AssertionError(f"{path} never answered 200 (last {status}: {body[:200]!r})")
+from tests.backend.serve_process import VERGECAL, serving
+from tests.backend.serve_process import get as _get
+from tests.backend.serve_process import login as _login
+from tests.backend.serve_process import wait_for as _wait_for
 
 
 @pytest.mark.slow
@@ -130,7 +57,7 @@ def test_serve_with_missing_hardware_still_answers_and_says_why(tmp_path: Path) 
         assert "no-such-port" in health["parts"]["controller"]["detail"]
         for _ in range(100):
             cameras = json.loads(_wait_for(base, "/api/health"))["parts"]["cameras"]
-            if "not started" not in cameras["detail"]:
+            if not cameras["detail"].endswith(": opening"):
                 break
             time.sleep(0.1)
         assert not cameras["ok"] and "no-such-folder" in cameras["detail"]
