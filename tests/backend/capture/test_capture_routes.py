@@ -1,35 +1,37 @@
-"""The issue's story through the real app on a real port: capture a chessboard session from the
+"""Capture sessions through the real app on a real port: capture a chessboard session from the
 simulated rig, finish it into a dataset, run a stereo job on it, activate the draft as a lab
-user, and see the live pipeline use the new version. Roles and bad input of the capture routes.
-
-The simulated chessboard target moves to a new pose on every pair (``view_every=1`` in the URL),
-so each grab sees the board in a different pose.
+user, and see the live pipeline use the new version (the steps of ``tests/backend/story_steps``;
+the whole story with moves and alarms is ``tests/backend/test_story.py``). Roles and bad input of
+the capture routes.
 """
 
 from __future__ import annotations
 
-import json
-import time
 from collections.abc import Iterator
 from typing import Any
 
 import httpx
 import pytest
-from websockets.sync.client import connect
 
 from backend.capture.session import MIN_PAIRS
 from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
-from tests.backend.jobs.jobs_app import HANG_S, wait_job
 from tests.backend.service_helpers import app_settings, running_app
+from tests.backend.story_steps import (
+    CHESSBOARD_CAMERAS,
+    KEEP,
+    SESSION,
+    activate,
+    finish_session,
+    finished_job,
+    grab_until_kept,
+    open_session,
+    start_stereo_job,
+    wait_for_cameras,
+    wait_pipeline_uses,
+)
+from tests.backend.ws_clients import WsReader, ws_url
 
 pytestmark = pytest.mark.slow
-
-CAMERAS = "sim://?target=chessboard&medium=air&scale=0.5&fps=5&view_every=1"
-SESSION = {"board": "9x6", "square_m": 0.034, "medium": "air"}
-"""The simulated rig's board (``hw.sim.scenes.Board``): 9x6 inner corners, 34 mm squares."""
-
-KEEP = 6
-"""Pairs the story keeps before finishing."""
 
 
 @pytest.fixture(scope="module")
@@ -38,16 +40,11 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]
     settings = app_settings(
         tmp_path_factory.mktemp("capture"),
         admin_password=ADMIN_PASSWORD,
-        cameras=CAMERAS,
+        cameras=CHESSBOARD_CAMERAS,
         medium="air",
     )
     with running_app(settings) as base, httpx.Client(base_url=base, timeout=60) as client:
         yield {"base": base, "client": client, "roles": role_headers(client)}
-
-
-def _total(coverage: dict[str, Any] | None) -> float:
-    assert coverage is not None
-    return float(coverage["x"] + coverage["y"] + coverage["size"] + coverage["skew"])
 
 
 def test_support_may_not_open_grab_finish_or_drop(served: dict[str, Any]) -> None:
@@ -101,77 +98,22 @@ def test_bad_input_is_answered_clearly(served: dict[str, Any]) -> None:
 
 def test_capture_calibrate_activate_and_the_pipeline_switches(served: dict[str, Any]) -> None:
     client, roles = served["client"], served["roles"]
-    operator, lab = roles["operator"], roles["lab"]
-    opened = client.post("/api/capture/sessions", json=SESSION, headers=operator)
-    assert opened.status_code == 201, opened.text
-    session = opened.json()
-    assert session["pairs"] == 0 and session["coverage"] == {"left": None, "right": None}
-    token = operator["Authorization"].removeprefix("Bearer ")
-    ws_url = served["base"].replace("http://", "ws://") + f"/api/ws/telemetry?token={token}"
-    deadline = time.monotonic() + HANG_S
-    while client.get("/api/rig/frames/left.jpg", headers=operator).status_code != 200:
-        assert time.monotonic() < deadline, "the simulated cameras never gave a pair"
-        time.sleep(0.1)
-    grabs: list[dict[str, Any]] = []
-    with connect(ws_url) as websocket:
-        assert json.loads(websocket.recv(timeout=HANG_S))["type"] == "hello"
-        while sum(g["kept"] for g in grabs) < KEEP:
-            assert len(grabs) < 4 * KEEP, [g["reason"] for g in grabs]
-            response = client.post(f"/api/capture/sessions/{session['id']}/grab", headers=operator)
-            assert response.status_code == 200, response.text
-            grabs.append(response.json())
-        published: list[dict[str, Any]] = []
-        while len(published) < len(grabs):
-            message = json.loads(websocket.recv(timeout=HANG_S))
-            if message["type"] == "capture":
-                published.append(message["capture"])
-    assert [p["seq"] for p in published] == [g["seq"] for g in grabs]
-    seqs = [g["seq"] for g in grabs]
-    assert len(set(seqs)) == len(seqs), seqs  # every grab is a newer pair
-    kept = [g for g in grabs if g["kept"]]
-    for grab in kept:
-        assert grab["found"] == {"left": True, "right": True} and grab["reason"] == ""
-        assert len(grab["corners"]["left"]) == 54 and len(grab["corners"]["right"]) == 54
-    for grab in grabs:
-        if not grab["kept"]:
-            assert "board is not whole" in grab["reason"]
-    totals = [_total(g["coverage"]["left"]) for g in kept]
-    assert totals == sorted(totals) and totals[-1] > totals[0], totals
+    operator = roles["operator"]
+    session = open_session(client, operator)
+    wait_for_cameras(client, operator)
+    with WsReader(ws_url(served["base"], "/api/ws/telemetry", operator)) as telemetry:
+        telemetry.wait(lambda m: m["type"] == "hello")
+        grabs = grab_until_kept(client, operator, session["id"])
+        telemetry.wait(lambda m: m["type"] == "capture" and m["capture"]["seq"] == grabs[-1]["seq"])
+        published = telemetry.of_type("capture")
+    assert [p["capture"]["seq"] for p in published] == [g["seq"] for g in grabs]
     state = client.get(f"/api/capture/sessions/{session['id']}", headers=roles["support"]).json()
     assert state["pairs"] == KEEP and state["grabs"] == len(grabs)
     assert state["coverage"]["right"] is not None and "low" in state["coverage"]["right"]
 
-    finished = client.post(f"/api/capture/sessions/{session['id']}/finish", headers=operator)
-    assert finished.status_code == 201, finished.text
-    done = finished.json()
-    assert len(done["pairs"]) == KEEP and done["verge_steps"] == 0
-    job = client.post(
-        "/api/jobs",
-        json={"kind": "stereo", "dataset": done["dataset"], **SESSION, "verge_steps": 0},
-        headers=operator,
-    )
-    assert job.status_code == 201, job.text
-    ended = wait_job(
-        client, operator, job.json()["id"], lambda j: j["state"] in ("finished", "failed"), "ended"
-    )
-    assert ended["state"] == "finished", ended["error"]
-    version_id = ended["result_version_id"]
-    draft = client.get(f"/api/versions/{version_id}", headers=lab)
-    assert draft.status_code == 200, draft.text
-    assert draft.json()["state"] == "draft"
-
-    refused = client.post(f"/api/versions/{version_id}/activate", headers=operator)
-    assert refused.status_code == 403
-    activated = client.post(f"/api/versions/{version_id}/activate", headers=lab)
-    assert activated.status_code == 200, activated.text
-    deadline = time.monotonic() + HANG_S
-    while True:
-        live = client.get("/api/live/status", headers=roles["support"]).json()
-        last = live["last"]
-        if last is not None and version_id in last["calibration"]["version_ids"]:
-            break
-        assert time.monotonic() < deadline, f"the pipeline never used version {version_id}: {live}"
-        time.sleep(0.1)
-    assert last["calibration"]["how"] == "exact" and last["rectified"]
-    gone = client.get(f"/api/capture/sessions/{session['id']}", headers=operator)
-    assert gone.status_code == 404
+    done = finish_session(client, operator, session["id"], KEEP)
+    assert done["verge_steps"] == 0
+    job = start_stereo_job(client, operator, done["dataset"])
+    version_id = finished_job(client, operator, job["id"])["result_version_id"]
+    activate(client, roles, version_id)
+    wait_pipeline_uses(client, roles["support"], version_id)

@@ -6,28 +6,23 @@ app that path as its serial port, so they can heat the canister, pull the cable 
 
 from __future__ import annotations
 
-import json
-import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import ExitStack, contextmanager
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import httpx
-from websockets.exceptions import ConnectionClosed
-from websockets.sync.client import ClientConnection, connect
 
 from calib_store import users
 from calib_store.db import open_store
 from hw.serial.firmware_sim import FirmwareSim
 from hw.serial.pty_server import PtyServer
+from tests.backend.ws_clients import Message, WsReader
 
 PASSWORD = "a long test password"
 USERS = {"olga": "operator", "sue": "support"}
 TIMEOUT_S = 30.0
-
-Message = dict[str, Any]
 
 
 def seed_users(data_dir: Path) -> None:
@@ -79,8 +74,8 @@ def poll(
         time.sleep(0.05)
 
 
-class LiveClient:
-    """A browser's WebSocket to ``/api/ws/telemetry``, read on a thread into ``messages``.
+class LiveClient(WsReader):
+    """A browser's WebSocket to ``/api/ws/telemetry`` (``tests.backend.ws_clients.WsReader``).
 
     Args:
         base: the app's base URL (``http://...``).
@@ -90,47 +85,7 @@ class LiveClient:
 
     def __init__(self, base: str, access_token: str, *, read: bool = True) -> None:
         url = base.replace("http://", "ws://") + f"/api/ws/telemetry?token={access_token}"
-        self._stack = ExitStack()
-        self.connection: ClientConnection = self._stack.enter_context(
-            connect(url, open_timeout=TIMEOUT_S)
-        )
-        self.messages: list[Message] = []
-        self._changed = threading.Condition()
-        self._thread = threading.Thread(target=self._read, daemon=True)
-        if read:
-            self._thread.start()
-
-    def _read(self) -> None:
-        try:
-            for text in self.connection:
-                with self._changed:
-                    self.messages.append(json.loads(text))
-                    self._changed.notify_all()
-        except ConnectionClosed:
-            pass
-
-    def wait(self, match: Callable[[Message], bool], timeout_s: float = TIMEOUT_S) -> Message:
-        """The first message (received so far or later) for which ``match`` is true."""
-        deadline = time.monotonic() + timeout_s
-        with self._changed:
-            while True:
-                for message in self.messages:
-                    if match(message):
-                        return message
-                remaining = deadline - time.monotonic()
-                assert remaining > 0, f"no such message among {len(self.messages)}"
-                self._changed.wait(remaining)
-
-    def count(self, type_: str) -> int:
-        """Messages of ``type_`` received so far."""
-        with self._changed:
-            return sum(m["type"] == type_ for m in self.messages)
-
-    def close(self) -> None:
-        """Close the connection and stop reading."""
-        self._stack.close()
-        if self._thread.is_alive():
-            self._thread.join(timeout=5)
+        super().__init__(url, read=read)
 
 
 def alarm_change(change: str, rule: str) -> Callable[[Message], bool]:
