@@ -54,6 +54,8 @@ class Settings(BaseSettings):
         jobs_parallel: calibration jobs run at once, each in its own worker process.
         jobs_upload_max_bytes: the largest pairs archive ``POST /api/jobs/uploads`` takes (also
             its size once unpacked), bytes.
+        viewer: run the 3D viewer (viser: the point cloud and the cameras) with the service.
+        viewer_port: its port on ``host`` (0: any free port); a port in use leaves it off.
     """
 
     model_config = SettingsConfigDict(env_prefix="VERGECAL_", extra="ignore")
@@ -89,6 +91,8 @@ class Settings(BaseSettings):
     live_range_m: tuple[float, float] = (0.5, 10.0)
     jobs_parallel: int = Field(default=1, ge=1, le=4)
     jobs_upload_max_bytes: int = Field(default=500 * 2**20, ge=1)
+    viewer: bool = True
+    viewer_port: int = Field(default=8080, ge=0, le=65535)
 
     @field_validator("live_range_m")
     @classmethod

@@ -40,6 +40,7 @@ from backend.monitor.rules import load_rules
 from backend.monitor.service import Monitor
 from backend.rig.service import RigService
 from backend.runtime import RigRuntime
+from backend.viewer.service import start_viewer
 from calib_store.db import open_store
 
 
@@ -84,10 +85,12 @@ def create_app(settings: Settings) -> FastAPI:
         if app.state.pipeline is not None:
             app.state.live_stream = LiveStream(app.state.pipeline)
             app.state.live_stream.start(asyncio.get_running_loop())
+        app.state.viewer = start_viewer(settings, app.state.pipeline)
         try:
             yield
         finally:
             app.state.jobs.stop()
+            app.state.viewer.stop()
             app.state.capture.close()
             if app.state.live_stream is not None:
                 app.state.live_stream.stop()

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import uvicorn
+from fastapi import FastAPI
 
 from backend.config import Settings, load_settings
 from backend.main import create_app
@@ -33,18 +34,24 @@ def free_port() -> int:
 
 
 def app_settings(tmp_path: Path, **overrides: Any) -> Settings:
-    """Settings for a test: data under ``tmp_path / "var"``, a free port, small simulated frames."""
+    """Settings for a test: data under ``tmp_path / "var"``, free ports (the service's and the
+    viewer's), small simulated frames."""
     defaults: dict[str, Any] = {
         "data_dir": tmp_path / "var",
         "port": free_port(),
+        "viewer_port": free_port(),  # the 3D viewer (viser) of each test app on its own port
         "cameras": "sim://?target=scene&medium=water&scale=0.25&fps=5",
     }
     return load_settings(None, **{**defaults, **overrides})
 
 
 @contextmanager
-def running_app(settings: Settings) -> Iterator[str]:
+def running_app(settings: Settings, *, app: FastAPI | None = None) -> Iterator[str]:
     """Serve ``create_app(settings)`` on ``settings.host:settings.port`` until the block ends.
+
+    Args:
+        settings: the app's settings.
+        app: ``create_app(settings)`` made by the caller (to reach ``app.state``), or None.
 
     Yields:
         The base URL, ``http://HOST:PORT``.
@@ -53,7 +60,7 @@ def running_app(settings: Settings) -> Iterator[str]:
         RuntimeError: the server did not start within ``START_TIMEOUT_S``.
     """
     config = uvicorn.Config(
-        create_app(settings), host=settings.host, port=settings.port, log_level="warning"
+        app or create_app(settings), host=settings.host, port=settings.port, log_level="warning"
     )
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
