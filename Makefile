@@ -6,12 +6,14 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test setup lock lint typecheck pytest firmware firmware-test bench clean help
+.PHONY: run test setup lock lint typecheck pytest firmware firmware-test bench clean help \
+        frontend frontend-test api-types
 
 help:
 	@echo "make run    start the dashboard on the simulated rig (http://127.0.0.1:8000)"
 	@echo "make test   set up, then lint, type-check, build and test the firmware, run pytest"
 	@echo "make bench  run the benchmarks under bench/"
+	@echo "make frontend   build the dashboard (frontend/dist); make api-types  regenerate its API types"
 
 setup: $(STAMP)
 
@@ -30,7 +32,30 @@ lock:
 	  .venv-lock/bin/pip freeze --exclude-editable | grep -v '^vergecal'; } > constraints.txt
 	rm -rf .venv-lock
 
-run: setup
+# The dashboard (frontend/): npm ci when the lock changed, vite build when a source changed.
+NODE_STAMP := frontend/node_modules/.installed
+FRONT_SRC  := $(shell find frontend/src -type f 2>/dev/null) frontend/index.html frontend/vite.config.ts \
+              frontend/tsconfig.json
+
+$(NODE_STAMP): frontend/package.json frontend/package-lock.json | $(STAMP)
+	@node -e 'const [a, b] = process.versions.node.split(".").map(Number); process.exit(a > 20 || (a === 20 && b >= 19) ? 0 : 1)' \
+	  || { echo "the dashboard needs Node.js 20.19 or newer (vite 8), found $$(node --version)" >&2; exit 1; }
+	cd frontend && npm ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+frontend/dist/index.html: $(NODE_STAMP) $(FRONT_SRC)
+	cd frontend && npx vite build --logLevel warn
+
+frontend: frontend/dist/index.html
+
+frontend-test: $(NODE_STAMP)
+	cd frontend && npx tsc --noEmit
+	cd frontend && npx vitest run
+
+api-types: $(NODE_STAMP)
+	$(BIN)/python scripts/openapi.py
+
+run: setup frontend
 	$(BIN)/vergecal serve
 
 lint: setup
@@ -46,14 +71,14 @@ firmware: setup
 firmware-test: setup
 	$(MAKE) -C hw/firmware test
 
-pytest: setup
+pytest: setup frontend
 	$(BIN)/pytest -q
 
-test: lint typecheck firmware-test pytest
+test: lint typecheck frontend-test firmware-test pytest
 
 bench: setup
 	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache frontend/node_modules frontend/dist
 	$(MAKE) -C hw/firmware clean

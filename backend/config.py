@@ -12,8 +12,8 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from backend.auth.secret import check_secret
 
-FRONTEND_DIR = Path(__file__).resolve().parent.parent / "frontend"
-"""The dashboard's files in a checkout; an installed copy sets ``VERGECAL_FRONTEND_DIR``."""
+FRONTEND_DIR = Path(__file__).resolve().parent.parent / "frontend" / "dist"
+"""The built dashboard of a checkout (``make frontend``); elsewhere: ``VERGECAL_FRONTEND_DIR``."""
 
 SIMULATED = "sim"
 """Value of ``serial`` that starts the firmware simulator in-process on a pseudo-terminal."""

@@ -12,7 +12,8 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, HTMLResponse, Response
+from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from backend.api.errors import http_error_handler, validation_error_handler
@@ -42,6 +43,15 @@ from backend.rig.service import RigService
 from backend.runtime import RigRuntime
 from backend.viewer.service import start_viewer
 from calib_store.db import open_store
+
+NOT_BUILT = """<!doctype html><html lang="en"><meta charset="utf-8">
+<title>vergecal: not built</title>
+<body style="font: 1.4rem/1.5 system-ui, sans-serif; background: #0f1720; color: #e6edf3;
+padding: 2rem"><h1>The dashboard is not built</h1>
+<p>No <code>index.html</code> in <code>{folder}</code>: run <code>make frontend</code>
+(or <code>make run</code>) and reload this page.</p></body></html>
+"""
+"""The page at ``/`` while ``frontend/dist`` (``vite build``'s output) is missing (503)."""
 
 
 def create_app(settings: Settings) -> FastAPI:
@@ -120,7 +130,13 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(versions.router)
 
     @app.get("/", include_in_schema=False)
-    def dashboard() -> FileResponse:
-        return FileResponse(settings.frontend_dir / "index.html")
+    def dashboard() -> Response:
+        index = settings.frontend_dir / "index.html"
+        if not index.is_file():
+            return HTMLResponse(NOT_BUILT.format(folder=settings.frontend_dir), status_code=503)
+        return FileResponse(index, headers={"Cache-Control": "no-cache"})
+
+    assets = StaticFiles(directory=settings.frontend_dir / "assets", check_dir=False)
+    app.mount("/assets", assets, name="dashboard-assets")  # vite's hashed files: open, cacheable
 
     return app

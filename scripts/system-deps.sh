@@ -9,6 +9,9 @@ set -euo pipefail
 # simavr, libsimavr-dev, libelf-dev, pkg-config : run that firmware, UART on a pty (vergecal-avr)
 # g++ : the firmware's protocol core compiled and tested on the host
 # postgresql : the calib_store tests also run on a throwaway PostgreSQL cluster (initdb, pg_ctl)
+# nodejs npm : build and test the dashboard (frontend/: vite 8 wants Node.js >= 20.19, which this
+#   machine's nodejs is; a NodeSource nodejs provides npm itself, so npm counts as installed then)
+# chromium : the dashboard's end-to-end tests (tests/frontend/, Playwright with /usr/bin/chromium)
 # (arduino-mk depends on Debian's Arduino IDE, so the first install also brings a Java runtime:
 #  a few hundred packages, a minute or two)
 PACKAGES=(
@@ -17,11 +20,19 @@ PACKAGES=(
   simavr libsimavr-dev libelf-dev pkg-config
   g++ make
   postgresql
+  nodejs npm chromium
 )
+
+installed() {  # the package itself, or an installed package that provides it (no grep -q:
+  local provided  # with pipefail its early exit can fail the pipeline upstream)
+  [ "$(dpkg-query -W -f='${Status}' "$1" 2>/dev/null)" = "install ok installed" ] && return 0
+  provided=$(dpkg-query -W -f='${Status}|${Provides}\n' 2>/dev/null | sed -n 's/^install ok installed|//p')
+  tr ',' '\n' <<<"$provided" | sed 's/ *(.*//; s/^ *//' | grep -x -- "$1" >/dev/null
+}
 
 missing=()
 for pkg in "${PACKAGES[@]}"; do
-  dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")
+  installed "$pkg" || missing+=("$pkg")
 done
 [ ${#missing[@]} -eq 0 ] && exit 0
 

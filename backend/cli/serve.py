@@ -44,7 +44,7 @@ def run_serve(args: argparse.Namespace) -> int:
     import uvicorn
     from pydantic import ValidationError
 
-    from backend.config import ConfigFileError, load_settings
+    from backend.config import FRONTEND_DIR, ConfigFileError, load_settings
     from backend.hardware_checks import ConfigError, check_urls
 
     try:
@@ -64,7 +64,8 @@ def run_serve(args: argparse.Namespace) -> int:
 
     _check_free(settings.host, settings.port)
     _check_key_file(settings)
-    if not (settings.frontend_dir / "index.html").is_file():
+    built = (settings.frontend_dir / "index.html").is_file()
+    if not built and settings.frontend_dir != FRONTEND_DIR:  # the checkout's own: a 503 page
         raise CliError(f"no dashboard at {settings.frontend_dir} (set VERGECAL_FRONTEND_DIR)")
     try:
         app = create_app(settings)

@@ -1,0 +1,33 @@
+import { describe, expect, it } from "vitest";
+import { alarmSummary, applyAlarmMessage, type AlarmMap } from "./alarms";
+import type { AlarmPublic } from "./types";
+
+function alarm(id: number | null, level = "warning", extra: Partial<AlarmPublic> = {}): AlarmPublic {
+  return {
+    id, rule: `rule${id}`, level, value: 61, message: "CPU 61 C", dive_id: null,
+    raised_at: "2026-12-15T00:00:00Z", acknowledged_by: null, acknowledged_at: null, cleared_at: null,
+    ...extra,
+  };
+}
+
+describe("alarms from the telemetry stream", () => {
+  it("starts from the hello, then raises, acknowledges and clears", () => {
+    let map: AlarmMap = new Map();
+    map = applyAlarmMessage(map, { type: "hello", user: "ann", alarms: [alarm(1)], dive_id: null, latest: null });
+    expect(alarmSummary(map)).toEqual({ active: 1, unacknowledged: 1, critical: false });
+    map = applyAlarmMessage(map, { type: "alarm", change: "raised", alarm: alarm(2, "critical") });
+    expect(alarmSummary(map)).toEqual({ active: 2, unacknowledged: 2, critical: true });
+    map = applyAlarmMessage(map, {
+      type: "alarm", change: "acknowledged", alarm: alarm(2, "critical", { acknowledged_by: "op" }),
+    });
+    expect(alarmSummary(map)).toEqual({ active: 2, unacknowledged: 1, critical: true });
+    map = applyAlarmMessage(map, { type: "alarm", change: "cleared", alarm: alarm(2, "critical", { cleared_at: "x" }) });
+    expect(alarmSummary(map)).toEqual({ active: 1, unacknowledged: 1, critical: false });
+  });
+
+  it("keys an alarm without an id by its rule and time, and ignores other messages", () => {
+    const map = applyAlarmMessage(new Map(), { type: "alarm", change: "raised", alarm: alarm(null) });
+    expect([...map.keys()]).toEqual(["rulenull@2026-12-15T00:00:00Z"]);
+    expect(applyAlarmMessage(map, { type: "sample", sample: {} })).toBe(map);
+  });
+});

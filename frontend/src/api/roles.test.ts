@@ -1,0 +1,16 @@
+import { describe, expect, it } from "vitest";
+import { may } from "./roles";
+
+describe("may", () => {
+  it("follows the service's policy table", () => {
+    expect(may("support", "rig.stop")).toBe(false);
+    expect(may("support", "live.settings")).toBe(false);
+    expect(may("lab", "rig.stop")).toBe(true);
+    expect(may("lab", "rig.move")).toBe(false);
+    expect(may("lab", "versions.manage")).toBe(true);
+    expect(may("operator", "versions.manage")).toBe(false);
+    expect(may("operator", "live.settings")).toBe(true);
+    expect(may("admin", "users")).toBe(true);
+    expect(may(null, "rig.stop")).toBe(false);
+  });
+});

@@ -1,0 +1,101 @@
+// The top bar: connection state (big, coloured), active alarms, rig health, the user and role,
+// log-out, and the STOP button for the roles that may stop the motors.
+import { alarmSummary, applyAlarmMessage, type AlarmMap } from "../api/alarms";
+import { ApiError } from "../api/errors";
+import { stateLabel, type LinkState } from "../api/link";
+import { LiveSocket } from "../api/socket";
+import type { TelemetryMessage } from "../api/types";
+import { h, replace } from "../dom";
+import type { ViewContext } from "../views/view";
+
+export interface TopBar {
+  element: HTMLElement;
+  stop: () => void;
+}
+
+export function topBar(context: ViewContext, userName: string, onLogOut: () => void): TopBar {
+  const link = h("span", { class: "pill big offline", "data-testid": "connection-state", title: "telemetry stream from the canister controller" }, "offline");
+  const alarms = h("a", { class: "pill big", href: "#/telemetry", "data-testid": "alarm-count" }, "alarms –");
+  const health = h("span", { class: "health muted", "data-testid": "rig-health" }, "");
+  const who = h("span", { class: "who", "data-testid": "who" }, `${userName} · ${context.role}`);
+  const logout = h("button", { type: "button", class: "quiet", "data-testid": "logout" }, "Log out");
+  const message = h("span", { class: "bar-message", role: "status" });
+  logout.addEventListener("click", onLogOut);
+
+  const right = h("div", { class: "bar-right" }, health, who, logout);
+  if (context.may("rig.stop")) {
+    const stop = h("button", { type: "button", class: "stop", "data-control": "rig-stop", "data-testid": "stop" }, "STOP");
+    stop.addEventListener("click", () => {
+      context.api
+        .post("/api/rig/stop")
+        .then(() => replace(message, "motors stopped"))
+        .catch((e: unknown) => replace(message, e instanceof ApiError ? e.message : String(e)));
+    });
+    right.prepend(stop);
+  }
+  const element = h(
+    "header",
+    { class: "topbar" },
+    h("span", { class: "brand" }, "vergecal"),
+    link,
+    alarms,
+    message,
+    right,
+  );
+
+  let active: AlarmMap = new Map();
+  const showAlarms = () => {
+    const s = alarmSummary(active);
+    alarms.className = `pill big ${s.active === 0 ? "connected" : s.critical ? "offline" : "stale"}`;
+    alarms.textContent = s.active === 0 ? "no alarms" : `${s.active} alarm${s.active > 1 ? "s" : ""}` +
+      (s.unacknowledged ? ` (${s.unacknowledged} new)` : "");
+  };
+  const setLink = (state: LinkState) => {
+    link.className = `pill big ${state}`;
+    link.textContent = stateLabel(state, socket.link.ageMs(Date.now()));
+  };
+  const socket = new LiveSocket({
+    url: () => context.api.socketUrl("/api/ws/telemetry"),
+    staleAfterMs: 3000, // TEL lines come every 200 ms; the service's own alarm waits 3 s too
+    onState: setLink,
+    onText: (text) => {
+      let message: TelemetryMessage;
+      try {
+        message = JSON.parse(text) as TelemetryMessage;
+      } catch {
+        return;
+      }
+      const next = applyAlarmMessage(active, message);
+      if (next !== active) {
+        active = next;
+        showAlarms();
+      }
+    },
+    onRefused: () => void context.api.me().catch(() => undefined),
+  });
+  const pollHealth = () => {
+    context.api
+      .get("/api/health", { anonymous: true })
+      .then((answer) => {
+        const parts = Object.entries(answer.parts).map(([name, part]) =>
+          h("span", { class: part.ok ? "ok" : "bad", title: part.detail }, `${name} ${part.ok ? "ok" : "fault"}`),
+        );
+        replace(health, ...parts);
+      })
+      .catch(() => replace(health, h("span", { class: "bad" }, "service not answering")));
+  };
+  const ticker = setInterval(() => {
+    setLink(socket.state());
+  }, 500);
+  const healthTicker = setInterval(pollHealth, 5000);
+  socket.start();
+  pollHealth();
+  return {
+    element,
+    stop: () => {
+      clearInterval(ticker);
+      clearInterval(healthTicker);
+      socket.stop();
+    },
+  };
+}

@@ -1,0 +1,176 @@
+"""The dashboard in real headless Chromium against the real app on a real port (simulated rig).
+
+One app for the module: the simulated tank in water at quarter size, 5 fps, with its exact
+refractive calibration active (so the live view shows rectified images and a disparity with its
+scale), a user of each role. Screenshots go to ``docs/img/`` (``dashboard-*.png``).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from typing import Any
+
+import httpx
+import pytest
+
+from hw.sim import SimRig
+from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
+from tests.backend.live.helpers import water_doc_from_truth
+from tests.backend.live.test_live_service import save_active
+from tests.backend.service_helpers import app_settings, running_app
+from tests.frontend.browser import DESKTOP, PHONE, chromium, require_browser, screenshot
+
+pytestmark = pytest.mark.slow
+
+PATIENCE_MS = 60_000
+"""How long to wait for the page to get somewhere (a hang guard, not a limit)."""
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """The base URL of the running app, with a user of each role (password ``ROLE-password``)."""
+    require_browser()
+    from calib_store.db import open_store
+
+    settings = app_settings(tmp_path_factory.mktemp("dashboard"), admin_password=ADMIN_PASSWORD)
+    store = open_store(settings.data_dir)
+    try:
+        rig = SimRig(medium="water", target="scene", image_scale=0.25)
+        save_active(store, water_doc_from_truth(rig.truth()), 0)
+    finally:
+        store.close()
+    with running_app(settings) as url, httpx.Client(base_url=url, timeout=60) as client:
+        role_headers(client)
+        yield url
+
+
+@pytest.fixture(scope="module")
+def browser(base: str) -> Iterator[Any]:
+    with chromium() as browser:
+        yield browser
+
+
+@pytest.fixture
+def page(browser: Any) -> Iterator[Any]:
+    context = browser.new_context(viewport=DESKTOP)
+    page = context.new_page()
+    page.set_default_timeout(PATIENCE_MS)
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    yield page
+    context.close()
+    assert not errors, f"the page raised: {errors}"
+
+
+def log_in(page: Any, base: str, user: str, password: str) -> None:
+    page.goto(base + "/")
+    page.get_by_label("User").fill(user)
+    page.get_by_label("Password").fill(password)
+    page.get_by_role("button", name="Log in").click()
+
+
+def wait_for_live(page: Any) -> None:
+    """Until the live view shows frames (every image set) and the top bar says connected."""
+    for name in ("left", "right", "disparity"):
+        page.wait_for_function(
+            f"() => document.querySelector('[data-testid=live-{name}]')?.naturalWidth > 0"
+        )
+    page.wait_for_function(
+        "() => document.querySelector('[data-testid=connection-state]')?.textContent"
+        " === 'connected'"
+    )
+
+
+def test_a_wrong_password_shows_a_clear_error_and_stays_on_the_log_in(page: Any, base: str) -> None:
+    page.goto(base + "/")
+    screenshot(page, "dashboard-login")
+    log_in(page, base, "admin", "not-the-password")
+    error = page.get_by_test_id("login-error")
+    error.filter(has_text="Log-in failed").wait_for()
+    assert re.search(r"Log-in failed: .*(password|name)", error.inner_text(), re.I)
+    assert page.get_by_label("Password").input_value() == ""
+    assert page.get_by_test_id("view-live").count() == 0
+    screenshot(page, "dashboard-login-error")
+
+
+def test_live_frames_arrive_and_the_connection_says_connected(page: Any, base: str) -> None:
+    log_in(page, base, "admin", ADMIN_PASSWORD)
+    page.get_by_test_id("view-live").wait_for()
+    wait_for_live(page)
+    assert page.get_by_test_id("who").inner_text() == "admin · admin"
+    first = page.get_by_test_id("live-left").get_attribute("src")
+    page.wait_for_function(
+        "(first) => document.querySelector('[data-testid=live-left]').src !== first", arg=first
+    )
+    page.wait_for_function(
+        "() => parseFloat(document.querySelector('[data-testid=live-fps]').textContent) > 0"
+    )
+    assert float(page.get_by_test_id("live-pipeline-fps").inner_text()) > 0
+    assert "rectified" in page.locator("figure.live-left figcaption").inner_text()
+    assert "calibration v1" in page.get_by_test_id("live-calibration").inner_text()
+    assert page.get_by_test_id("live-scale").locator(".scale-ticks span").count() >= 2
+    assert page.get_by_test_id("live-stream-state").inner_text() == "connected"
+    assert page.get_by_test_id("alarm-count").inner_text() == "no alarms"
+    # an admin sees the controls: STOP and the pipeline settings
+    assert page.get_by_test_id("stop").is_visible()
+    assert page.get_by_test_id("live-settings-form").is_visible()
+    page.wait_for_timeout(1500)  # a few more frames, so the figures are not the first ones
+    screenshot(page, "dashboard-live")
+
+
+def test_an_operator_changes_the_matcher_and_a_bad_value_is_one_line(page: Any, base: str) -> None:
+    log_in(page, base, "operator", "operator-password")
+    page.get_by_test_id("live-settings-form").wait_for()
+    page.get_by_test_id("live-settings-summary").filter(has_text="SGBM").wait_for()
+    form = page.get_by_test_id("live-settings-form")
+    form.locator("input[name=range_max]").fill("0.3")  # below the minimum, 0.5 m
+    form.get_by_role("button", name="Apply").click()
+    message = form.locator(".form-message.error")
+    message.wait_for()
+    line = message.inner_text()
+    assert re.match(r"matcher(\.range_m)?: .*range_m must satisfy 0 < min < max", line), line
+    assert "\n" not in line
+    form.locator("input[name=range_max]").fill("10")
+    form.locator("select[name=algorithm]").select_option("bm")
+    form.locator("input[name=block_size]").fill("15")
+    form.get_by_role("button", name="Apply").click()
+    page.get_by_test_id("live-settings-summary").filter(has_text="BM block 15").wait_for()
+    form.locator("select[name=algorithm]").select_option("sgbm")
+    form.locator("input[name=block_size]").fill("5")
+    form.get_by_role("button", name="Apply").click()
+    page.get_by_test_id("live-settings-summary").filter(has_text="SGBM block 5").wait_for()
+
+
+def test_a_support_user_sees_no_control_that_changes_anything(browser: Any, base: str) -> None:
+    context = browser.new_context(viewport=PHONE)
+    page = context.new_page()
+    page.set_default_timeout(PATIENCE_MS)
+    try:
+        log_in(page, base, "support", "support-password")
+        page.get_by_test_id("view-live").wait_for()
+        wait_for_live(page)
+        assert page.get_by_test_id("who").inner_text() == "support · support"
+        assert page.locator("[data-control]").count() == 0
+        assert page.get_by_test_id("stop").count() == 0
+        assert page.get_by_test_id("live-settings-form").count() == 0
+        page.get_by_test_id("live-settings-summary").filter(has_text="SGBM").wait_for()
+        screenshot(page, "dashboard-live-support-phone")
+        for view in ("rig", "calibrate", "calibrations", "telemetry", "dives"):
+            page.locator(f"nav a[data-view={view}]").click()
+            page.get_by_test_id(f"view-{view}").wait_for()
+            assert page.locator("[data-control]").count() == 0, view
+    finally:
+        context.close()
+
+
+def test_log_out_goes_back_to_the_log_in_and_forgets_the_token(page: Any, base: str) -> None:
+    log_in(page, base, "lab", "lab-password")
+    page.get_by_test_id("who").wait_for()
+    assert page.get_by_test_id("stop").is_visible()  # lab may stop the motors ...
+    assert page.get_by_test_id("live-settings-form").count() == 0  # ... not change the pipeline
+    page.get_by_test_id("logout").click()
+    page.get_by_test_id("login-form").wait_for()
+    assert page.evaluate("() => sessionStorage.getItem('vergecal-token')") is None
+    page.reload()
+    page.get_by_test_id("login-form").wait_for()
