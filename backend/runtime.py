@@ -8,6 +8,12 @@ and what to check (``status()``, ``backend.hardware_checks``) and keeps retrying
 thread logs one line each time a part breaks or works again. A malformed URL is a configuration
 error instead: the camera thread reports it and stops trying (``vergecal serve`` refuses it
 before the app starts).
+
+A bad pair from working cameras (a size change, left and right of different shapes, a blank
+image: ``hw.cameras.BadFrameError`` or all zero) is refused and counted, and the cameras are
+read on: the newest pair stays the last good one and the status says what came instead, until
+a good pair returns. Cameras that fail (the source raises or ends) are closed and reopened every
+``CAMERA_RETRY_S``. ``camera_faults()`` counts both, for the live pipeline's status.
 """
 
 from __future__ import annotations
@@ -15,7 +21,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 
@@ -28,7 +34,7 @@ from backend.hardware_checks import (
     silent_problem,
 )
 from hw.cameras import FramePair, open_source
-from hw.cameras.base import SourceClosed, SourceError, StereoSource
+from hw.cameras.base import BadFrameError, SourceClosed, SourceError, StereoSource
 from hw.serial.errors import LinkDown
 from hw.serial.firmware_sim import FirmwareSim
 from hw.serial.link import SerialLink
@@ -39,6 +45,8 @@ from hw.serial.telemetry import TelemetryReader
 log = logging.getLogger(__name__)
 
 CAMERA_RETRY_S = 2.0
+CAMERA_TIMEOUT_S = 5.0
+"""A read that gets no pair this long fails the cameras (they are reopened), seconds."""
 STALE_AFTER_S = 5.0
 WATCH_INTERVAL_S = 0.5
 """The watcher thread looks at each part this often, seconds."""
@@ -58,6 +66,22 @@ class PartStatus:
     detail: str
 
 
+@dataclass(frozen=True)
+class CameraFaults:
+    """What went wrong with the cameras since the service started.
+
+    Attributes:
+        bad_frames: pairs the cameras delivered and the runtime refused (wrong size, left and
+            right of different shapes, a blank image).
+        failures: times the cameras failed: the source raised or ended, or could not be opened.
+        detail: the last fault, one line ("" before any).
+    """
+
+    bad_frames: int = 0
+    failures: int = 0
+    detail: str = ""
+
+
 class RigRuntime:
     """Cameras and controller of one rig, started with the service and stopped with it.
 
@@ -70,6 +94,8 @@ class RigRuntime:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._latest: FramePair | None = None
+        self._faults = CameraFaults()
+        self._bad_in_a_row = 0
         self._camera_status = PartStatus(False, f"{settings.cameras}: opening")
         self._serial_status = PartStatus(False, f"{settings.serial}: not started")
         self._serial_problem = ""
@@ -157,23 +183,58 @@ class RigRuntime:
                 with self._open_cameras() as source:
                     self._camera_status = PartStatus(True, url)
                     while not self._stop.is_set():
-                        pair = source.read(timeout=5.0)
-                        with self._lock:
-                            self._latest = pair
+                        self._read_pair(source)
             except SourceClosed:
-                self._camera_status = PartStatus(False, camera_problem(url, "the source ended"))
+                self._camera_failed(camera_problem(url, "the source ended"))
             except ValueError as exc:  # a malformed URL or option: waiting will not fix it
-                self._camera_status = PartStatus(
-                    False, f"{url}: configuration error: {exc}; fix VERGECAL_CAMERAS and restart"
+                self._camera_failed(
+                    f"{url}: configuration error: {exc}; fix VERGECAL_CAMERAS and restart"
                 )
                 return
             except (SourceError, OSError) as exc:
-                self._camera_status = PartStatus(False, camera_problem(url, str(exc)))
+                self._camera_failed(camera_problem(url, str(exc)))
             except Exception as exc:  # a bug or a library error: report it, never die silently
                 log.exception("camera source failed")
-                reason = f"{type(exc).__name__}: {exc}"
-                self._camera_status = PartStatus(False, camera_problem(url, reason))
+                self._camera_failed(camera_problem(url, f"{type(exc).__name__}: {exc}"))
             self._stop.wait(CAMERA_RETRY_S)
+
+    def _read_pair(self, source: StereoSource) -> None:
+        """Read one pair: keep it as the newest, or refuse and count it when it is garbage."""
+        try:
+            pair = source.read(timeout=CAMERA_TIMEOUT_S)
+        except BadFrameError as exc:
+            self._bad_frame(str(exc).removeprefix(f"{source.url}: "))
+            return
+        blank = [side for side in ("left", "right") if not getattr(pair, side).any()]
+        if blank:
+            which = "both images are" if len(blank) == 2 else f"the {blank[0]} image is"
+            self._bad_frame(f"{which} blank (every pixel 0)")
+            return
+        with self._lock:
+            self._latest = pair
+            if self._bad_in_a_row:
+                self._bad_in_a_row = 0
+                self._camera_status = PartStatus(True, self._settings.cameras)
+
+    def _bad_frame(self, reason: str) -> None:
+        url = self._settings.cameras
+        with self._lock:
+            self._bad_in_a_row += 1
+            count = self._bad_in_a_row
+            self._faults = replace(
+                self._faults, bad_frames=self._faults.bad_frames + 1, detail=f"bad frame: {reason}"
+            )
+            self._camera_status = PartStatus(
+                False,
+                f"{url}: {count} bad frame{'s' if count > 1 else ''} in a row, the last: {reason} "
+                "(the last good pair is kept; reading on)",
+            )
+
+    def _camera_failed(self, detail: str) -> None:
+        with self._lock:
+            self._bad_in_a_row = 0
+            self._faults = replace(self._faults, failures=self._faults.failures + 1, detail=detail)
+            self._camera_status = PartStatus(False, detail)
 
     # -- the watcher ------------------------------------------------------------------------------
 
@@ -203,6 +264,11 @@ class RigRuntime:
         """The newest frame pair, or None before the first one."""
         with self._lock:
             return self._latest
+
+    def camera_faults(self) -> CameraFaults:
+        """Bad frames refused and camera failures since the start, and the last of them."""
+        with self._lock:
+            return self._faults
 
     def latest_jpeg(self, side: str) -> bytes | None:
         """The newest ``"left"`` or ``"right"`` image as JPEG bytes; None before the first pair."""

@@ -13,7 +13,9 @@ newly activated version is picked up without a restart.
 
 A source that raises, returns None, returns garbage (not a pair, images of the wrong type, shape
 or dtype) or stops delivering new pairs never stops the thread: the status says what is wrong and
-processing resumes when good pairs come back.
+processing resumes when good pairs come back. Faults that happen before the source callable (the
+cameras' bad frames and failures, which ``RigRuntime`` refuses and counts) reach the status
+through the optional ``faults`` callable: they count as garbage and source errors too.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -49,6 +51,17 @@ STALE_AFTER_S = 3.0
 
 FPS_WINDOW = 30
 """Results the frame rate is computed over."""
+
+
+class SourceFaults(Protocol):
+    """Faults counted upstream of the source callable (``backend.runtime.CameraFaults``)."""
+
+    @property
+    def bad_frames(self) -> int: ...
+    @property
+    def failures(self) -> int: ...
+    @property
+    def detail(self) -> str: ...
 
 
 class GarbageFrameError(ValueError):
@@ -94,6 +107,9 @@ class LivePipeline:
         calibration: the calibration loader (``store_loader``), or None: raw images only.
         settings: the initial settings (changed later with ``update_settings``).
         stale_after_s: no new pair for this long: the status says the source has stopped.
+        faults: returns the cameras' fault counts since the start (``RigRuntime.camera_faults``),
+            or None; new bad frames count as garbage, new failures as source errors, and the
+            status says what happened until a good pair is processed.
 
     Example:
         >>> pipeline = LivePipeline(runtime.latest_pair, store_loader(store, "default", "water"))
@@ -108,8 +124,11 @@ class LivePipeline:
         *,
         settings: LiveSettings | None = None,
         stale_after_s: float = STALE_AFTER_S,
+        faults: Callable[[], SourceFaults] | None = None,
     ) -> None:
         self._source = source
+        self._faults = faults
+        self._faults_seen = (0, 0)
         self._stale_after_s = stale_after_s
         self._loader = calibration
         self.settings = SettingsBox(settings)
@@ -227,6 +246,7 @@ class LivePipeline:
         source_failed = False
         self._set_state("waiting", "no pair from the source yet")
         while not self._stop.is_set():
+            self._take_faults()
             try:
                 pair = self._source()
             except Exception as exc:  # the source is someone else's code: report, retry
@@ -264,6 +284,25 @@ class LivePipeline:
             except Exception as exc:  # a bug in a stage: report it, keep the thread alive
                 log.exception("live pipeline stage failed")
                 self._set_state("error", f"processing failed: {type(exc).__name__}: {exc}")
+
+    def _take_faults(self) -> None:
+        """Count the cameras' new bad frames and failures, and say what the last one was."""
+        if self._faults is None:
+            return
+        try:
+            faults = self._faults()
+            bad, failures, detail = int(faults.bad_frames), int(faults.failures), faults.detail
+        except Exception:  # someone else's code: never let it stop the thread
+            log.exception("live pipeline: reading the source's faults failed")
+            return
+        seen_bad, seen_failures = self._faults_seen
+        if (bad, failures) == (seen_bad, seen_failures):
+            return
+        self._faults_seen = (bad, failures)
+        with self._cond:
+            self._garbage += max(bad - seen_bad, 0)
+            self._source_errors += max(failures - seen_failures, 0)
+        self._set_state("error", f"the cameras: {detail}")
 
     def _idle(self, last_new: float) -> None:
         """Nothing new from the source: say so after ``stale_after_s``, then wait a poll."""

@@ -129,8 +129,10 @@ class LiveStatus:
         detail: what is going on, one line.
         processed: pairs processed since the start.
         dropped: pairs delivered by the source and never processed.
-        garbage: pairs refused as garbage (wrong type, shape or dtype).
-        source_errors: times the source raised.
+        garbage: pairs refused as garbage (wrong type, shape or dtype; by the cameras: a size
+            change, left and right of different shapes, a blank image).
+        source_errors: times the source raised (or the cameras failed: raised, ended, could not
+            be opened).
         fps: processed pairs per second over the recent ones.
         last: the figures of the last result (``LiveResult.stats``), or None.
     """

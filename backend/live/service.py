@@ -19,6 +19,7 @@ def start_pipeline(settings: Settings, store: Store, runtime: RigRuntime) -> Liv
         runtime.latest_pair,
         store_loader(store, settings.rig, settings.medium),
         settings=LiveSettings(matcher=MatcherSettings(range_m=settings.live_range_m)),
+        faults=runtime.camera_faults,
     )
     pipeline.start()
     return pipeline

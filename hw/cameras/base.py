@@ -26,6 +26,14 @@ class SourceError(Exception):
     """The source cannot deliver: cannot open, device gone, no frame in time, garbage frames."""
 
 
+class BadFrameError(SourceError):
+    """One pair is garbage (wrong type, shape or size); the source itself may give a good next one.
+
+    Raised by ``StereoSource.read`` for a pair that fails the image checks: a caller may count it
+    and read on instead of reopening the cameras.
+    """
+
+
 class SourceClosed(Exception):  # noqa: N818 - the name the interface contract uses
     """No more pairs: the end of a file or folder source, or the source was closed."""
 
@@ -126,7 +134,8 @@ class StereoSource(Closing, ABC):
 
         Raises:
             SourceClosed: the source is closed or has no more pairs.
-            SourceError: no pair within the timeout, a device is gone, or a frame is garbage.
+            SourceError: no pair within the timeout or a device is gone; ``BadFrameError`` (a
+                ``SourceError``) when this pair is garbage and the next may be fine.
         """
         with self._lock:
             if self._closed:
@@ -157,22 +166,22 @@ class StereoSource(Closing, ABC):
         """Release the backend's resources (called once)."""
 
     def _check_images(self, left: np.ndarray, right: np.ndarray) -> None:
-        """Raise ``SourceError`` unless both images are uint8, same shape, of ``image_size``."""
+        """Raise ``BadFrameError`` unless both images are uint8, same shape, of ``image_size``."""
         for side, image in (("left", left), ("right", right)):
             if image.dtype != np.uint8 or image.ndim not in (2, 3) or image.size == 0:
-                raise SourceError(
+                raise BadFrameError(
                     f"{self.url}: garbage {side} frame (dtype {image.dtype}, shape {image.shape})"
                 )
             if image.ndim == 3 and image.shape[2] != 3:
-                raise SourceError(f"{self.url}: {side} frame has {image.shape[2]} channels")
+                raise BadFrameError(f"{self.url}: {side} frame has {image.shape[2]} channels")
         if left.shape != right.shape:
-            raise SourceError(
+            raise BadFrameError(
                 f"{self.url}: left and right frames differ in shape: {left.shape} vs {right.shape}"
             )
         size = (left.shape[1], left.shape[0])
         if size != self.image_size:
             if self._size_checked:
-                raise SourceError(
+                raise BadFrameError(
                     f"{self.url}: frame size changed from {self.image_size} to {size} mid-stream"
                 )
             if self.image_size != (0, 0):
