@@ -33,7 +33,7 @@ import dataclasses
 import logging
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -196,7 +196,11 @@ class MarisResult:
 
 
 def refine_maris(
-    model: StereoModel, pairs: Sequence[Pair], *, settings: MarisSettings | None = None
+    model: StereoModel,
+    pairs: Sequence[Pair],
+    *,
+    settings: MarisSettings | None = None,
+    progress: Callable[[str, float], None] | None = None,
 ) -> MarisResult:
     """MARIS's two-stage distortion refinement of an underwater pinhole model from pipe pairs.
 
@@ -208,6 +212,10 @@ def refine_maris(
             cloud k; a label image with a single non-zero value is a binary mask, one cloud per
             8-connected component) or None (the whole image is one cloud).
         settings: grid, search and matching settings (default ``MarisSettings()``).
+        progress: called as ``progress(stage, fraction)`` with the stage ("match", "search",
+            "refine") and the fraction (0-1) of the search done: at each stage's start and, in
+            the search, whenever another percent of the grid's columns (fast) or cells
+            (exhaustive) is reached. Nothing else changes.
 
     Returns:
         The corrected model, the correction, the grid of J values evaluated and the timings.
@@ -226,6 +234,8 @@ def refine_maris(
         log.warning("refining a model made for %s (usually scale_to_water first)", model.medium)
     for camera in (model.left, model.right):
         padded_distortion(camera.dist)
+    report = progress or (lambda stage, fraction: None)
+    report("match", 0.0)
     start = time.perf_counter()
     matches = match_pairs(model, pairs, settings=settings)
     seconds = {"match": time.perf_counter() - start}
@@ -233,12 +243,21 @@ def refine_maris(
     objective = _Objective(model, matches, settings)
     dk1_axis, dk2_axis = settings.axes()
     grid = np.full((len(dk1_axis), len(dk2_axis)), np.nan)
+    reported = [-1]
 
     def cell(i: int, j: int) -> float:
         if math.isnan(grid[i, j]):
             grid[i, j] = objective(float(dk1_axis[i]), float(dk2_axis[j]))
+            if settings.search == "exhaustive":
+                done = (i * grid.shape[1] + j + 1) / grid.size
+            else:
+                done = (j + 1) / grid.shape[1]
+            if int(100 * done) > reported[0]:
+                reported[0] = int(100 * done)
+                report("search", done)
         return float(grid[i, j])
 
+    report("search", 0.0)
     start = time.perf_counter()
     if settings.search == "exhaustive":
         for i in range(len(dk1_axis)):
@@ -250,6 +269,7 @@ def refine_maris(
     bi, bj = int(best[0]), int(best[1])
     seconds["search"] = time.perf_counter() - start
 
+    report("refine", 1.0)
     start = time.perf_counter()
     dk1, dk2, refinement, j_best = refine_cell(cell, objective, grid, (bi, bj), settings)
     zero = _index_of(dk1_axis, 0.0), _index_of(dk2_axis, 0.0)

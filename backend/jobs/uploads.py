@@ -8,7 +8,9 @@ climbs out with ``..``, or is a link or a device; a file that is neither an imag
 first bytes, not only its name) nor the folder's metadata (``frames.csv``, ``steps.json``,
 ``truth.json``); more than ``max_bytes`` once unpacked or ``MAX_FILES`` files; an image without a
 partner of the same name; no pair at all. Hidden files and ``__MACOSX/`` are skipped. The dataset
-names each file by its path inside the pairs folder (``left01.jpg``, ``left/0001.png``).
+names each file by its path inside the pairs folder (``left01.jpg``, ``left/0001.png``); label
+images of the pairs' left views, ``masks/NAME.png`` (as ``vergecal sim capture --target pipes``
+writes them, for the maris underwater job), are kept too.
 """
 
 from __future__ import annotations
@@ -33,6 +35,9 @@ MAX_FILES = 5000
 
 METADATA_FILES = frozenset({"frames.csv", "steps.json", "truth.json"})
 """Files of a pairs folder kept beside its images (``hw.cameras.pairs``)."""
+
+MASKS = "masks"
+"""The subfolder of per-pair label images ``masks/NAME.png`` (kept beside the pairs)."""
 
 _MAGIC = (b"\x89PNG", b"\xff\xd8\xff", b"BM", b"II*\x00", b"MM\x00*", b"P1", b"P2", b"P3")
 _MAGIC_PNM = (b"P4", b"P5", b"P6")
@@ -178,6 +183,12 @@ def pairs_folder(members: Iterable[tuple[str, bytes]]) -> dict[str, bytes]:
     return {str(p): c for p, c in files.items()}
 
 
+def _is_mask(name: str, pairs: set[str]) -> bool:
+    """``masks/NAME.png``, the label image of pair NAME's left view (pipes, for maris)."""
+    path = PurePosixPath(name)
+    return str(path.parent) == MASKS and path.suffix.lower() == ".png" and path.stem in pairs
+
+
 def _metadata() -> str:
     return ", ".join(sorted(METADATA_FILES))
 
@@ -239,7 +250,10 @@ def store_folder(store: Store, files: dict[str, bytes], *, notes: str = "") -> U
             "no image pairs: a pairs folder holds left/NAME + right/NAME, or leftNN + rightNN"
         )
     paired = {str(p.relative_to(root)) for _, left, right in listing.pairs for p in (left, right)}
-    kept = {n: c for n, c in files.items() if n in paired or n in METADATA_FILES}
+    names = {name for name, _, _ in listing.pairs}
+    kept = {
+        n: c for n, c in files.items() if n in paired or n in METADATA_FILES or _is_mask(n, names)
+    }
     with store.transaction() as session:
         dataset = blobs.put_dataset(session, store.blobs_dir, kept, notes=notes)
         dataset_id = dataset.id

@@ -55,14 +55,10 @@ class ProgressWriter:
 
 def run_job(store: Store, job_id: int) -> int:
     """Run job ``job_id`` to its end; the exit status (0 finished, 1 failed)."""
-    from backend.jobs.stereo import run_stereo
+    from backend.jobs.kinds import run_kind
 
-    with store.sessions() as session:
-        kind = jobs.get_job(session, job_id).kind
     try:
-        if kind != "stereo":
-            raise ValueError(f"{kind} jobs are not implemented yet (only stereo)")
-        version_id = run_stereo(store, job_id, ProgressWriter(store, job_id))
+        version_id = run_kind(store, job_id, ProgressWriter(store, job_id))
     except Exception as exc:  # every failure becomes the job's one-line error
         message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         log.warning("job %d failed: %s", job_id, message)
