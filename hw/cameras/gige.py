@@ -21,7 +21,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from hw.cameras.base import DEFAULT_TIMEOUT_S, SourceError, StereoSource
+from hw.cameras.base import DEFAULT_TIMEOUT_S, BadFrameError, SourceError, StereoSource
 from hw.cameras.urls import SourceUrl
 
 log = logging.getLogger(__name__)
@@ -105,7 +105,7 @@ class _GigeCamera:
             raise SourceError(f"{self.label}: no frame within {timeout_s:g} s (camera gone?)")
         try:
             if buffer.get_status() != self.aravis.BufferStatus.SUCCESS:
-                raise SourceError(f"{self.label}: incomplete frame ({buffer.get_status()})")
+                raise BadFrameError(f"{self.label}: incomplete frame ({buffer.get_status()})")
             width, height = buffer.get_image_width(), buffer.get_image_height()
             fmt = buffer.get_image_pixel_format()
             data = np.frombuffer(buffer.get_data(), dtype=np.uint8)

@@ -28,7 +28,13 @@ from typing import Any, Protocol
 import cv2
 import numpy as np
 
-from hw.cameras.base import DEFAULT_TIMEOUT_S, SourceClosed, SourceError, StereoSource
+from hw.cameras.base import (
+    DEFAULT_TIMEOUT_S,
+    BadFrameError,
+    SourceClosed,
+    SourceError,
+    StereoSource,
+)
 from hw.cameras.images import to_frame
 from hw.cameras.urls import SourceUrl
 from hw.cameras.worker import DeviceWorker, WorkerTimeoutError
@@ -193,7 +199,7 @@ class _Camera:
         try:
             return to_frame(np.asarray(frame))
         except ValueError as exc:
-            raise SourceError(f"{self.spec.label}: garbage frame: {exc}") from None
+            raise BadFrameError(f"{self.spec.label}: garbage frame: {exc}") from None
 
 
 class OpenCvSource(StereoSource):
