@@ -76,6 +76,12 @@ def add_parser(commands: Any) -> None:
         metavar="DATE",
         help="only versions created on or after DATE (2026-12-01 or 2026-12-01T14:00, UTC)",
     )
+    listing.add_argument(
+        "--until",
+        type=_until,
+        metavar="DATE",
+        help="only versions created before DATE (a bare date: up to the end of that day)",
+    )
     command("show", _show, "one version with its parameters, metrics and lineage").add_argument(
         "id", type=int, help="version id"
     )
@@ -208,15 +214,19 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _since(text: str) -> datetime.datetime:
+def _since(text: str, *, end_of_day: bool = False) -> datetime.datetime:
     """``--since``: an ISO date or date-time, UTC unless it says its offset."""
+    from backend.versions.operations import parse_time
+
     try:
-        when = datetime.datetime.fromisoformat(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"not a date: {text!r} (give 2026-12-01 or 2026-12-01T14:00)"
-        ) from None
-    return when if when.tzinfo is not None else when.replace(tzinfo=datetime.UTC)
+        return parse_time(text, end_of_day=end_of_day)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _until(text: str) -> datetime.datetime:
+    """``--until``: as ``--since``; a bare date means up to the end of that day."""
+    return _since(text, end_of_day=True)
 
 
 CREATES_STORE = ("import", "restore")
@@ -351,6 +361,7 @@ def _list(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
             state=args.state,
             method=args.method,
             since=args.since,
+            until=args.until,
             limit=args.limit,
         )
 
@@ -619,12 +630,10 @@ def _retire(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
 
 def _delete(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from calib_store import versions
+    from backend.versions import operations
 
     def work(session: Session, _store: Store) -> dict[str, Any]:
-        version = versions.version_dict(versions.get_version(session, args.id))
-        versions.delete_draft(session, args.id, by=_by(args))
-        return {"deleted": version}
+        return operations.delete_draft(session, args.id, by=_by(args))
 
     data = _in_transaction(data_dir, work)
     return data, f"deleted draft {_line(data['deleted']).strip()}"
@@ -664,10 +673,11 @@ def _history_line(row: dict[str, Any]) -> str:
 
 
 def _lineage(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from calib_store import versions
+    from backend.versions import operations
 
     def work(session: Session, _store: Store) -> list[dict[str, Any]]:
-        return [versions.version_dict(v) for v in versions.lineage(session, args.id)]
+        rows: list[dict[str, Any]] = operations.lineage(session, args.id)["ancestors"]
+        return rows
 
     rows = _in_transaction(data_dir, work)
     return rows, _table(rows)
@@ -742,16 +752,15 @@ def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
 
 def _backup(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from calib_store import backup
+    from backend.versions import operations
 
     _existing_parent(args.path, "backup PATH")
     store = _open(data_dir)
     try:
-        report = backup.backup(store, args.path)
+        data = operations.backup_to(store, args.path)
     finally:
         store.close()
-    data = _report(report)
-    held = f"{_count(report.versions, 'version')} and {_count(report.blobs, 'blob')}"
+    held = f"{_count(data['versions'], 'version')} and {_count(data['blobs'], 'blob')}"
     return data, f"backup of {held} in {args.path}"
 
 
@@ -766,12 +775,9 @@ def _restore(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
 
 def _report(report: Any) -> dict[str, Any]:
-    return {
-        "path": str(report.path),
-        "versions": report.versions,
-        "blobs": report.blobs,
-        "blob_bytes": report.blob_bytes,
-    }
+    from backend.versions.operations import backup_dict
+
+    return backup_dict(report)
 
 
 def _integrity(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:

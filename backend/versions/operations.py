@@ -23,6 +23,8 @@ from calib_store.models import Activation, Version
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session
 
+    from calib_store.db import Store
+
 
 def list_rows(
     session: Session,
@@ -33,18 +35,55 @@ def list_rows(
     state: str | None = None,
     method: str | None = None,
     since: datetime.datetime | None = None,
+    until: datetime.datetime | None = None,
     limit: int | None = None,
 ) -> list[dict[str, Any]]:
-    """The versions that pass the filters, oldest first; ``limit`` keeps the newest N of them."""
+    """The versions that pass the filters, oldest first; ``limit`` keeps the newest N of them.
+
+    Args:
+        since: keep versions created at or after this time (aware; ``parse_time``).
+        until: keep versions created before this time.
+    """
     found = versions.list_versions(
         session, rig=rig, kind=kind, medium=medium, state=state, method=method
     )
     rows = [versions.version_dict(v) for v in found]
-    if since is not None:
-        rows = [r for r in rows if datetime.datetime.fromisoformat(r["created_at"]) >= since]
+    if since is not None or until is not None:
+        low = since or datetime.datetime.min.replace(tzinfo=datetime.UTC)
+        high = until or datetime.datetime.max.replace(tzinfo=datetime.UTC)
+        rows = [r for r in rows if low <= datetime.datetime.fromisoformat(r["created_at"]) < high]
     if limit is not None:
         rows = rows[-limit:]
     return rows
+
+
+def parse_time(text: str, *, end_of_day: bool = False) -> datetime.datetime:
+    """A time filter (``--since``, ``?since=``) as an aware UTC time.
+
+    Args:
+        text: an ISO date (``2026-12-01``) or date-time (``2026-12-01T14:00``, ``...Z``,
+            ``...+02:00``); UTC unless it gives its offset.
+        end_of_day: a bare date means the end of that day (the next midnight: ``until``
+            includes the day it names), not its start.
+
+    Raises:
+        ValueError: not an ISO date or date-time (one line, with an example).
+    """
+    try:
+        when = datetime.datetime.fromisoformat(text.strip())
+    except ValueError:
+        raise ValueError(f"not a date: {text!r} (give 2026-12-01 or 2026-12-01T14:00)") from None
+    if end_of_day and _is_bare_date(text):
+        when += datetime.timedelta(days=1)
+    return when if when.tzinfo is not None else when.replace(tzinfo=datetime.UTC)
+
+
+def _is_bare_date(text: str) -> bool:
+    try:
+        datetime.date.fromisoformat(text.strip())
+    except ValueError:
+        return False
+    return True
 
 
 def show(session: Session, version_id: int) -> dict[str, Any]:
@@ -53,6 +92,74 @@ def show(session: Session, version_id: int) -> dict[str, Any]:
     data = versions.version_dict(version, parameters=True)
     data["lineage"] = [v.id for v in versions.lineage(session, version)]
     return data
+
+
+def lineage(session: Session, version_id: int) -> dict[str, Any]:
+    """Where a version comes from and what was made from it.
+
+    Returns:
+        ``{"id", "ancestors", "descendants"}``: ``ancestors`` the version itself, its parent,
+        the parent's parent ... (``vergecal store lineage``'s list); ``descendants`` every
+        version derived from it, directly or not, by id (each one's ``parent`` says where it
+        hangs in the tree).
+    """
+    from sqlalchemy import select
+
+    chain = versions.lineage(session, version_id)
+    parents = {
+        row.id: row.parent_id for row in session.execute(select(Version.id, Version.parent_id))
+    }
+    below: set[int] = set()
+    frontier = {version_id}
+    while frontier:
+        frontier = {child for child, parent in parents.items() if parent in frontier} - below
+        below |= frontier
+    derived = [versions.get_version(session, i) for i in sorted(below)]
+    return {
+        "id": version_id,
+        "ancestors": [versions.version_dict(v) for v in chain],
+        "descendants": [versions.version_dict(v) for v in derived],
+    }
+
+
+def delete_draft(session: Session, version_id: int, *, by: str) -> dict[str, Any]:
+    """Delete a draft nothing derives from (and its dataset if no other version uses it).
+
+    Returns:
+        ``{"deleted": version}``: the version as it was.
+
+    Raises:
+        StoreError: unknown, not a draft, or another version derives from it.
+    """
+    version = versions.version_dict(versions.get_version(session, version_id))
+    versions.delete_draft(session, version_id, by=by)
+    return {"deleted": version}
+
+
+def backup_to(store: Store, path: Path) -> dict[str, Any]:
+    """An online backup of the store (database and blobs) into the new folder ``path``.
+
+    Returns:
+        ``{"path", "versions", "blobs", "blob_bytes"}``.
+
+    Raises:
+        StoreError: a store on a database server (PostgreSQL: ``backup.SERVER_TOOLS``), or
+            ``path`` exists and is not empty, or its parent is missing.
+    """
+    from calib_store import backup
+
+    report = backup.backup(store, path)
+    return backup_dict(report)
+
+
+def backup_dict(report: Any) -> dict[str, Any]:
+    """A ``calib_store.backup`` report as JSON data."""
+    return {
+        "path": str(report.path),
+        "versions": report.versions,
+        "blobs": report.blobs,
+        "blob_bytes": report.blob_bytes,
+    }
 
 
 def diff_pair(session: Session, a_id: int, b_id: int) -> dict[str, Any]:

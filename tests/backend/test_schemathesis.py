@@ -73,11 +73,17 @@ EXCLUDED = [
 ]
 """Schemathesis checks not run, with the reason for each."""
 
-SHADOWED = {"/api/jobs/uploads", "/api/versions/rollback", "/api/versions/import"}
+SHADOWED = {
+    "/api/jobs/uploads",
+    "/api/versions/rollback",
+    "/api/versions/import",
+    "/api/versions/history",
+    "/api/versions/backup",
+}
 """Literal paths that a sibling template also matches (``/api/jobs/{job_id}``,
-``/api/versions/{version_id}``): a method the
-literal path lacks (GET) goes to the sibling, which refuses ``uploads`` as a job id with a 422
-naming the field, a clear 4xx, where Schemathesis' ``unsupported_method`` wants a 405."""
+``/api/versions/{version_id}``): a method the literal path lacks (GET; DELETE for the versions'
+GET paths) goes to the sibling, which refuses ``uploads`` as a job id with a 422 naming the
+field, a clear 4xx, where Schemathesis' ``unsupported_method`` wants a 405."""
 
 
 @pytest.fixture(scope="module")

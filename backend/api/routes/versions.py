@@ -1,17 +1,21 @@
-"""Calibration versions for lab staff: list, show, diff, approve, activate, retire, roll back,
-history, export, import (the HTTP shell of ``backend.versions.operations``, as ``vergecal store``
-is its command-line one).
+"""Calibration versions for lab staff: list, show, lineage, diff, approve, activate, retire, roll
+back, delete a draft, history, export, import, backup (the HTTP shell of
+``backend.versions.operations``, as ``vergecal store`` is its command-line one).
 
-Reads are open to every user; state changes and imports need ``lab`` (or admin), and the user's
-name goes to the audit log. After an activation, rollback or retirement the live pipeline (when it
-runs) re-reads its calibration before the next pair. Store refusals are one line: 404 for an
-unknown version or rig, 409 for a transition the store refuses, 422 for a file it cannot read
-(the documented 422 shape, naming the ``file`` field: ``backend.api.errors.invalid``).
+Reads are open to every user; state changes, deletes and imports need ``lab`` (or admin), a
+backup download needs ``admin``, and the user's name goes to the audit log. After an
+activation, rollback or retirement the live pipeline (when it runs) re-reads its calibration
+before the next pair. Store refusals are one line: 404 for an unknown version or rig, 409 for a
+transition the store refuses, 422 for a file it cannot read (the documented 422 shape, naming
+the ``file`` field: ``backend.api.errors.invalid``).
 """
 
 from __future__ import annotations
 
+import datetime
 import io
+import shutil
+import tarfile
 import tempfile
 import zipfile
 from collections.abc import Callable, Iterator
@@ -21,10 +25,11 @@ from pathlib import PurePosixPath
 from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar
 
 from fastapi import APIRouter, File, Form, HTTPException, Path, Query, Request, UploadFile, status
-from fastapi.responses import Response
+from fastapi.responses import FileResponse, Response
 from pydantic import BaseModel, Field
+from starlette.background import BackgroundTask
 
-from backend.api.deps import CurrentUser, LabUser, StoreDep
+from backend.api.deps import AdminUser, CurrentUser, LabUser, StoreDep
 from backend.api.errors import invalid
 from backend.api.params import MAX_ID
 from backend.calibration.documents import check_export, export_document, read_document
@@ -45,6 +50,14 @@ State = Literal["draft", "approved", "active", "retired"]
 Method = Literal["chessboard", "scale", "maris", "refractive", "verged_prediction", "imported"]
 Format = Literal["opencv", "ros", "kalibr", "json"]
 RigName = Annotated[str, Query(min_length=1, max_length=200, pattern=r"^[^\x00]*$")]
+TimeText = Annotated[
+    str | None,
+    Query(
+        max_length=64,
+        description="an ISO date (2026-12-01) or date-time (2026-12-01T14:00, UTC unless it "
+        "gives its offset)",
+    ),
+]
 
 IMPORT_MAX_BYTES = 4 * 1024 * 1024
 """Largest calibration file ``POST /import`` reads (a stereo YAML is a few kB)."""
@@ -111,9 +124,13 @@ def list_versions(
     medium: Medium | None = None,
     state: State | None = None,
     method: Method | None = None,
+    since: TimeText = None,
+    until: TimeText = None,
     limit: Annotated[int | None, Query(ge=1, le=100_000)] = None,
 ) -> list[dict[str, Any]]:
-    """Versions passing the filters, oldest first (``limit``: the newest N of them)."""
+    """Versions passing the filters, oldest first (``since``: created at or after it,
+    ``until``: before it, a bare date up to the end of that day; ``limit``: the newest N)."""
+    after, before = _time(since, "since"), _time(until, "until", end_of_day=True)
     return _in_transaction(
         store,
         lambda s: operations.list_rows(
@@ -123,9 +140,21 @@ def list_versions(
             medium=medium,
             state=state,
             method=method,
+            since=after,
+            until=before,
             limit=limit,
         ),
     )
+
+
+def _time(text: str | None, name: str, *, end_of_day: bool = False) -> datetime.datetime | None:
+    """A ``since``/``until`` query value as an aware time (422 naming the field if it is not)."""
+    if text is None:
+        return None
+    try:
+        return operations.parse_time(text, end_of_day=end_of_day)
+    except ValueError as exc:
+        raise invalid("query", name, str(exc)) from None
 
 
 @router.get("/history")
@@ -138,6 +167,43 @@ def history(
 ) -> list[dict[str, Any]]:
     """The activation records of a rig, kind and medium (activate, rollback, retire)."""
     return _in_transaction(store, lambda s: operations.history_rows(s, rig, kind, medium))
+
+
+@router.get(
+    "/backup",
+    response_class=FileResponse,
+    responses={
+        200: {"content": {"application/gzip": {}}, "description": "the backup as .tar.gz"},
+        409: {"description": "a store on a database server (PostgreSQL): use its own tools"},
+    },
+)
+def backup(user: AdminUser, store: StoreDep) -> FileResponse:
+    """An online backup of the store (database and blobs) as a ``.tar.gz`` download, as
+    ``vergecal store backup`` writes it (409 on PostgreSQL)."""
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%SZ")
+    name = f"vergecal-backup-{stamp}"
+    tmp = FsPath(tempfile.mkdtemp(prefix="vergecal-backup-"))
+    try:
+        report = operations.backup_to(store, tmp / name)
+        archive = tmp / f"{name}.tar.gz"
+        with tarfile.open(archive, "w:gz") as tar:
+            tar.add(tmp / name, arcname=name)
+    except StoreError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise HTTPException(status.HTTP_409_CONFLICT, _first_line(exc)) from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return FileResponse(
+        archive,
+        media_type="application/gzip",
+        filename=archive.name,
+        headers={
+            "X-Backup-Versions": str(report["versions"]),
+            "X-Backup-Blobs": str(report["blobs"]),
+        },
+        background=BackgroundTask(shutil.rmtree, tmp, ignore_errors=True),
+    )
 
 
 @router.post("/rollback")
@@ -246,6 +312,20 @@ def _unzip_ros(name: str, data: bytes, base: FsPath) -> None:
 def show(version_id: VersionId, user: CurrentUser, store: StoreDep) -> dict[str, Any]:
     """One version with its parameters, metrics and lineage (404 unknown)."""
     return _in_transaction(store, lambda s: operations.show(s, version_id))
+
+
+@router.get("/{version_id}/lineage")
+def lineage(version_id: VersionId, user: CurrentUser, store: StoreDep) -> dict[str, Any]:
+    """Where a version comes from (``ancestors``: itself, its parent, ...) and what was made
+    from it (``descendants``, by id), as version objects (404 unknown)."""
+    return _in_transaction(store, lambda s: operations.lineage(s, version_id))
+
+
+@router.delete("/{version_id}")
+def delete_draft(version_id: VersionId, user: LabUser, store: StoreDep) -> dict[str, Any]:
+    """Delete a draft that nothing derives from, and its dataset if no other version uses it
+    (409 anything else); answers ``{"deleted": version}``."""
+    return _in_transaction(store, lambda s: operations.delete_draft(s, version_id, by=user.name))
 
 
 @router.get("/{a}/diff/{b}")
