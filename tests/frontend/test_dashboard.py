@@ -15,7 +15,7 @@ import httpx
 import pytest
 
 from hw.sim import SimRig
-from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
+from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, add_user, login, role_headers
 from tests.backend.live.helpers import water_doc_from_truth
 from tests.backend.live.test_live_service import save_active
 from tests.backend.service_helpers import app_settings, running_app
@@ -117,6 +117,40 @@ def test_live_frames_arrive_and_the_connection_says_connected(page: Any, base: s
     assert page.get_by_test_id("live-settings-form").is_visible()
     page.wait_for_timeout(1500)  # a few more frames, so the figures are not the first ones
     screenshot(page, "dashboard-live")
+
+
+def test_the_page_shows_every_frame_the_pipeline_makes(page: Any, base: str) -> None:
+    """Frames shown in the browser against results produced by the pipeline, over 6 results."""
+    log_in(page, base, "admin", ADMIN_PASSWORD)
+    view = page.get_by_test_id("view-live")
+    page.wait_for_function(
+        "() => Number(document.querySelector('[data-testid=view-live]')?.dataset.shown) >= 2"
+    )
+    shown0, index0 = int(view.get_attribute("data-shown")), int(view.get_attribute("data-index"))
+    page.wait_for_function(
+        "(i) => Number(document.querySelector('[data-testid=view-live]').dataset.index) >= i",
+        arg=index0 + 6,
+    )
+    shown = int(view.get_attribute("data-shown")) - shown0
+    produced = int(view.get_attribute("data-index")) - index0
+    print(f"live view: {shown} frames shown / {produced} produced = {shown / produced:.2f}")
+    assert shown / produced >= 0.8  # ack=true: each frame waits for the page, none piles up
+
+
+def test_a_session_that_the_service_ends_goes_back_to_the_log_in(page: Any, base: str) -> None:
+    with httpx.Client(base_url=base, timeout=60) as client:
+        admin = login(client, "admin", ADMIN_PASSWORD)
+        add_user(client, admin, "temp", "operator", "temp-password")
+        log_in(page, base, "temp", "temp-password")
+        page.get_by_test_id("view-live").wait_for()
+        # an admin disables the user: its token ends; the next request of the page gets 401
+        answer = client.post("/api/users/temp/disable", headers=admin)
+        assert answer.status_code == 200, answer.text
+    page.locator("nav a[data-view=rig]").click()
+    page.locator("nav a[data-view=live]").click()  # the settings are read again: 401
+    page.get_by_test_id("login-form").wait_for()
+    assert "session ended" in page.get_by_test_id("login-error").inner_text()
+    assert page.evaluate("() => sessionStorage.getItem('vergecal-token')") is None
 
 
 def test_an_operator_changes_the_matcher_and_a_bad_value_is_one_line(page: Any, base: str) -> None:

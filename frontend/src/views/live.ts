@@ -43,9 +43,9 @@ export const liveView: View = {
     const dropped = stat("dropped pairs", "live-dropped");
     const skew = stat("L−R skew", "live-skew");
     const total = stat("processing", "live-total");
-    const missed = stat("not sent to this page", "live-missed");
+    const missed = stat("missed here", "live-missed");
     const stageRows = h("tbody", {});
-    const stageTable = h("table", { class: "stages" }, h("caption", {}, "per-stage time, ms"), stageRows);
+    const stageTable = h("table", { class: "stages" }, h("caption", {}, "time per stage of the last pair, ms"), stageRows);
     const frameLine = h("p", { class: "muted", "data-testid": "live-frame-line" }, "");
 
     const lines = h("input", { type: "checkbox", name: "epipolar" });
@@ -54,32 +54,31 @@ export const liveView: View = {
     const settings = settingsPanel(context);
     const side = h(
       "div",
-      { class: "live-side" },
+      { class: "live-panels" },
       h(
         "section",
         { class: "panel" },
         h("h2", {}, "Pipeline"),
         h("div", { class: "stats" }, shownFps.element, pipelineFps.element, total.element, dropped.element, skew.element, missed.element),
-        stageTable,
         frameLine,
         viewOptions,
       ),
+      h("section", { class: "panel" }, h("h2", {}, "Stages"), stageTable),
       settings.element,
     );
-    root.append(
+    const view = h(
+      "div",
+      { class: "live", "data-testid": "view-live" },
       h(
         "div",
-        { class: "live", "data-testid": "view-live" },
-        h(
-          "div",
-          { class: "live-main" },
-          h("div", { class: "live-head" }, h("span", { class: "muted" }, "stream"), streamState, calibration),
-          warnings,
-          h("div", { class: "live-images" }, left.element, right.element, disparity.element),
-        ),
-        side,
+        { class: "live-main" },
+        h("div", { class: "live-head" }, h("span", { class: "muted" }, "stream"), streamState, calibration),
+        warnings,
+        h("div", { class: "live-images" }, left.element, right.element, disparity.element),
       ),
+      side,
     );
+    root.append(view);
 
     const images = { left: left.img, right: right.img, disparity: disparity.img };
     const urls: Partial<Record<LiveImageName, string>> = {};
@@ -103,6 +102,9 @@ export const liveView: View = {
       renderHeader(frame.header);
       void Promise.all(decoded).then(() => {
         meter.tick(performance.now());
+        // for the e2e benchmark: frames shown here against the pipeline's result index
+        view.dataset.shown = String(meter.count);
+        view.dataset.index = String(frame.header.index);
         socket.send("ack"); // ready for the next frame (ack=true: never more than one behind)
       });
     };
