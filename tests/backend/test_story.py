@@ -19,11 +19,11 @@ import logging
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import httpx
 import pytest
 
+from hw.serial.pty_server import PtyServer
 from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
 from tests.backend.monitor.monitor_app import alarm_change, canister
 from tests.backend.service_helpers import app_settings, running_app
@@ -117,7 +117,7 @@ def _story(
     roles: dict[str, dict[str, str]],
     telemetry: WsReader,
     live: WsReader,
-    server: Any,
+    server: PtyServer,
     steps: Steps,
 ) -> None:
     operator, support, lab = roles["operator"], roles["support"], roles["lab"]

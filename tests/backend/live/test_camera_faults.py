@@ -60,11 +60,12 @@ class App:
         """Wait for good pairs to be processed again (health ok, new results); the status."""
         poll(self.cameras, lambda part: part["ok"], PATIENCE_S)
         before = self.live()["processed"]
-        return poll(  # type: ignore[no-any-return]
+        status: dict[str, Any] = poll(
             self.live,
             lambda s: s["state"] == "running" and s["processed"] >= before + 3,
             PATIENCE_S,
         )
+        return status
 
 
 @pytest.fixture(scope="module")
