@@ -9,6 +9,7 @@ import socket
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -78,6 +79,13 @@ def pipeline_on_a_plane(
     return LivePipeline(camera, load, settings=settings)
 
 
+def node(server: viser.ViserServer, name: str) -> Any:
+    """The scene node ``name`` now (re-drawing a node replaces its handle)."""
+    handle = server.scene.get_handle_by_name(name)
+    assert handle is not None, f"no scene node {name}"
+    return handle
+
+
 @pytest.fixture
 def server() -> Iterator[viser.ViserServer]:
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
@@ -96,29 +104,34 @@ def test_the_scene_draws_a_results_cloud_cameras_and_verge(server: viser.ViserSe
         until("the first result drawn", lambda: drawn.shown >= 1)
         result = pipeline.latest()
         assert result is not None and result.cloud is not None
-        cloud = server.scene.get_handle_by_name("/rig/cloud")
-        assert cloud is not None and cloud.visible
+        cloud = node(server, "/rig/cloud")
+        assert cloud.visible
         points = np.asarray(cloud.points, dtype=np.float64)
         assert len(points) == len(result.cloud.points_m) > 1000
         assert np.allclose(points, result.cloud.points_m, rtol=1e-3)  # float16 on the wire
         assert np.median(points[:, 2]) == pytest.approx(PLANE_Z_M, rel=0.02)
         assert np.array_equal(cloud.colors, result.cloud.colours)
-        right = server.scene.get_handle_by_name("/rig/right")
-        assert right is not None and right.visible
+        right = node(server, "/rig/right")
+        assert right.visible
         assert np.allclose(right.position, [BASELINE_M, 0.0, 0.0], atol=1e-12)
         assert right.image is not None and right.image.shape == (120, 160, 3)
-        label = server.scene.get_handle_by_name("/rig/label")
-        assert label is not None
-        assert label.text == "B 0.100 m | S -1 | verge 11.2° cmd, 0.0° est"
+        assert node(server, "/rig/label").text == "B 0.100 m | S -1 | verge 11.2° cmd, 0.0° est"
+        # what viser keeps for browsers that connect later stays one message per node and
+        # property, however many results are drawn (its broadcast buffer; a private attribute)
+        buffered = server._websock_server._broadcast_buffer.message_from_id
+        before = len(buffered)
+        for _ in range(30):
+            drawn.show(result)
+        assert len(buffered) <= before + 2
         # the calibration goes away: raw images only, the right camera and the cloud hidden
         use[0] = None
         pipeline.reload()
-        until("the uncalibrated scene", lambda: drawn.key == "none" and drawn.shown >= 2)
-        until("a result without a cloud drawn", lambda: not cloud.visible)
-        right = server.scene.get_handle_by_name("/rig/right")
-        assert right is not None and not right.visible
-        label = server.scene.get_handle_by_name("/rig/label")
-        assert label is not None and label.text == "B ? | S -1 | verge 11.2° cmd"
+        uncalibrated = "B ? | S -1 | verge 11.2° cmd"
+        until("the uncalibrated label", lambda: node(server, "/rig/label").text == uncalibrated)
+        assert drawn.key == "none"
+        assert not node(server, "/rig/cloud").visible
+        assert not node(server, "/rig/right").visible
+        assert node(server, "/rig/left").visible
     finally:
         sub.close()
         pipeline.stop()
