@@ -44,6 +44,10 @@ class Settings(BaseSettings):
         login_max_failures: failed log-ins per user name and per client address that block
             further attempts ...
         login_window_s: ... within this sliding window, seconds.
+        user_cache_s: longest time a user's role and password state is trusted from memory,
+            seconds: the delay before a change made by another process (a second service on
+            the same database, a script) ends the user's tokens; changes made through this
+            service end them at once. 0: read the user's row on every request.
         alarm_rules: a JSON or YAML file changing the default alarm rules (``docs/monitor.md``);
             None: the defaults.
         telemetry_batch_s: telemetry is written to the store at least this often, seconds.
@@ -75,6 +79,7 @@ class Settings(BaseSettings):
     token_ttl_s: float = Field(default=12 * 3600.0, gt=0.0)
     login_max_failures: int = Field(default=5, ge=1)
     login_window_s: float = Field(default=60.0, gt=0.0)
+    user_cache_s: float = Field(default=1.0, ge=0.0)
 
     @field_validator("secret_key")
     @classmethod

@@ -1,4 +1,9 @@
-"""Dependencies shared by the routes (``Annotated`` aliases, as in the FastAPI template)."""
+"""Dependencies shared by the routes (``Annotated`` aliases, as in the FastAPI template).
+
+They are ``async def`` because they never block: FastAPI runs a plain ``def`` dependency in a
+worker thread, one hop per dependency per request, each waiting for the GIL behind the rig's
+threads (``docs/service.md``, Performance). A dependency that reads the store stays ``def``.
+"""
 
 from __future__ import annotations
 
@@ -17,7 +22,7 @@ from backend.runtime import RigRuntime
 from calib_store.db import Store
 
 
-def get_runtime(request: Request) -> RigRuntime:
+async def get_runtime(request: Request) -> RigRuntime:
     """The rig runtime started by the application's lifespan."""
     runtime: RigRuntime = request.app.state.runtime
     return runtime
@@ -26,7 +31,7 @@ def get_runtime(request: Request) -> RigRuntime:
 RuntimeDep = Annotated[RigRuntime, Depends(get_runtime)]
 
 
-def get_store(request: Request) -> Store:
+async def get_store(request: Request) -> Store:
     """The calibration store opened by the application's lifespan."""
     store: Store = request.app.state.store
     return store
@@ -35,7 +40,7 @@ def get_store(request: Request) -> Store:
 StoreDep = Annotated[Store, Depends(get_store)]
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     """The settings the application was created with."""
     settings: Settings = request.app.state.settings
     return settings
@@ -44,7 +49,7 @@ def get_settings(request: Request) -> Settings:
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
-def get_rig_service(request: Request) -> RigService:
+async def get_rig_service(request: Request) -> RigService:
     """The rig control service started by the application's lifespan."""
     service: RigService = request.app.state.rig
     return service
@@ -61,7 +66,7 @@ USER_SCOPE_KEY = "vergecal.user"
 _bearer = HTTPBearer(auto_error=False, description="a token from POST /api/auth/login")
 
 
-def get_authenticator(conn: HTTPConnection) -> Authenticator:
+async def get_authenticator(conn: HTTPConnection) -> Authenticator:
     """The authenticator set up by the application's lifespan."""
     auth: Authenticator = conn.app.state.auth
     return auth
@@ -70,7 +75,7 @@ def get_authenticator(conn: HTTPConnection) -> Authenticator:
 AuthenticatorDep = Annotated[Authenticator, Depends(get_authenticator)]
 
 
-def get_current_user(
+async def get_current_user(
     conn: HTTPConnection,
     auth: AuthenticatorDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
@@ -87,7 +92,7 @@ def get_current_user(
     try:
         if token is None:
             raise unauthenticated("not authenticated: log in and send Authorization: Bearer TOKEN")
-        user = auth.user_for_token(conn.app.state.store, token)
+        user = await auth.user_for_request(conn.app.state.store, token)
     except AuthError as exc:
         raise _refusal(conn, exc) from None
     conn.scope[USER_SCOPE_KEY] = user
@@ -114,7 +119,7 @@ class RoleCheck:
     def __init__(self, allowed: frozenset[str]) -> None:
         self.allowed = allowed
 
-    def __call__(self, conn: HTTPConnection, user: CurrentUser) -> AuthUser:
+    async def __call__(self, conn: HTTPConnection, user: CurrentUser) -> AuthUser:
         """``user`` when allowed; else 403 (WebSocket: close code 1008)."""
         if user.role not in self.allowed:
             raise _refusal(conn, forbidden(user, self.allowed))

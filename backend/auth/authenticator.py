@@ -1,9 +1,13 @@
 """Log-in and token checks against the store: the service's one authority on who is asking.
 
 ``Authenticator.login`` checks a password (rate-limited, audited) and issues a token;
-``Authenticator.user_for_token`` checks a token's signature and expiry and then the user's row
+``Authenticator.user_for_token`` checks a token's signature and expiry and then the user's state
 (still there, enabled, same role, same token generation), so a disabled user, a new password or
-a changed role ends every older token at once.
+a changed role ends every older token at once. The user's state comes from
+``backend.auth.usercache.UserCache`` (memory, invalidated by every change of a user this process
+commits; changes by another process count within ``USER_CACHE_TTL_S``), so a request with a
+valid token usually reads no database row: ``user_for_request`` checks it on the event loop and
+reads the store in a worker thread only when it must.
 """
 
 from __future__ import annotations
@@ -12,13 +16,16 @@ import datetime
 import logging
 from dataclasses import dataclass
 
+from anyio import to_thread
+
 from backend.auth import tokens
 from backend.auth.identity import AuthError, AuthUser, unauthenticated
 from backend.auth.ratelimit import FailureLimiter
+from backend.auth.usercache import UserCache, UserState
 from calib_store import audit
 from calib_store.db import Store
 from calib_store.models import User
-from calib_store.users import authenticate, get_user, is_disabled, set_password
+from calib_store.users import authenticate, set_password
 
 log = logging.getLogger(__name__)
 
@@ -45,12 +52,22 @@ class Authenticator:
         key: token signing key (``backend.auth.secret.signing_key``).
         ttl_s: token lifetime, seconds.
         limiter: failed log-ins per user name and per client address.
+        users: the users' state in memory (default: a ``UserCache`` with its default lifetime);
+            ``users.watch(store)`` must be called once for the store's changes to reach it.
     """
 
-    def __init__(self, key: bytes, *, ttl_s: float, limiter: FailureLimiter) -> None:
+    def __init__(
+        self,
+        key: bytes,
+        *,
+        ttl_s: float,
+        limiter: FailureLimiter,
+        users: UserCache | None = None,
+    ) -> None:
         self._key = key
         self.ttl_s = ttl_s
         self.limiter = limiter
+        self.users = UserCache(key) if users is None else users
 
     def login(self, store: Store, name: str, password: str, *, client: str) -> Login:
         """Check ``name`` and ``password`` and issue a token (audited either way).
@@ -144,25 +161,72 @@ class Authenticator:
         return Login(token=token, user=AuthUser(user.name, user.role), expires_at=expires_at)
 
     def user_for_token(self, store: Store, token: str) -> AuthUser:
-        """The user a bearer token stands for, checked against the user's row now.
+        """The user a bearer token stands for, checked against the user's current state.
+
+        Blocking when the user's state is not in memory (a database read).
 
         Raises:
             AuthError: 401 when the token is malformed, forged or expired, or the user is gone,
                 disabled, has a new password or another role since the token was issued.
         """
+        claims = self.verify(token)
+        user = self.cached_user(claims)
+        return self.load_user(store, claims) if user is None else user
+
+    async def user_for_request(self, store: Store, token: str) -> AuthUser:
+        """``user_for_token`` for the event loop: the store is read in a worker thread, only
+        when the user's state is not in memory.
+
+        Raises:
+            AuthError: as ``user_for_token``.
+        """
+        claims = self.verify(token)
+        user = self.cached_user(claims)
+        if user is None:
+            user = await to_thread.run_sync(self.load_user, store, claims)
+        return user
+
+    def verify(self, token: str) -> tokens.TokenClaims:
+        """The claims of ``token`` when signed with this service's key and not expired.
+
+        Raises:
+            AuthError: 401 for a malformed, forged or expired token.
+        """
         try:
-            claims = tokens.verify(self._key, token)
+            return tokens.verify(self._key, token)
         except tokens.TokenError as exc:
             raise unauthenticated(str(exc)) from exc
-        with store.sessions() as session:
-            user = get_user(session, claims.name)
-            if user is None or is_disabled(user):
-                raise unauthenticated(f"user {claims.name!r} is disabled or no longer exists")
-            if tokens.generation(self._key, user.password_hash) != claims.generation:
-                raise unauthenticated("token revoked (the password changed): log in again")
-            if user.role != claims.role:
-                raise unauthenticated("the user's role changed: log in again")
-            return AuthUser(user.name, user.role)
+
+    def cached_user(self, claims: tokens.TokenClaims) -> AuthUser | None:
+        """The user of verified ``claims`` from memory; never blocks.
+
+        Returns:
+            The user, or None when the user's state must be read from the store (``load_user``).
+
+        Raises:
+            AuthError: 401 when the token is revoked (as ``user_for_token``).
+        """
+        current, state = self.users.cached(claims.name)
+        return _admit(claims, state) if current else None
+
+    def load_user(self, store: Store, claims: tokens.TokenClaims) -> AuthUser:
+        """The user of verified ``claims``, the user's state read from ``store`` now (blocking).
+
+        Raises:
+            AuthError: 401 when the token is revoked (as ``user_for_token``).
+        """
+        return _admit(claims, self.users.load(store, claims.name))
+
+
+def _admit(claims: tokens.TokenClaims, state: UserState | None) -> AuthUser:
+    """The user of ``claims`` when ``state`` (the user now) still matches the token."""
+    if state is None or state.disabled:
+        raise unauthenticated(f"user {claims.name!r} is disabled or no longer exists")
+    if state.token_generation != claims.generation:
+        raise unauthenticated("token revoked (the password changed): log in again")
+    if state.role != claims.role:
+        raise unauthenticated("the user's role changed: log in again")
+    return AuthUser(state.name, state.role)
 
 
 def _limit_keys(name: str, client: str) -> tuple[str, ...]:

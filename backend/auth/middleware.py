@@ -8,18 +8,21 @@ before asking who sent it. This ASGI middleware answers 401 (JSON ``{"detail": .
 from a role its route does not admit (``backend.auth.policy.change_rule``; a state-changing route
 without a role check admits nobody). The user it found is left in the scope, so ``CurrentUser``
 and the routes' own role checks (``require_role``, the same answer again) reuse it.
+
+A request whose user is in memory (``backend.auth.usercache``) is checked on the event loop
+without a thread hop or a database read; otherwise the user's row is read in a worker thread.
 """
 
 from __future__ import annotations
 
 import json
 
-from anyio import to_thread
 from fastapi.security.utils import get_authorization_scheme_param
 from starlette.requests import HTTPConnection
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from backend.api.deps import USER_SCOPE_KEY, bearer_token
+from backend.auth.authenticator import Authenticator
 from backend.auth.identity import AuthError, AuthUser, forbidden, unauthenticated
 from backend.auth.policy import change_rule, is_open
 
@@ -51,7 +54,8 @@ async def _authenticate(scope: Scope) -> AuthUser:
     if token is None:
         raise unauthenticated("not authenticated: log in and send Authorization: Bearer TOKEN")
     state = scope["app"].state
-    user: AuthUser = await to_thread.run_sync(state.auth.user_for_token, state.store, token)
+    auth: Authenticator = state.auth
+    user = await auth.user_for_request(state.store, token)
     rule = change_rule(scope)
     if rule is not None and rule.missing:
         raise AuthError(403, f"refused: {scope['method']} {rule.path} declares no role check")

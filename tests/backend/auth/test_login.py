@@ -19,11 +19,17 @@ from tests.backend.service_helpers import app_settings, running_app
 def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, Path]]:
     """One app for the tests that do not need their own (failures never rate-limited here).
 
+    Users stay in its memory for an hour (``user_cache_s``), so each revocation below is
+    immediate because the change was made through the service, not because an entry expired.
+
     Yields:
         Its base URL and its data directory.
     """
     settings = app_settings(
-        tmp_path_factory.mktemp("login"), admin_password=ADMIN_PASSWORD, login_max_failures=10_000
+        tmp_path_factory.mktemp("login"),
+        admin_password=ADMIN_PASSWORD,
+        login_max_failures=10_000,
+        user_cache_s=3600.0,
     )
     with running_app(settings) as url:
         yield url, settings.data_dir
