@@ -192,3 +192,42 @@ def test_the_backup_of_a_postgresql_store_is_409_with_the_cli_message(
         response = client.get("/api/versions/backup", headers=admin)
     assert response.status_code == 409
     assert response.json()["detail"] == SERVER_TOOLS
+
+
+def test_the_cli_lists_with_the_same_time_filters(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from backend.calibration.documents import read_document
+    from backend.versions import operations
+
+    store = open_store(tmp_path / "var")
+    source = tmp_path / "c.json"
+    source.write_text(json.dumps(stereo_doc()))
+    with store.transaction() as session:
+        made = operations.import_document(
+            session,
+            store.blobs_dir,
+            read_document(source, None),
+            [source],
+            source_name="c.json",
+            by="lab",
+            code_version="test",
+            rig="cli",
+        )
+    store.close()
+    today = datetime.datetime.now(datetime.UTC).date()
+    vergecal = str(Path(sys.executable).with_name("vergecal"))
+
+    def listed(*args: str) -> subprocess.CompletedProcess[str]:
+        command = [vergecal, "store", "list", "--data-dir", str(tmp_path / "var"), *args]
+        return subprocess.run(command, capture_output=True, text=True, timeout=60)
+
+    whole_day = listed("--json", "--since", today.isoformat(), "--until", today.isoformat())
+    assert whole_day.returncode == 0, whole_day.stderr
+    assert _ids(json.loads(whole_day.stdout)) == [made["id"]]
+    before = listed("--json", "--until", (today - datetime.timedelta(days=1)).isoformat())
+    assert json.loads(before.stdout) == []
+    bad = listed("--until", "yesterday")
+    assert bad.returncode == 2 and "not a date: 'yesterday'" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
