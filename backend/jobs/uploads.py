@@ -250,9 +250,9 @@ def store_folder(store: Store, files: dict[str, bytes], *, notes: str = "") -> U
             "no image pairs: a pairs folder holds left/NAME + right/NAME, or leftNN + rightNN"
         )
     paired = {str(p.relative_to(root)) for _, left, right in listing.pairs for p in (left, right)}
-    names = {name for name, _, _ in listing.pairs}
+    pair_set = {name for name, _, _ in listing.pairs}
     kept = {
-        n: c for n, c in files.items() if n in paired or n in METADATA_FILES or _is_mask(n, names)
+        n: c for n, c in files.items() if n in paired or n in METADATA_FILES or _is_mask(n, pair_set)
     }
     with store.transaction() as session:
         dataset = blobs.put_dataset(session, store.blobs_dir, kept, notes=notes)
