@@ -252,7 +252,9 @@ def store_folder(store: Store, files: dict[str, bytes], *, notes: str = "") -> U
     paired = {str(p.relative_to(root)) for _, left, right in listing.pairs for p in (left, right)}
     pair_set = {name for name, _, _ in listing.pairs}
     kept = {
-        n: c for n, c in files.items() if n in paired or n in METADATA_FILES or _is_mask(n, pair_set)
+        n: c
+        for n, c in files.items()
+        if n in paired or n in METADATA_FILES or _is_mask(n, pair_set)
     }
     with store.transaction() as session:
         dataset = blobs.put_dataset(session, store.blobs_dir, kept, notes=notes)
