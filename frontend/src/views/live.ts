@@ -141,6 +141,7 @@ export const liveView: View = {
     const setState = (state: LinkState) => {
       streamState.className = `pill ${state}`;
       streamState.textContent = stateLabel(state, socket.link.ageMs(Date.now()));
+      if (state === "offline" && socket.lastClose) replace(calibration, socket.lastClose); // e.g. pipeline off
     };
 
     const socket = new LiveSocket({
