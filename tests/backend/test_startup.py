@@ -223,7 +223,10 @@ def test_late_cameras_and_a_wrong_then_right_controller_through_serve(tmp_path: 
         f"VERGECAL_FRONTEND_DIR={_frontend(tmp_path)}\n"
         "VERGECAL_LIVE=false\n"
     )
-    with _wrong_device(port), serving(tmp_path, "--config", str(config)) as base:
+    with (
+        _wrong_device(port),
+        serving(tmp_path, "--config", str(config), VERGECAL_VIEWER="false") as base,
+    ):
         assert b"vergecal" in wait_for(base, "/")  # the dashboard, whatever the hardware does
         health = health_until(
             base, lambda h: "no controller answers" in h["parts"]["controller"]["detail"]
@@ -248,7 +251,7 @@ def test_late_cameras_and_a_wrong_then_right_controller_through_serve(tmp_path: 
     assert "INFO:  backend.runtime: cameras: ok" in log
 
     # the wrong device unplugged, the controller plugged in instead, while the service runs
-    with serving(tmp_path, "--config", str(config)) as base:
+    with serving(tmp_path, "--config", str(config), VERGECAL_VIEWER="false") as base:
         with _wrong_device(port):
             health_until(base, lambda h: "no controller" in h["parts"]["controller"]["detail"])
         health = health_until(
