@@ -10,8 +10,9 @@ from starlette.requests import HTTPConnection
 from backend.monitor.service import Monitor
 
 
-def get_monitor(conn: HTTPConnection) -> Monitor:
-    """The telemetry, alarms and dives service of the running application."""
+async def get_monitor(conn: HTTPConnection) -> Monitor:
+    """The telemetry, alarms and dives service of the running application (``async``: it never
+    blocks, so FastAPI runs it on the event loop instead of a worker thread)."""
     monitor: Monitor = conn.app.state.monitor
     return monitor
 

@@ -37,7 +37,7 @@ ws_router = APIRouter(prefix="/api/ws", tags=["live"])
 OFF = "the live pipeline is off (VERGECAL_LIVE=false)"
 
 
-def get_pipeline(request: Request) -> LivePipeline:
+async def get_pipeline(request: Request) -> LivePipeline:
     """The pipeline started by the application's lifespan (503 when it is switched off)."""
     pipeline: LivePipeline | None = getattr(request.app.state, "pipeline", None)
     if pipeline is None:
@@ -54,8 +54,9 @@ OFF_RESPONSE: dict[int | str, dict[str, Any]] = {
 
 
 @router.get("/status", responses=OFF_RESPONSE)
-def live_status(user: CurrentUser, pipeline: PipelineDep) -> LiveStatusPublic:
+async def live_status(user: CurrentUser, pipeline: PipelineDep) -> LiveStatusPublic:
     """Stage times, frame rate, dropped pairs, left/right skew, the calibration in use."""
+    # async: a snapshot under the pipeline's lock, never blocking (no worker-thread hop)
     return LiveStatusPublic.of(pipeline.status())
 
 

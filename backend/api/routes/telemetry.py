@@ -142,8 +142,9 @@ def _latest(monitor: Monitor) -> LatestPublic:
 
 
 @router.get("/latest")
-def latest(user: CurrentUser, monitor: MonitorDep) -> LatestPublic:
+async def latest(user: CurrentUser, monitor: MonitorDep) -> LatestPublic:
     """The newest telemetry sample, how old it is, and whether the controller is connected."""
+    # async: memory only, never blocking (no worker-thread hop)
     return _latest(monitor)
 
 
