@@ -54,6 +54,13 @@ padding: 2rem"><h1>The dashboard is not built</h1>
 """The page at ``/`` while ``frontend/dist`` (``vite build``'s output) is missing (503)."""
 
 
+class DashboardAssets(StaticFiles):
+    """Vite's hashed files under ``/assets``: a 404, not a 500, while the dashboard is not built."""
+
+    async def check_config(self) -> None:
+        """Accept a folder that does not exist yet (``make frontend`` creates it)."""
+
+
 def create_app(settings: Settings) -> FastAPI:
     """The service for ``settings``; the rig starts when the app does and stops with it.
 
@@ -136,7 +143,7 @@ def create_app(settings: Settings) -> FastAPI:
             return HTMLResponse(NOT_BUILT.format(folder=settings.frontend_dir), status_code=503)
         return FileResponse(index, headers={"Cache-Control": "no-cache"})
 
-    assets = StaticFiles(directory=settings.frontend_dir / "assets", check_dir=False)
+    assets = DashboardAssets(directory=settings.frontend_dir / "assets", check_dir=False)
     app.mount("/assets", assets, name="dashboard-assets")  # vite's hashed files: open, cacheable
 
     return app

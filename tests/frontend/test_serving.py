@@ -32,3 +32,4 @@ def test_an_unbuilt_dashboard_is_a_503_page_saying_make_frontend(tmp_path: Path)
         assert page.status_code == 503
         assert "text/html" in page.headers["content-type"]
         assert "make frontend" in page.text and "no-dist" in page.text
+        assert httpx.get(base + "/assets/app-1.js").status_code == 404  # not a 500
