@@ -1,31 +1,47 @@
 """Benchmark: read-endpoint latency with 50 concurrent clients while the live pipeline runs.
 
-The service (``vergecal serve`` in its own process) runs the simulated rig in water with the
-rig's true refractive calibration stored as the active version, so the live pipeline rectifies,
-matches and builds clouds all along. 50 clients (``httpx.AsyncClient``, one keep-alive
-connection each, logged in as the first admin) call the read endpoints in turn
-(``/api/health``, ``/api/rig/state``, ``/api/telemetry/latest``, ``/api/live/status``,
-``/api/alarms``) for ``--seconds``. The baseline, measured in the same run by the same clients:
-a bare FastAPI app on uvicorn (another process, another port) answering a constant JSON object.
-Printed: median, p95 and p99 latency and requests per second of both, per endpoint, the ratios
-service / baseline, and the pipeline's frame rate before and under the load.
+Three servers, each its own process, measured in one run by the same clients:
 
-The clients run in this process (one event loop), so their own cost is in both figures alike.
+- (a) a bare FastAPI app on uvicorn answering the same five paths with ``def`` routes that
+  return a constant JSON object (no rig, no authentication, no store);
+- (b) the service (``vergecal serve``, a fresh store) with the live pipeline off
+  (``VERGECAL_LIVE=false``): the simulated rig's cameras and controller still run;
+- (c) the service with the live pipeline on: the simulated rig in water with the rig's true
+  refractive calibration active, so it rectifies, matches, builds clouds and feeds the viewer.
 
-    .venv/bin/python bench/read_latency.py [--clients 50] [--seconds 20] [--scale 0.5]
+50 clients (``httpx.AsyncClient``, one keep-alive connection each, logged in as the first admin)
+call the read endpoints in turn (``/api/health``, ``/api/rig/state``, ``/api/telemetry/latest``,
+``/api/live/status``, ``/api/alarms``). The machine is shared (other test runs come and go), so
+the servers are measured in interleaved rounds (``--rounds``, each ``--seconds / --rounds``
+long, the order rotated): while one is measured, the others are frozen with SIGSTOP (their whole
+process group), so the pipeline of (c) does not load the figures of (a) and (b), and a burst of
+outside load hits all of them alike. Printed: requests per second and p50/p95/p99 latency of
+each, per endpoint for (c), the ratios to (a), and the pipeline's frame rate alone and under the
+read load.
+
+``--compare DIR`` also measures (b) and (c) of another checkout of the repository (a complete
+tree, e.g. ``git archive`` of an older commit), in the same rounds: before/after figures of a
+change, from one run.
+
+The clients run in this process (one event loop), so their own cost is in every figure alike.
+
+    .venv/bin/python bench/read_latency.py [--clients 50] [--seconds 20] [--rounds 5]
+        [--scale 0.5] [--fps 10] [--compare DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import httpx
@@ -43,32 +59,65 @@ ENDPOINTS = (
     "/api/live/status",
     "/api/alarms",
 )
-BASELINE_PATH = "/const"
+CONSTANT = {"status": "ok", "parts": {"cameras": {"ok": True, "detail": "sim://"}}}
+"""What the bare app answers on every path."""
 ADMIN_PASSWORD = "bench-admin-password"
 RIG = "bench"
-START_TIMEOUT_S = 90.0
+START_TIMEOUT_S = 120.0
+SETTLE_S = 0.5
+"""Pause after a server is thawed before its round starts, seconds."""
+QUIET_S = 10.0
+"""How long the pipeline's frame rate is measured with no read load, seconds."""
+REPO = Path(__file__).resolve().parent.parent
 
 
-@dataclass(frozen=True)
-class Load:
-    """Latencies (seconds) of the requests of one run, with their path, and the run's span."""
+@dataclass
+class Server:
+    """One server under test and the figures gathered from it.
 
-    paths: list[str]
-    latency_s: np.ndarray
-    failures: int
-    span_s: float
+    Attributes:
+        label: what it is, for the table.
+        base: its URL.
+        process: its process (the leader of its own process group).
+        live: it runs the live pipeline.
+        headers: the clients' headers (a bearer token for the service).
+        latency_s: latencies of the timed requests, seconds.
+        paths: the path of each timed request.
+        failures: non-200 answers.
+        span_s: total length of its timed rounds, seconds.
+        processed: pairs the pipeline processed during the timed rounds.
+        processed_s: the time those pairs were counted over, seconds.
+    """
+
+    label: str
+    base: str
+    process: subprocess.Popen[bytes]
+    live: bool = False
+    headers: dict[str, str] = field(default_factory=dict)
+    latency_s: list[float] = field(default_factory=list)
+    paths: list[str] = field(default_factory=list)
+    failures: int = 0
+    span_s: float = 0.0
+    processed: int = 0
+    processed_s: float = 0.0
+
+    def signal(self, number: int) -> None:
+        """Send ``number`` to the server's whole process group (its workers too)."""
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.process.pid, number)
 
 
 def baseline_app():  # type: ignore[no-untyped-def]
-    """The bare FastAPI app: ``GET /const`` answers a constant JSON object."""
+    """The bare FastAPI app: each of ``ENDPOINTS`` answers ``CONSTANT`` from a ``def`` route."""
     from fastapi import FastAPI
 
     app = FastAPI()
 
-    @app.get(BASELINE_PATH)
     def const() -> dict[str, object]:
-        return {"status": "ok", "parts": [{"name": "cameras", "ok": True}]}
+        return CONSTANT
 
+    for path in ENDPOINTS:
+        app.add_api_route(path, const, methods=["GET"])
     return app
 
 
@@ -103,65 +152,15 @@ def wait_until_up(url: str, process: subprocess.Popen[bytes]) -> None:
     raise RuntimeError(f"{url} did not answer within {START_TIMEOUT_S:g} s")
 
 
-def stop(process: subprocess.Popen[bytes]) -> None:
-    """Ctrl-C the server and wait for it (killed after 30 s)."""
-    process.send_signal(signal.SIGINT)
+def stop(server: Server) -> None:
+    """Thaw the server, Ctrl-C it and wait for it (killed after 30 s)."""
+    server.signal(signal.SIGCONT)
+    server.signal(signal.SIGINT)
     try:
-        process.wait(timeout=30)
+        server.process.wait(timeout=30)
     except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
-
-
-async def run_load(
-    base: str, paths: tuple[str, ...], *, clients: int, seconds: float, headers: dict[str, str]
-) -> Load:
-    """``clients`` keep-alive clients calling ``paths`` in turn for ``seconds``."""
-    limits = httpx.Limits(max_connections=1, max_keepalive_connections=1)
-    sessions = [
-        httpx.AsyncClient(base_url=base, headers=headers, limits=limits, timeout=30)
-        for _ in range(clients)
-    ]
-    done: list[str] = []
-    latency: list[float] = []
-    failures = 0
-
-    async def one(client: httpx.AsyncClient, first: int, until: float) -> None:
-        nonlocal failures
-        k = first
-        while time.perf_counter() < until:
-            path = paths[k % len(paths)]
-            start = time.perf_counter()
-            answer = await client.get(path)
-            latency.append(time.perf_counter() - start)
-            done.append(path)
-            failures += answer.status_code != 200
-            k += 1
-
-    try:
-        # every connection opened (and the app warm) before the clock starts
-        await asyncio.gather(*(s.get(paths[i % len(paths)]) for i, s in enumerate(sessions)))
-        start = time.perf_counter()
-        until = start + seconds
-        await asyncio.gather(*(one(s, i, until) for i, s in enumerate(sessions)))
-        span = time.perf_counter() - start
-    finally:
-        await asyncio.gather(*(s.aclose() for s in sessions))
-    return Load(done, np.asarray(latency), failures, span)
-
-
-def figures(latency_s: np.ndarray, span_s: float) -> tuple[float, float, float, float]:
-    """(median, p95, p99 in milliseconds, requests per second)."""
-    p50, p95, p99 = np.percentile(latency_s, [50, 95, 99]) * 1e3
-    return float(p50), float(p95), float(p99), latency_s.size / span_s
-
-
-def show(label: str, latency_s: np.ndarray, span_s: float) -> None:
-    p50, p95, p99, rate = figures(latency_s, span_s)
-    print(
-        f"  {label:<26} {latency_s.size:>7} req  {rate:>7.0f} req/s  "
-        f"median {p50:6.1f} ms  p95 {p95:6.1f} ms  p99 {p99:6.1f} ms"
-    )
+        server.signal(signal.SIGKILL)
+        server.process.wait()
 
 
 def store_calibration(data_dir: Path, scale: float) -> None:
@@ -178,133 +177,246 @@ def store_calibration(data_dir: Path, scale: float) -> None:
         store.close()
 
 
-def live_fps(base: str, headers: dict[str, str]) -> str:
-    """The pipeline's state, frame rate and dropped count, as one line."""
-    s = httpx.get(base + "/api/live/status", headers=headers, timeout=10).json()
-    return f"{s['state']}, {s['fps']:.1f} fps, {s['processed']} processed, {s['dropped']} dropped"
+def start_baseline() -> Server:
+    """Start (a), the bare app, in its own process group."""
+    port = free_port()
+    process = subprocess.Popen(
+        [sys.executable, __file__, "--baseline-server", str(port)],
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    return Server("(a) bare FastAPI", f"http://127.0.0.1:{port}", process)
 
 
-def wait_for_pipeline(base: str, headers: dict[str, str]) -> None:
+def start_service(
+    label: str,
+    tmp: Path,
+    args: argparse.Namespace,
+    *,
+    live: bool,
+    checkout: Path,
+    env: dict[str, str] | None = None,
+) -> Server:
+    """Start ``vergecal serve`` of ``checkout`` on a fresh store under ``tmp`` (``env``: more
+    or other environment variables)."""
+    data_dir = tmp / "var"
+    store_calibration(data_dir, args.scale)
+    port = free_port()
+    environment = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(
+            [str(checkout), *os.environ.get("PYTHONPATH", "").split(os.pathsep)]
+        ).rstrip(os.pathsep),
+        "VERGECAL_DATA_DIR": str(data_dir),
+        "VERGECAL_PORT": str(port),
+        "VERGECAL_RIG": RIG,
+        "VERGECAL_MEDIUM": "water",
+        "VERGECAL_LIVE": "true" if live else "false",
+        "VERGECAL_ADMIN_PASSWORD": ADMIN_PASSWORD,
+        "VERGECAL_VIEWER_PORT": "0",  # any free port: several services at once
+        "VERGECAL_CAMERAS": f"sim://?target=scene&medium=water&scale={args.scale:g}&fps={args.fps:g}",
+        **(env or {}),
+    }
+    with open(tmp / "serve.log", "wb") as log:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "backend.cli.main", "serve", "--port", str(port)],
+            cwd=checkout,
+            env=environment,
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+    return Server(label, f"http://127.0.0.1:{port}", process, live=live)
+
+
+def log_in(server: Server) -> None:
+    """Log in as the first admin; the token goes into the server's client headers."""
+    login = httpx.post(
+        server.base + "/api/auth/login",
+        json={"username": "admin", "password": ADMIN_PASSWORD},
+        timeout=60,
+    )
+    login.raise_for_status()
+    server.headers = {"Authorization": f"Bearer {login.json()['access_token']}"}
+
+
+def processed(server: Server) -> int:
+    """Pairs the server's live pipeline has processed so far."""
+    status = httpx.get(server.base + "/api/live/status", headers=server.headers, timeout=60)
+    status.raise_for_status()
+    return int(status.json()["processed"])
+
+
+def wait_for_pipeline(server: Server) -> None:
     """Wait until the live pipeline has processed a few pairs (maps built, matcher warm)."""
     deadline = time.monotonic() + START_TIMEOUT_S
     while time.monotonic() < deadline:
-        status = httpx.get(base + "/api/live/status", headers=headers, timeout=10).json()
-        if status["processed"] >= 3:
+        if processed(server) >= 3:
             return
         time.sleep(0.5)
     raise RuntimeError(f"the live pipeline processed no pairs in {START_TIMEOUT_S:g} s")
 
 
-def measure_service(args: argparse.Namespace, *, live: bool) -> tuple[Load, str, str]:
-    """The load on ``vergecal serve`` (its own process, a fresh store); with ``live``, the
-    pipeline's status line before and after the load too."""
-    with tempfile.TemporaryDirectory() as tmp:
-        data_dir = Path(tmp) / "var"
-        store_calibration(data_dir, args.scale)
-        port = free_port()
-        env = {
-            **os.environ,
-            "VERGECAL_DATA_DIR": str(data_dir),
-            "VERGECAL_PORT": str(port),
-            "VERGECAL_RIG": RIG,
-            "VERGECAL_MEDIUM": "water",
-            "VERGECAL_LIVE": "true" if live else "false",
-            "VERGECAL_ADMIN_PASSWORD": ADMIN_PASSWORD,
-            "VERGECAL_CAMERAS": (
-                f"sim://?target=scene&medium=water&scale={args.scale:g}&fps={args.fps:g}"
-            ),
-        }
-        with open(Path(tmp) / "serve.log", "wb") as log:
-            service = subprocess.Popen(
-                [str(Path(sys.executable).parent / "vergecal"), "serve", "--port", str(port)],
-                env=env,
-                stdin=subprocess.DEVNULL,
-                stdout=log,
-                stderr=subprocess.STDOUT,
+@contextlib.contextmanager
+def thawed(server: Server) -> Iterator[None]:
+    """The server running (SIGCONT) for the block, frozen (SIGSTOP) again after it."""
+    server.signal(signal.SIGCONT)
+    time.sleep(SETTLE_S)
+    try:
+        yield
+    finally:
+        server.signal(signal.SIGSTOP)
+
+
+def quiet_fps(server: Server) -> float:
+    """The pipeline's pairs per second with no read load (the other servers frozen)."""
+    with thawed(server):
+        first, start = processed(server), time.perf_counter()
+        time.sleep(QUIET_S)
+        return (processed(server) - first) / (time.perf_counter() - start)
+
+
+async def one_round(server: Server, sessions: list[httpx.AsyncClient], seconds: float) -> None:
+    """``sessions`` calling the server's paths in turn for ``seconds``; figures into ``server``."""
+    paths = ENDPOINTS
+
+    async def one(client: httpx.AsyncClient, first: int, until: float) -> None:
+        k = first
+        while time.perf_counter() < until:
+            path = paths[k % len(paths)]
+            start = time.perf_counter()
+            answer = await client.get(path)
+            server.latency_s.append(time.perf_counter() - start)
+            server.paths.append(path)
+            server.failures += answer.status_code != 200
+            k += 1
+
+    # every connection open (again) and the server awake before the clock starts
+    await asyncio.gather(*(s.get(paths[i % len(paths)]) for i, s in enumerate(sessions)))
+    start = time.perf_counter()
+    await asyncio.gather(*(one(s, i, start + seconds) for i, s in enumerate(sessions)))
+    server.span_s += time.perf_counter() - start
+
+
+async def measure(servers: list[Server], args: argparse.Namespace) -> None:
+    """The interleaved rounds: each server thawed in turn, loaded, frozen again."""
+    limits = httpx.Limits(max_connections=1, max_keepalive_connections=1)
+    sessions = {
+        s.label: [
+            httpx.AsyncClient(base_url=s.base, headers=s.headers, limits=limits, timeout=60)
+            for _ in range(args.clients)
+        ]
+        for s in servers
+    }
+    try:
+        for r in range(args.rounds):
+            for k in range(len(servers)):
+                server = servers[(r + k) % len(servers)]
+                with thawed(server):
+                    start, before = time.perf_counter(), processed(server) if server.live else 0
+                    await one_round(server, sessions[server.label], args.seconds / args.rounds)
+                    if server.live:
+                        server.processed += processed(server) - before
+                        server.processed_s += time.perf_counter() - start
+    finally:
+        for clients in sessions.values():
+            await asyncio.gather(*(c.aclose() for c in clients))
+
+
+def figures(server: Server, path: str | None = None) -> tuple[int, float, float, float, float]:
+    """(requests, requests per second, p50, p95, p99 in milliseconds) of ``server`` (of one
+    ``path``: its requests per second over the whole span)."""
+    latency = np.asarray(server.latency_s)
+    if path is not None:
+        latency = latency[np.asarray(server.paths) == path]
+    p50, p95, p99 = np.percentile(latency, [50, 95, 99]) * 1e3
+    return latency.size, latency.size / server.span_s, float(p50), float(p95), float(p99)
+
+
+def row(label: str, f: tuple[int, float, float, float, float]) -> str:
+    n, rate, p50, p95, p99 = f
+    return f"  {label:<34} {n:>8} {rate:>8.0f} {p50:>8.1f} {p95:>8.1f} {p99:>8.1f}"
+
+
+def report(servers: list[Server], quiet: dict[str, float], args: argparse.Namespace) -> None:
+    """Print the table, the per-endpoint rows of the live services, the ratios and the fps."""
+    load = os.getloadavg()[0]
+    print(
+        f"{args.clients} clients; {args.rounds} interleaved rounds of "
+        f"{args.seconds / args.rounds:g} s per server (the others frozen); {os.cpu_count()} CPUs, "
+        f"load average {load:.1f} at the end; simulated rig at scale {args.scale:g}, "
+        f"{args.fps:g} fps"
+    )
+    print(f"  {'':<34} {'requests':>8} {'req/s':>8} {'p50 ms':>8} {'p95 ms':>8} {'p99 ms':>8}")
+    for s in servers:
+        print(row(s.label, figures(s)))
+        if s.live:
+            for path in ENDPOINTS:
+                print(row("    " + path, figures(s, path)))
+    bare = figures(servers[0])
+    print("  ratios to (a):")
+    for s in servers[1:]:
+        f = figures(s)
+        print(
+            f"    {s.label:<32} req/s x{f[1] / bare[1]:.2f}, p50 x{f[2] / bare[2]:.2f}, "
+            f"p95 x{f[3] / bare[3]:.2f}, p99 x{f[4] / bare[4]:.2f}"
+        )
+    for s in servers:
+        if s.live:
+            print(
+                f"  live pipeline of {s.label}: {quiet[s.label]:.2f} pairs/s alone, "
+                f"{s.processed / s.processed_s:.2f} pairs/s under the read load"
             )
-            try:
-                base = f"http://127.0.0.1:{port}"
-                wait_until_up(base + "/api/health", service)
-                login = httpx.post(
-                    base + "/api/auth/login",
-                    json={"username": "admin", "password": ADMIN_PASSWORD},
-                    timeout=30,
-                )
-                login.raise_for_status()
-                headers = {"Authorization": f"Bearer {login.json()['access_token']}"}
-                before = under = "off"
-                if live:
-                    wait_for_pipeline(base, headers)
-                    before = live_fps(base, headers)
-                load = asyncio.run(
-                    run_load(
-                        base, ENDPOINTS, clients=args.clients, seconds=args.seconds, headers=headers
-                    )
-                )
-                if live:
-                    under = live_fps(base, headers)
-            finally:
-                stop(service)
-    return load, before, under
+    failures = ", ".join(f"{s.label} {s.failures}" for s in servers)
+    print(f"  non-200 answers: {failures} (/api/live/status is 503 without the pipeline)")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clients", type=int, default=50)
-    parser.add_argument("--seconds", type=float, default=20.0, help="length of each load run")
+    parser.add_argument("--seconds", type=float, default=20.0, help="timed seconds per server")
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds")
     parser.add_argument("--scale", type=float, default=0.5, help="simulated image scale")
     parser.add_argument("--fps", type=float, default=10.0, help="simulated camera frame rate")
+    parser.add_argument(
+        "--compare", type=Path, metavar="DIR", help="also measure the service of this checkout"
+    )
     parser.add_argument("--baseline-server", type=int, metavar="PORT", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.baseline_server:
         serve_baseline(args.baseline_server)
         return 0
+    if args.compare is not None and not (args.compare / "backend" / "main.py").is_file():
+        parser.error(f"{args.compare} is not a checkout of this repository")
 
-    port = free_port()
-    baseline = subprocess.Popen(
-        [sys.executable, __file__, "--baseline-server", str(port)], stdin=subprocess.DEVNULL
-    )
-    try:
-        base = f"http://127.0.0.1:{port}"
-        wait_until_up(base + BASELINE_PATH, baseline)
-        bare = asyncio.run(
-            run_load(base, (BASELINE_PATH,), clients=args.clients, seconds=args.seconds, headers={})
-        )
-    finally:
-        stop(baseline)
-
-    idle, _, _ = measure_service(args, live=False)
-    app, before, under = measure_service(args, live=True)
-
-    print(
-        f"{args.clients} clients, {args.seconds:g} s each, {os.cpu_count()} CPUs; "
-        f"simulated rig at scale {args.scale:g}, {args.fps:g} fps"
-    )
-    print(f"  live pipeline before the load: {before}")
-    print(f"  live pipeline after the load:  {under}")
-    show("baseline (constant JSON)", bare.latency_s, bare.span_s)
-    show("vergecal, pipeline off", idle.latency_s, idle.span_s)
-    show("vergecal, pipeline on", app.latency_s, app.span_s)
-    paths = np.asarray(app.paths)
-    for path in ENDPOINTS:
-        show(path, app.latency_s[paths == path], app.span_s)
-    print(
-        f"  non-200 answers: baseline {bare.failures}, pipeline on {app.failures}, pipeline off "
-        f"{idle.failures} (/api/live/status answers 503 without a pipeline)"
-    )
-    for label, load in (("pipeline off", idle), ("pipeline on", app)):
-        ratios = [
-            a / b
-            for a, b in zip(
-                figures(load.latency_s, load.span_s),
-                figures(bare.latency_s, bare.span_s),
-                strict=True,
-            )
-        ]
-        print(
-            f"  ratio vergecal ({label}) / baseline: median x{ratios[0]:.2f}, "
-            f"p95 x{ratios[1]:.2f}, p99 x{ratios[2]:.2f}, req/s x{ratios[3]:.2f}"
-        )
+    checkouts = [("", REPO)]
+    if args.compare is not None:
+        checkouts.append((f" [{args.compare.name}]", args.compare.resolve()))
+    with tempfile.TemporaryDirectory() as tmp:
+        servers = [start_baseline()]
+        try:
+            for suffix, checkout in checkouts:
+                for live, label in ((False, "(b) pipeline off"), (True, "(c) pipeline on")):
+                    folder = Path(tmp) / f"{len(servers)}"
+                    folder.mkdir()
+                    servers.append(
+                        start_service(label + suffix, folder, args, live=live, checkout=checkout)
+                    )
+            for s in servers:
+                wait_until_up(s.base + ENDPOINTS[0], s.process)
+                if s is not servers[0]:
+                    log_in(s)
+            for s in servers:
+                if s.live:
+                    wait_for_pipeline(s)
+                s.signal(signal.SIGSTOP)
+            quiet = {s.label: quiet_fps(s) for s in servers if s.live}
+            asyncio.run(measure(servers, args))
+        finally:
+            for s in servers:
+                stop(s)
+    report(servers, quiet, args)
     return 0
 
 
