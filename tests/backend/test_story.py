@@ -25,7 +25,7 @@ import pytest
 
 from hw.serial.pty_server import PtyServer
 from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
-from tests.backend.monitor.monitor_app import alarm_change, canister
+from tests.backend.monitor.monitor_app import alarm_change, canister, poll
 from tests.backend.service_helpers import app_settings, running_app
 from tests.backend.story_steps import (
     CHESSBOARD_CAMERAS,
@@ -106,8 +106,8 @@ def test_the_must_show_story(tmp_path: Path) -> None:
             finally:
                 telemetry.close()
                 live.close()
-            health = client.get("/api/health").json()
-            assert health["status"] == "ok", health
+            health = poll(lambda: client.get("/api/health").json(), lambda h: h["status"] == "ok")
+            assert health["parts"]["cameras"]["ok"] and health["parts"]["controller"]["ok"]
     log.info("story total %.1f s", time.monotonic() - steps.t0)
 
 
