@@ -183,7 +183,8 @@ class UnderwaterJobCreate(BaseModel):
             foreign |= set(REFRACTIVE_FIELDS) - {"port_from"}
         wrong = sorted(given & foreign)
         if wrong:
-            raise ValueError(f"{', '.join(wrong)} do(es) not apply to method {self.method}")
+            verb = "does" if len(wrong) == 1 else "do"
+            raise ValueError(f"{', '.join(wrong)} {verb} not apply to method {self.method}")
         if self.range_m is not None:
             low, high = self.range_m
             if not (math.isfinite(low) and math.isfinite(high) and 0 < low < high <= 100):

@@ -26,6 +26,15 @@ def zip_folder(folder: Path, *, prefix: str = "", only: str = "*.jpg") -> bytes:
     return buffer.getvalue()
 
 
+def zip_tree(folder: Path) -> bytes:
+    """A zip of every file below ``folder`` (its subfolders too), named by their relative paths."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as archive:
+        for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+            archive.write(path, str(path.relative_to(folder)))
+    return buffer.getvalue()
+
+
 def zip_of(files: dict[str, bytes]) -> bytes:
     """A deflated zip holding ``files`` (archive name -> bytes), names taken as they are."""
     buffer = io.BytesIO()
