@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -114,7 +115,7 @@ def test_live_frames_arrive_and_the_connection_says_connected(page: Any, base: s
     assert page.get_by_test_id("alarm-count").inner_text() == "no alarms"
     # an admin sees the controls: STOP and the pipeline settings
     assert page.get_by_test_id("stop").is_visible()
-    assert page.get_by_test_id("live-settings-form").is_visible()
+    page.get_by_test_id("live-settings-form").wait_for()  # shown once the settings are read
     page.wait_for_timeout(1500)  # a few more frames, so the figures are not the first ones
     screenshot(page, "dashboard-live")
 
@@ -208,3 +209,30 @@ def test_log_out_goes_back_to_the_log_in_and_forgets_the_token(page: Any, base: 
     assert page.evaluate("() => sessionStorage.getItem('vergecal-token')") is None
     page.reload()
     page.get_by_test_id("login-form").wait_for()
+
+
+def test_the_top_bar_says_stale_without_telemetry_and_offline_without_the_service(
+    browser: Any, tmp_path: Path
+) -> None:
+    """A controller that never answers: stale (the socket is open, nothing comes); then offline."""
+    settings = app_settings(
+        tmp_path, admin_password=ADMIN_PASSWORD, serial=str(tmp_path / "no-such-tty"), live=False
+    )
+    context = browser.new_context(viewport=DESKTOP)
+    page = context.new_page()
+    page.set_default_timeout(PATIENCE_MS)
+    state = page.get_by_test_id("connection-state")
+    try:
+        with running_app(settings) as url:
+            log_in(page, url, "admin", ADMIN_PASSWORD)
+            state.filter(has_text=re.compile(r"^stale: nothing for \d+ s$")).wait_for()
+            assert "pill big stale" == state.get_attribute("class")
+            page.get_by_test_id("rig-health").filter(has_text="controller fault").wait_for()
+            # the live pipeline is off: the stream's close reason is shown
+            page.get_by_test_id("live-calibration").filter(has_text="pipeline is off").wait_for()
+            assert not page.get_by_test_id("live-settings-form").is_visible()  # nothing to edit
+            screenshot(page, "dashboard-stale")
+        state.filter(has_text="offline: reconnecting").wait_for()
+        assert "pill big offline" == state.get_attribute("class")
+    finally:
+        context.close()

@@ -48,8 +48,10 @@ export function settingsPanel(context: ViewContext): { element: HTMLElement; loa
   const attenuation = h("select", { name: "attenuation", "data-control": "live-settings" });
   for (const [value, label] of ATTENUATION) attenuation.append(h("option", { value }, label));
 
+  let form: HTMLFormElement | null = null; // shown once the settings in force are known
   const fill = (s: LiveSettings) => {
     replace(summary, settingsSummary(s));
+    if (form) form.hidden = false;
     algorithm.value = s.matcher?.algorithm ?? "sgbm";
     block.value = String(s.matcher?.block_size ?? 5);
     rangeMin.value = String(s.matcher?.range_m?.[0] ?? "");
@@ -68,9 +70,9 @@ export function settingsPanel(context: ViewContext): { element: HTMLElement; loa
 
   if (canChange) {
     const apply = h("button", { type: "submit", class: "primary", "data-control": "live-settings" }, "Apply");
-    const form = h(
+    form = h(
       "form",
-      { class: "settings-form", "data-testid": "live-settings-form" },
+      { class: "settings-form", "data-testid": "live-settings-form", hidden: true },
       h("label", {}, "Matcher", algorithm),
       h("label", {}, "Block size (odd)", block),
       h("label", {}, "Working range, m", h("span", { class: "pair" }, rangeMin, "–", rangeMax)),
