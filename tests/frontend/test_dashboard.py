@@ -154,7 +154,7 @@ def test_a_session_that_the_service_ends_goes_back_to_the_log_in(page: Any, base
     assert page.evaluate("() => sessionStorage.getItem('vergecal-token')") is None
 
 
-def test_an_operator_changes_the_matcher_and_a_bad_value_is_one_line(page: Any, base: str) -> None:
+def test_an_operator_changes_the_matcher_and_stops_the_motors(page: Any, base: str) -> None:
     log_in(page, base, "operator", "operator-password")
     page.get_by_test_id("live-settings-form").wait_for()
     page.get_by_test_id("live-settings-summary").filter(has_text="SGBM").wait_for()
@@ -175,6 +175,8 @@ def test_an_operator_changes_the_matcher_and_a_bad_value_is_one_line(page: Any, 
     form.locator("input[name=block_size]").fill("5")
     form.get_by_role("button", name="Apply").click()
     page.get_by_test_id("live-settings-summary").filter(has_text="SGBM block 5").wait_for()
+    page.get_by_test_id("stop").click()  # the top bar's STOP: both axes stop
+    page.locator(".bar-message").filter(has_text="motors stopped").wait_for()
 
 
 def test_a_support_user_sees_no_control_that_changes_anything(browser: Any, base: str) -> None:
