@@ -34,7 +34,10 @@ def base(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     require_browser()
     from calib_store.db import open_store
 
-    settings = app_settings(tmp_path_factory.mktemp("dashboard"), admin_password=ADMIN_PASSWORD)
+    folder = tmp_path_factory.mktemp("dashboard")
+    rules = folder / "rules.yaml"  # a warning raised at once that stays: the top bar counts it
+    rules.write_text("rules:\n  - {name: cpu_warning, threshold: 1.0}\n")
+    settings = app_settings(folder, admin_password=ADMIN_PASSWORD, alarm_rules=rules)
     store = open_store(settings.data_dir)
     try:
         rig = SimRig(medium="water", target="scene", image_scale=0.25)
@@ -112,7 +115,7 @@ def test_live_frames_arrive_and_the_connection_says_connected(page: Any, base: s
     assert "calibration v1" in page.get_by_test_id("live-calibration").inner_text()
     assert page.get_by_test_id("live-scale").locator(".scale-ticks span").count() >= 2
     assert page.get_by_test_id("live-stream-state").inner_text() == "connected"
-    assert page.get_by_test_id("alarm-count").inner_text() == "no alarms"
+    assert page.get_by_test_id("alarm-count").inner_text().startswith("1 alarm")
     # an admin sees the controls: STOP and the pipeline settings
     assert page.get_by_test_id("stop").is_visible()
     page.get_by_test_id("live-settings-form").wait_for()  # shown once the settings are read
@@ -136,6 +139,20 @@ def test_the_page_shows_every_frame_the_pipeline_makes(page: Any, base: str) -> 
     produced = int(view.get_attribute("data-index")) - index0
     print(f"live view: {shown} frames shown / {produced} produced = {shown / produced:.2f}")
     assert shown / produced >= 0.8  # ack=true: each frame waits for the page, none piles up
+
+
+def test_the_alarm_count_follows_the_telemetry_stream(page: Any, base: str) -> None:
+    log_in(page, base, "admin", ADMIN_PASSWORD)
+    count = page.get_by_test_id("alarm-count")
+    count.filter(has_text=re.compile(r"^1 alarm \(1 new\)$")).wait_for()
+    assert count.get_attribute("class") == "pill big stale"  # a warning: amber
+    with httpx.Client(base_url=base, timeout=60) as client:
+        operator = login(client, "operator", "operator-password")
+        active = client.get("/api/alarms", headers=operator).json()
+        assert [a["rule"] for a in active] == ["cpu_warning"]
+        answer = client.post(f"/api/alarms/{active[0]['id']}/acknowledge", headers=operator)
+        assert answer.status_code == 200, answer.text
+    count.filter(has_text=re.compile(r"^1 alarm$")).wait_for()  # seen, still active
 
 
 def test_a_session_that_the_service_ends_goes_back_to_the_log_in(page: Any, base: str) -> None:
