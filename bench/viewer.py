@@ -9,7 +9,9 @@ cloud, the frusta textures, the texts: what a browser receives), in a child proc
 (``--read PORT``) so that their CPU is not counted. Phases alternate off, on, off, on, ... so a
 load that comes and goes on the machine weighs on both; each phase counts the results the
 pipeline published in ``--seconds`` and this process's CPU time (all threads: the pipeline's,
-the subscription's, viser's event loop; not the cloud worker's child process).
+the subscription's, viser's event loop; not the cloud worker's child process) and, exactly, the
+CPU time of the viewer's own two threads (the subscription's, which draws, and viser's event
+loop, which serialises and sends), per result: what the viewer takes from the machine.
 
     .venv/bin/python bench/viewer.py [--scale 0.5] [--seconds 15] [--rounds 3] [--clients 2]
 """
@@ -53,6 +55,7 @@ class Phase:
     cpu_s: float
     received_bytes: int
     received_messages: int
+    viewer_cpu_s: float = 0.0
 
     @property
     def rate(self) -> float:
@@ -61,6 +64,19 @@ class Phase:
     @property
     def cpu_ms_per_result(self) -> float:
         return 1000.0 * self.cpu_s / max(self.results, 1)
+
+    @property
+    def viewer_ms_per_result(self) -> float:
+        return 1000.0 * self.viewer_cpu_s / max(self.results, 1)
+
+
+def thread_cpu_s(threads: list[threading.Thread]) -> float:
+    """CPU time of ``threads`` so far, seconds (Linux: their CPU clocks)."""
+    total = 0.0
+    for thread in threads:
+        assert thread.ident is not None
+        total += time.clock_gettime(time.pthread_getcpuclockid(thread.ident))
+    return total
 
 
 class ViserClient:
@@ -101,6 +117,7 @@ def read_viewer(port: int, clients: int) -> None:
 
 def run_phase(pipeline: LivePipeline, *, viewer: bool, seconds: float, clients: int) -> Phase:
     server = sub = child = None
+    threads: list[threading.Thread] = []
     if viewer:
         server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
         scene = RigScene(server, deg_per_step=5.625)
@@ -113,10 +130,15 @@ def run_phase(pipeline: LivePipeline, *, viewer: bool, seconds: float, clients: 
         )
         assert child.stdout is not None and child.stdout.readline().strip() == "ready"
         pipeline.wait_result(after=_index(pipeline), timeout=120)  # the scene gets going
+        loop_thread = server._websock_server._server_thread  # viser's event loop
+        assert loop_thread is not None
+        threads = [sub._thread, loop_thread]
     start_index, start, cpu = _index(pipeline), time.perf_counter(), time.process_time()
+    viewer_cpu = thread_cpu_s(threads)
     time.sleep(seconds)
     results = _index(pipeline) - start_index
     elapsed, cpu_s = time.perf_counter() - start, time.process_time() - cpu
+    viewer_cpu = thread_cpu_s(threads) - viewer_cpu
     received = [0, 0]
     if child is not None:
         out, _ = child.communicate(timeout=60)
@@ -125,7 +147,7 @@ def run_phase(pipeline: LivePipeline, *, viewer: bool, seconds: float, clients: 
         sub.close()
     if server is not None:
         server.stop()
-    return Phase(viewer, results, elapsed, cpu_s, *received)
+    return Phase(viewer, results, elapsed, cpu_s, *received, viewer_cpu_s=viewer_cpu)
 
 
 def _index(pipeline: LivePipeline) -> int:
@@ -184,6 +206,7 @@ def main() -> None:
                     )
                     phases.append(phase)
                     received = (
+                        f" (viewer threads {phase.viewer_ms_per_result:.1f})"
                         f", clients got {phase.received_messages / phase.seconds:.1f} msg/s, "
                         f"{phase.received_bytes / phase.seconds / 1e6:.2f} MB/s in all"
                         if viewer
@@ -203,10 +226,13 @@ def main() -> None:
     cpu_ratio = statistics.mean(p.cpu_ms_per_result for p in on) / statistics.mean(
         p.cpu_ms_per_result for p in off
     )
+    viewer_ms = statistics.mean(p.viewer_ms_per_result for p in on)
+    off_ms = statistics.mean(p.cpu_ms_per_result for p in off)
     spread = np.std([p.rate for p in off]) / statistics.mean(p.rate for p in off)
     print(
         f"results/s on / off: {rate_ratio:.2f}x (off phases vary by {100 * spread:.0f} %); "
-        f"CPU per result on / off: {cpu_ratio:.2f}x"
+        f"CPU per result on / off: {cpu_ratio:.2f}x; the viewer's threads: {viewer_ms:.1f} ms "
+        f"CPU per result ({100 * viewer_ms / off_ms:.1f} % of the CPU per result with it off)"
     )
 
 
