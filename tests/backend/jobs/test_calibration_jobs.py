@@ -293,6 +293,13 @@ def test_a_refractive_job_fits_the_ports_the_cli_fits(
         assert details[side]["rms_px"] == pytest.approx(reference[side]["rms_px"], rel=1e-9)
         assert version["parameters"][side]["port"] == expected[side]["port"]
 
+    # the ports of that version on the air calibration again (another verge position's, in use)
+    _, again = run(served, {**body, "port_from": version["id"]})
+    assert again["method"] == "refractive" and again["files"] == []
+    assert again["parameters"]["underwater"]["ports_from"] == f"version {version['id']}"
+    for side in ("left", "right"):
+        assert again["parameters"][side]["port"] == version["parameters"][side]["port"]
+
 
 def _spot_distances(served: dict[str, Any]) -> dict[str, float]:
     truth = json.loads((served["renders"]["spot"] / "truth.json").read_text(encoding="utf-8"))
