@@ -43,6 +43,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import httpx
 import numpy as np
@@ -59,7 +60,10 @@ ENDPOINTS = (
     "/api/live/status",
     "/api/alarms",
 )
-CONSTANT = {"status": "ok", "parts": {"cameras": {"ok": True, "detail": "sim://"}}}
+CONSTANT: dict[str, object] = {
+    "status": "ok",
+    "parts": {"cameras": {"ok": True, "detail": "sim://"}},
+}
 """What the bare app answers on every path."""
 ADMIN_PASSWORD = "bench-admin-password"
 RIG = "bench"
@@ -107,7 +111,7 @@ class Server:
             os.killpg(self.process.pid, number)
 
 
-def baseline_app():  # type: ignore[no-untyped-def]
+def baseline_app() -> Any:
     """The bare FastAPI app: each of ``ENDPOINTS`` answers ``CONSTANT`` from a ``def`` route."""
     from fastapi import FastAPI
 
