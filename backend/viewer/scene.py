@@ -40,7 +40,7 @@ LEFT_RGB = (40, 120, 255)
 RIGHT_RGB = (255, 90, 60)
 UNCALIBRATED_FOV_RAD = math.radians(60.0)
 """Field of view drawn for the left camera without a calibration."""
-LABEL_ABOVE_M = 0.08
+LABEL_ABOVE_M = 0.15
 """The label sits this far above the cameras (along -y of the rig frame), metres."""
 
 
@@ -80,7 +80,9 @@ class RigScene:
         scene.add_frame("/rig", wxyz=wxyz(R_WORLD_RIG), axes_length=0.1, axes_radius=0.004)
         server.initial_camera.position = (0.6, -1.2, 0.6)
         server.initial_camera.look_at = (0.0, 2.0, 0.0)
-        self._label = scene.add_label("/rig/label", "waiting for the live pipeline")
+        self._label = scene.add_label(
+            "/rig/label", "waiting for the live pipeline", anchor="bottom-center"
+        )
         self._panel = server.gui.add_markdown("**vergecal** waiting for the live pipeline")
         self._left: viser.CameraFrustumHandle | None = None
         self._right: viser.CameraFrustumHandle | None = None
