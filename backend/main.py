@@ -41,7 +41,7 @@ from backend.monitor.rules import load_rules
 from backend.monitor.service import Monitor
 from backend.rig.service import RigService
 from backend.runtime import RigRuntime
-from backend.viewer.service import start_viewer
+from backend.viz.service import start_viewer
 from calib_store.db import open_store
 
 NOT_BUILT = """<!doctype html><html lang="en"><meta charset="utf-8">

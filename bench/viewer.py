@@ -38,7 +38,7 @@ from websockets.sync.client import ClientConnection, connect
 from backend.live import LivePipeline, LiveSettings, store_loader
 from backend.live.cloud import shutdown_worker
 from backend.live.settings import MatcherSettings
-from backend.viewer.scene import RigScene
+from backend.viz.scene import RigScene
 from calib_store import versions
 from calib_store.db import open_store
 from hw.cameras import FramePair

@@ -6,7 +6,7 @@ from fastapi import APIRouter, Request
 from pydantic import BaseModel
 
 from backend.api.deps import RuntimeDep
-from backend.viewer.service import Viewer
+from backend.viz.service import Viewer
 
 router = APIRouter(prefix="/api", tags=["health"])
 

@@ -24,7 +24,7 @@ from backend.calibration.verged import VergedModel, predicted_calibration
 from backend.main import create_app
 from backend.stereo.calib_file import stereo_model_from_dict
 from backend.stereo.model import StereoModel
-from backend.viewer.poses import R_WORLD_RIG, rotation
+from backend.viz.poses import R_WORLD_RIG, rotation
 from calib_store import versions
 from calib_store.db import Store, open_store
 from hw.sim import SimRig
@@ -32,7 +32,7 @@ from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, login
 from tests.backend.rig.docs import verged_model_doc
 from tests.backend.service_helpers import app_settings, running_app
 from tests.backend.stereo.helpers import calibration_from_truth
-from tests.backend.viewer.client_bundle import unpack_page, url_hosts
+from tests.backend.viz.client_bundle import unpack_page, url_hosts
 
 PATIENCE_S = 60.0
 """How long to wait for the scene to get somewhere (a hang guard, not a limit)."""

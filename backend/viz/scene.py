@@ -1,6 +1,6 @@
 """``RigScene``: the live pipeline's results drawn in a viser scene.
 
-Nodes (names under viser's scene tree; poses in the rig frame, see ``backend.viewer.poses``):
+Nodes (names under viser's scene tree; poses in the rig frame, see ``backend.viz.poses``):
 
 - ``/rig``: the root frame, rotated by ``R_WORLD_RIG`` so the OpenCV rig frame stands upright in
   viser's z-up world;
@@ -27,8 +27,8 @@ import numpy as np
 import viser
 
 from backend.live.results import LiveResult
-from backend.viewer.captions import panel_markdown, scene_label, verge_figures
-from backend.viewer.poses import R_WORLD_RIG, CameraPose, camera_poses, wxyz
+from backend.viz.captions import panel_markdown, scene_label, verge_figures
+from backend.viz.poses import R_WORLD_RIG, CameraPose, camera_poses, wxyz
 
 POINT_SIZE_M = 0.01
 """Default point size, metres: the pipeline's voxel (1 cm)."""

@@ -19,10 +19,10 @@ from backend.config import load_settings
 from backend.live import LiveCalibration, LivePipeline, LiveSettings
 from backend.live.settings import CloudSettings
 from backend.stereo.calib_file import stereo_model_from_dict
-from backend.viewer.captions import scene_label, verge_figures
-from backend.viewer.poses import camera_poses, rotation, wxyz
-from backend.viewer.scene import RigScene
-from backend.viewer.service import ViewerStatus, start_viewer
+from backend.viz.captions import scene_label, verge_figures
+from backend.viz.poses import camera_poses, rotation, wxyz
+from backend.viz.scene import RigScene
+from backend.viz.service import ViewerStatus, start_viewer
 from hw.cameras import FramePair
 from tests.backend.live.helpers import pinhole_doc, shifted_pair
 from tests.calib_store.store_docs import rotation as rotation_of

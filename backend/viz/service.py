@@ -22,7 +22,7 @@ from backend.config import Settings
 from backend.live.pipeline import LivePipeline
 from backend.live.results import LiveResult
 from backend.live.subscribers import Subscription
-from backend.viewer.scene import RigScene
+from backend.viz.scene import RigScene
 
 log = logging.getLogger(__name__)
 
