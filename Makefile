@@ -7,13 +7,14 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
 .PHONY: run test setup lock lint typecheck pytest firmware firmware-test bench clean help \
-        frontend frontend-test api-types
+        frontend frontend-test api-types screenshots
 
 help:
 	@echo "make run    start the dashboard on the simulated rig (http://127.0.0.1:8000)"
 	@echo "make test   set up, then lint, type-check, build and test the firmware, run pytest"
 	@echo "make bench  run the benchmarks under bench/"
 	@echo "make frontend   build the dashboard (frontend/dist); make api-types  regenerate its API types"
+	@echo "make screenshots  refresh docs/img/dashboard-*.png from the browser tests"
 
 setup: $(STAMP)
 
@@ -75,6 +76,9 @@ pytest: setup frontend
 	$(BIN)/pytest -q
 
 test: lint typecheck frontend-test firmware-test pytest
+
+screenshots: setup frontend
+	VERGECAL_SCREENSHOTS=docs/img $(BIN)/pytest -q tests/frontend/test_dashboard.py
 
 bench: setup
 	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

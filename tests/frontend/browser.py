@@ -7,6 +7,7 @@ with the reason when it, the Python package or the built dashboard is missing.
 
 from __future__ import annotations
 
+import os
 import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -28,7 +29,10 @@ ARGS = [
 ]
 """Without the network flags Chromium tries Google's hosts at start, which this network refuses."""
 
-SCREENSHOTS = Path(__file__).resolve().parents[2] / "docs" / "img"
+ROOT = Path(__file__).resolve().parents[2]
+SCREENSHOTS = Path(os.environ.get("VERGECAL_SCREENSHOTS") or ROOT / "build" / "screenshots")
+"""Where the tests save their screenshots: ``build/screenshots`` (not tracked), or
+``$VERGECAL_SCREENSHOTS`` (``make screenshots`` sets it to ``docs/img``: the docs' images)."""
 DESKTOP = {"width": 1280, "height": 800}
 PHONE = {"width": 390, "height": 844}
 
@@ -60,7 +64,7 @@ def chromium() -> Iterator[Any]:
 
 
 def screenshot(page: Any, name: str) -> Path:
-    """Save the page as ``docs/img/NAME.png`` (the documentation shows these)."""
+    """Save the page as ``SCREENSHOTS/NAME.png`` (``make screenshots``: the docs' images)."""
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     path = SCREENSHOTS / f"{name}.png"
     page.screenshot(path=str(path))

@@ -2,7 +2,8 @@
 
 One app for the module: the simulated tank in water at quarter size, 5 fps, with its exact
 refractive calibration active (so the live view shows rectified images and a disparity with its
-scale), a user of each role. Screenshots go to ``docs/img/`` (``dashboard-*.png``).
+scale), a user of each role. Screenshots go to ``build/screenshots/`` (``make screenshots``:
+to ``docs/img/``).
 """
 
 from __future__ import annotations
