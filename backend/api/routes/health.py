@@ -38,8 +38,12 @@ class HealthPublic(BaseModel):
 
 
 @router.get("/health")
-def health(runtime: RuntimeDep, request: Request) -> HealthPublic:
-    """Service health, the state of the cameras and the canister controller, the 3D viewer."""
+async def health(runtime: RuntimeDep, request: Request) -> HealthPublic:
+    """Service health, the state of the cameras and the canister controller, the 3D viewer.
+
+    ``async``: it reads only memory (short locks), so it answers on the event loop with no
+    worker-thread hop (docs/service.md, Performance).
+    """
     parts = {name: PartPublic(ok=p.ok, detail=p.detail) for name, p in runtime.status().items()}
     ok = all(p.ok for p in parts.values())
     viewer_app: Viewer | None = getattr(request.app.state, "viewer", None)
