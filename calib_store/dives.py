@@ -169,14 +169,13 @@ def raise_alarm(
 def acknowledge(
     session: Session, alarm: Alarm | int, *, by: str, at: datetime.datetime | None = None
 ) -> Alarm:
-    """Record that ``by`` has seen the alarm.
+    """Record that ``by`` has seen the alarm, open or cleared already (an alarm may clear in
+    seconds, before anyone could see it: it still needs someone to).
 
     Raises:
-        StoreError: unknown alarm, already acknowledged, already cleared.
+        StoreError: unknown alarm, already acknowledged.
     """
     row = get_alarm(session, alarm)
-    if row.cleared_at is not None:
-        raise StoreError(f"alarm {row.id} is already cleared")
     if row.acknowledged_at is not None:
         raise StoreError(f"alarm {row.id} was already acknowledged by {row.acknowledged_by}")
     row.acknowledged_by, row.acknowledged_at = by, _when(at)

@@ -8,7 +8,8 @@ starts and ends:
   the dive's log and published (``{"type": "alarm", "change": "raised", "alarm": ...}``); if
   the store cannot take it (busy past its timeout, three times), it is published without an id;
 - a condition that ends clears its alarm (``by="system"``), acknowledged or not;
-- ``acknowledge(alarm_id, by=user)`` records who has seen it;
+- ``acknowledge(alarm_id, by=user)`` records who has seen it (a cleared alarm too: it stays in
+  the history until someone has);
 - a **critical** alarm sends the controller ``SHUTDOWN`` (``StepperController.shutdown()``),
   before it is stored (a busy store must not delay it), once:
   not again while the controller stays in ``SHUTDOWN`` (it latches until reset), not at all when
@@ -209,11 +210,12 @@ class AlarmMonitor:
             return [AlarmInfo.of(row) for row in session.scalars(statement)]
 
     def acknowledge(self, alarm_id: int, *, by: str) -> AlarmInfo:
-        """Record that ``by`` has seen alarm ``alarm_id``.
+        """Record that ``by`` has seen alarm ``alarm_id``, open or cleared already (at a fast
+        physics time scale an alarm clears in seconds; it still needs someone to see it).
 
         Raises:
             AlarmNotFoundError: no such alarm.
-            AlarmConflictError: acknowledged or cleared already.
+            AlarmConflictError: acknowledged already.
         """
         with self._lock, self._store.transaction() as session:
             try:
@@ -228,7 +230,7 @@ class AlarmMonitor:
                 if held.id is not None and held.id == info.id:
                     self._by_rule[name] = info
         self._publish("acknowledged", info)
-        self._dives.log_current("alarm_ack", f"{info.rule} acknowledged by {by}")
+        self._dives.log_current("alarm_ack", f"{info.rule} acknowledged by {by}", by=by)
         return info
 
     # --- the monitor's thread

@@ -228,15 +228,24 @@ class DiveLog:
         self._hub.publish({"type": "dive_event", "event": _json(info)})
         return info
 
-    def log_current(self, kind: str, text: str, *, at: datetime.datetime | None = None) -> None:
-        """Add a ``system`` line to the running dive's log, if one runs; failures are logged."""
+    def log_current(
+        self, kind: str, text: str, *, at: datetime.datetime | None = None, by: str = "system"
+    ) -> None:
+        """Add a line of the service's to the running dive's log, if one runs; failures are logged.
+
+        Args:
+            kind: the event's kind (``gap``, ``alarm`` ...).
+            text: what happened.
+            at: when (UTC); None: now.
+            by: who did it: ``system``, or the user whose request it records (``alarm_ack``).
+        """
         dive_id = self._current
         if dive_id is None:
             return
 
         def write() -> EventInfo:
             with self._store.transaction() as session:
-                event = dives.add_event(session, dive_id, kind, text, by="system", at=at)
+                event = dives.add_event(session, dive_id, kind, text, by=by, at=at)
                 return EventInfo.of(event)
 
         info = retry_store(write, what=f"dive {dive_id} event {kind}")

@@ -110,6 +110,26 @@ class Rule(BaseModel):
             return f"{title}: no reading for {self.threshold:g} s"
         return f"{title}: nothing from the controller for {self.threshold:g} s"
 
+    def describe_clear(self, value: float | None) -> str:
+        """A one-line message for the end of this rule's alarm, said with the clearing ``value``.
+
+        ``"64.1 C, back under 68 C (hysteresis)"``: the reading that cleared it and the level it
+        came back past (``threshold -/+ hysteresis``), not the message of the raise.
+        """
+        unit = CHANNELS.get(self.channel or "", "")
+        shown = "" if value is None else f"{round(value, 1):g} {unit}".strip()
+        if self.kind in ("above", "below", "rise"):
+            sign = -1.0 if self.kind in ("above", "rise") else 1.0
+            side = "over" if self.kind == "below" else "under"
+            level = self.threshold + sign * self.hysteresis
+            per = "/min" if self.kind == "rise" else ""
+            why = " (hysteresis)" if self.hysteresis > 0 else ""
+            what = f"rising {shown}{per}" if self.kind == "rise" else shown
+            return f"{what}, back {side} {level:g} {unit}{per}{why}".replace("  ", " ")
+        if self.kind == "sensor":
+            return f"reading again: {shown}" if shown else "reading again"
+        return "the controller answers again"
+
 
 def _rule(
     name: str, kind: Kind, channel: str | None, level: Level, threshold: float, **kw: object
@@ -253,8 +273,10 @@ class Transition:
 
     @property
     def message(self) -> str:
-        """What happened, for people."""
-        return self.rule.describe(self.value)
+        """What happened, for people: the raise's reading and limit, or the clearing reading."""
+        if self.active:
+            return self.rule.describe(self.value)
+        return self.rule.describe_clear(self.value)
 
 
 class _Evaluator:

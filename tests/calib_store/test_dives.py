@@ -115,7 +115,7 @@ def test_alarm_raised_acknowledged_cleared_each_audited(any_store: Store) -> Non
         dives.clear(session, alarm_id, by="system")
         with pytest.raises(StoreError, match="already cleared"):
             dives.clear(session, alarm_id, by="system")
-        with pytest.raises(StoreError, match="already cleared"):
+        with pytest.raises(StoreError, match="already acknowledged by ann"):
             dives.acknowledge(session, alarm_id, by="bob")
         dives.clear(session, other_id, by="system")  # cleared without an acknowledgement
     with any_store.sessions() as session:
@@ -141,6 +141,9 @@ def test_alarm_raised_acknowledged_cleared_each_audited(any_store: Store) -> Non
         ("alarm.clear", "system", alarm_id),
         ("alarm.clear", "system", other_id),
     ]
+    with any_store.transaction() as session:  # cleared before anyone saw it: still acknowledged
+        late = dives.acknowledge(session, other_id, by="bob")
+        assert late.cleared_at is not None and late.acknowledged_by == "bob"
 
 
 def test_a_failed_transaction_keeps_neither_the_alarm_nor_its_audit_line(store: Store) -> None:

@@ -92,6 +92,28 @@ def test_critical_sends_shutdown_once_and_everything_is_recorded(
         assert kinds.count("shutdown") == 1
 
 
+def test_the_dive_log_names_who_acknowledged_and_the_clearing_value(
+    store: Store, tmp_path: Path
+) -> None:
+    rig = Rig(store, tmp_path, lambda: None)
+    dive = rig.dive_log.start(by="olga")
+    rig.monitor.start()
+    try:
+        rig.feed(61.0, 61.0, 61.0)
+        (warning,) = poll(rig.monitor.active, lambda a: len(a) == 1)
+        rig.feed(57.4)  # back under 58 C: cleared before anyone saw it
+        poll(rig.monitor.active, lambda a: a == [])
+        seen = rig.monitor.acknowledge(warning.id, by="olga")  # still acknowledged
+        assert seen.acknowledged_by == "olga" and seen.cleared_at is not None
+    finally:
+        rig.monitor.stop()
+    log = {e.kind: e for e in rig.dive_log.events(dive.id)}
+    assert log["alarm_clear"].text == "cpu_warning cleared: 57.4 C, back under 58 C (hysteresis)"
+    assert log["alarm_clear"].by == "system"
+    assert (log["alarm_ack"].text, log["alarm_ack"].by) == ("cpu_warning acknowledged by olga",
+                                                            "olga")  # fmt: skip
+
+
 def test_no_shutdown_is_sent_when_the_controller_has_shut_down_already(
     store: Store, tmp_path: Path
 ) -> None:

@@ -163,6 +163,24 @@ def test_transition_messages_say_value_and_limit() -> None:
     assert t.message == "CPU hot: 61.5 C (limit 60 C)"
 
 
+def test_a_clear_message_says_the_clearing_value_and_the_level_it_came_back_past() -> None:
+    engine = RuleEngine([rule(threshold=70.0, hysteresis=2.0, confirm=1)])
+    engine.observe(0.0, {"cpu_c": 71.0})
+    (cleared,) = engine.observe(1.0, {"cpu_c": 64.13})
+    assert not cleared.active
+    assert cleared.message == "64.1 C, back under 68 C (hysteresis)"
+    low = Rule(name="low", kind="below", channel="supply_v", level="warning", threshold=10.5,
+               hysteresis=0.3)  # fmt: skip
+    assert low.describe_clear(10.9) == "10.9 V, back over 10.8 V (hysteresis)"
+    rise = Rule(name="r", kind="rise", channel="rh_pct", level="warning", threshold=5.0,
+                hysteresis=2.5)  # fmt: skip
+    assert rise.describe_clear(1.04) == "rising 1 %/min, back under 2.5 %/min (hysteresis)"
+    sensor = Rule(name="s", kind="sensor", channel="cpu_c", level="warning", threshold=3.0)
+    assert sensor.describe_clear(30.0) == "reading again: 30 C"
+    silence = Rule(name="q", kind="silence", level="warning", threshold=3.0)
+    assert silence.describe_clear(None) == "the controller answers again"
+
+
 def test_default_rules_sit_below_the_controllers_own_shutdown() -> None:
     controller = dict(spec.SHUTDOWN_THRESHOLDS)
     by_name = {r.name: r for r in DEFAULT_RULES}
