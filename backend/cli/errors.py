@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Sequence
 from typing import NoReturn
 
 EXIT_BAD_INPUT = 2
@@ -14,10 +15,24 @@ class CliError(Exception):
 
 
 class OneLineParser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` whose errors are one line with a pointer to ``--help``; exit 2."""
+    """An ``ArgumentParser`` whose errors are one line with a pointer to ``--help``; exit 2.
+
+    Unrecognised arguments are refused by the sub-command that got them, so the pointer is to
+    its own help (``vergecal store gc --bogus``: ``see vergecal store gc --help``); argparse
+    would pass them up and refuse them with the top-level parser's ``vergecal --help``.
+    """
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        """``ArgumentParser.parse_known_args``, refusing what this parser does not know."""
+        parsed, extras = super().parse_known_args(args, namespace)
+        if extras:
+            self.error(f"unrecognized arguments: {' '.join(extras)}")
+        return parsed, extras
 
 
 def board_size(text: str) -> tuple[int, int]:
