@@ -143,6 +143,7 @@ class LivePipeline:
         self._calibration_at = 0.0
         self._calibration_for: tuple[int | None, bool] | None = None
         self._state, self._detail = "starting", "not started"
+        self._logged_problem: str | None = None
         self._processed = self._dropped = self._garbage = self._source_errors = 0
         self._done: collections.deque[float] = collections.deque(maxlen=FPS_WINDOW)
 
@@ -229,9 +230,18 @@ class LivePipeline:
     # -- the thread -------------------------------------------------------------------------------
 
     def _set_state(self, state: str, detail: str) -> None:
+        """Set the status; log a new problem once (WARNING) and the recovery from it (INFO).
+
+        The cameras failing every retry, or garbage pair after pair, is one problem: the status
+        may pass through "waiting" between two tries, the log does not repeat it.
+        """
         with self._cond:
-            if (state, detail) != (self._state, self._detail) and state == "error":
+            if state == "error" and detail != self._logged_problem:
                 log.warning("live pipeline: %s", detail)
+                self._logged_problem = detail
+            elif state == "running" and self._logged_problem is not None:
+                log.info("live pipeline: running again (%s)", detail)
+                self._logged_problem = None
             self._state, self._detail = state, detail
 
     def _fps(self) -> float:

@@ -312,3 +312,41 @@ def test_the_same_pair_in_new_objects_is_processed_once(running: list[LivePipeli
     until(lambda: pipeline.status().detail.startswith("no new pair for"))
     assert pipeline.status().processed == 1 and pipeline.status().dropped == 0
     assert len(calls) > 2
+
+
+@dataclasses.dataclass(frozen=True)
+class Faults:
+    bad_frames: int = 0
+    failures: int = 0
+    detail: str = ""
+
+
+def test_a_camera_failing_every_retry_is_logged_once_and_its_recovery_once(
+    running: list[LivePipeline], caplog: pytest.LogCaptureFixture
+) -> None:
+    failed = "v4l2:///dev/video9,/dev/video10: left camera /dev/video9: cannot open; retrying"
+    faults = {"now": Faults()}
+    latest: dict[str, FramePair | None] = {"pair": None}
+    caplog.set_level("INFO", logger="backend.live.pipeline")
+    pipeline = start(
+        running,
+        lambda: latest["pair"],
+        fixed(calibration()),
+        settings=NO_CLOUD,
+        faults=lambda: faults["now"],
+    )
+    for retry in range(1, 6):  # the runtime reopens the cameras: one more failure each time
+        faults["now"] = Faults(failures=retry, detail=failed)
+        until(lambda retry=retry: pipeline.status().source_errors == retry)  # type: ignore[misc]
+        until(lambda: pipeline.status().detail == "the source has no pair")  # between retries
+    other = "v4l2:///dev/video9,/dev/video10: the source ended; retrying"
+    faults["now"] = Faults(failures=6, detail=other)  # failing another way: one more line
+    until(lambda: pipeline.status().source_errors == 6)
+    latest["pair"] = pair(0)
+    until(lambda: pipeline.status().state == "running")
+    lines = [(r.levelname, r.getMessage()) for r in caplog.records if "live pipeline:" in r.msg]
+    assert lines == [
+        ("WARNING", f"live pipeline: the cameras: {failed}"),
+        ("WARNING", f"live pipeline: the cameras: {other}"),
+        ("INFO", "live pipeline: running again (pair 0 with calibration v1)"),
+    ]
