@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from sqlalchemy import select
 from sqlalchemy.exc import SQLAlchemyError
 
 from backend.calibration.verged import VergedError, VergedModel, predicted_calibration
@@ -29,11 +30,15 @@ from backend.stereo.calib_file import CalibrationFileError, stereo_model_from_di
 from backend.stereo.model import StereoModel
 from calib_store import versions
 from calib_store.db import Store, StoreError
+from calib_store.models import Rig
 
 log = logging.getLogger(__name__)
 
 HOW = ("exact", "predicted", "other_position", "none")
 """How a live calibration was chosen (``LiveCalibration.how``)."""
+
+NO_CALIBRATION = "no active calibration: raw images only"
+"""The warning of rule 4 without a more precise reason (also a fresh store: no rig yet)."""
 
 
 @dataclass(frozen=True)
@@ -162,7 +167,7 @@ def choose_calibration(
             tuple(warnings),
         )
     if not warnings:
-        warnings.append("no active calibration: raw images only")
+        warnings.append(NO_CALIBRATION)
     return LiveCalibration(None, (), "none", s, "none", tuple(warnings))
 
 
@@ -210,10 +215,18 @@ def load_calibration(
         allow_extrapolation: see ``choose_calibration``.
 
     Returns:
-        The choice; a missing rig or an unreadable store gives ``how == "none"`` with a warning.
+        The choice; an unreadable store gives ``how == "none"`` with a warning, and so does a rig
+        that is not in the store yet (a fresh start): ``NO_CALIBRATION``, naming the rigs the
+        store has, if any.
     """
     try:
         with store.sessions() as session:
+            rigs = list(session.scalars(select(Rig.name).order_by(Rig.name)))
+            if rig not in rigs:  # nothing was calibrated for it yet
+                warning = NO_CALIBRATION
+                if rigs:
+                    warning += f" (no rig {rig!r} in the store; its rigs: {', '.join(rigs)})"
+                return LiveCalibration(None, (), "none", verge_steps, "none", (warning,))
             docs = []
             for kind in ("stereo", "verged_model"):
                 # list_versions, not active_version: a reader takes no row lock

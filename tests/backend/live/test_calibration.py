@@ -123,7 +123,8 @@ def test_version_without_a_position(store: Store) -> None:
 
 
 def test_none_without_an_active_calibration(store: Store) -> None:
-    assert load_calibration(store, RIG, "air", 0).warnings == (f"store: no rig named {RIG!r}",)
+    fresh = load_calibration(store, RIG, "air", 0)  # a fresh store: no rig yet
+    assert fresh.how == "none" and fresh.warnings == ("no active calibration: raw images only",)
     save(store, "stereo", stereo_doc(), verge_steps=0, activate=False)  # a draft only
     save(store, "stereo", stereo_doc(medium="water"), verge_steps=0, medium="water")
     chosen = load_calibration(store, RIG, "air", 0)
@@ -170,3 +171,12 @@ def test_positions() -> None:
     assert document_position(None) is None
     assert document_position(True) is None
     assert document_position(2.0) == 2
+
+
+def test_another_rig_in_the_store_is_named(store: Store) -> None:
+    save(store, "stereo", stereo_doc(), verge_steps=0)  # rig "tank" calibrated, "default" not
+    chosen = load_calibration(store, "default", "air", 0)
+    assert chosen.how == "none"
+    assert chosen.warnings == (
+        "no active calibration: raw images only (no rig 'default' in the store; its rigs: tank)",
+    )
