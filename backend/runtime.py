@@ -154,8 +154,10 @@ class RigRuntime:
         link = SerialLink(url)
         try:
             link.start()
-            label = "firmware simulator" if self._pty is not None else url
-            self._serial_status = PartStatus(True, f"{label} on {url}")
+            simulated = self._pty is not None
+            self._serial_status = PartStatus(
+                True, f"firmware simulator on {url}" if simulated else url
+            )
         except LinkDown as exc:  # a missing port must not stop the service: keep trying
             self._serial_problem = str(exc)
             self._serial_status = PartStatus(False, port_problem(url, str(exc)))
