@@ -34,6 +34,14 @@ log = logging.getLogger(__name__)
 EVENT_KIND = re.compile(r"^[a-z][a-z0-9_]{0,39}$")
 """What an event's ``kind`` looks like (``note``, ``sighting``, ``gap``, ``alarm`` ...)."""
 
+POST_DIVE_NOTE = "post_dive_note"
+"""The kind of a note added to a dive after its end (listed after the end in its CSV)."""
+
+SERVICE_STOP = "service_stop"
+"""The kind of the line a clean stop of the service writes into the running dive."""
+SERVICE_RESTART = "service_restart"
+"""The kind of the line the service writes into a dive it finds running at its start."""
+
 T = TypeVar("T")
 
 
@@ -142,6 +150,30 @@ class DiveLog:
         if self._current is not None:
             log.info("dive %d is still running", self._current)
 
+    def log_restart(self, *, last_sample_s: float | None, now: datetime.datetime) -> None:
+        """Record in the running dive (if one runs) that the service was down until ``now``.
+
+        The outage began at the dive's last sample or its last event, whichever is later (a
+        clean stop writes ``service_stop``, so then it began at that line).
+
+        Args:
+            last_sample_s: the newest telemetry sample of the dive, UTC seconds; None if none.
+            now: when the service started again (UTC).
+        """
+        dive_id = self._current
+        if dive_id is None:
+            return
+        with self._store.sessions() as session:
+            row = self._row(session, dive_id)
+            times = [e.at for e in dives.events(session, row)] or [row.started_at]
+        if last_sample_s is not None:
+            times.append(datetime.datetime.fromtimestamp(last_sample_s, datetime.UTC))
+        since = max(times)
+        down_s = max(0.0, (now - since).total_seconds())
+        text = f"service restarted: no telemetry from {_utc(since)} to {_utc(now)} ({down_s:.0f} s)"
+        log.warning("dive %d: %s", dive_id, text)
+        self.log_current(SERVICE_RESTART, text, at=now)
+
     @property
     def current_id(self) -> int | None:
         """The running dive's id, or None."""
@@ -214,16 +246,31 @@ class DiveLog:
         return info
 
     def add_event(self, dive_id: int, kind: str, text: str, *, by: str) -> EventInfo:
-        """Add a line to a dive's log (a running dive's or an ended one's, e.g. a late note).
+        """Add a line to a dive's log.
+
+        On a running dive any ``kind``; on an ended one only a ``note`` (the debrief), stored as
+        ``post_dive_note`` at the time it is written, after the dive's end: what happened during
+        the dive is not written after it as if it had been seen then.
 
         Raises:
             DiveNotFoundError: no such dive.
+            DiveConflictError: another kind than ``note`` on an ended dive, or a
+                ``post_dive_note`` on a running one.
             ValueError: a ``kind`` that is not lower-case letters, digits and ``_``.
         """
         if not EVENT_KIND.match(kind):
             raise ValueError(f"an event kind is 1-40 of a-z, 0-9 and _, not {kind!r}")
         with self._store.transaction() as session:
-            self._row(session, dive_id)
+            row = self._row(session, dive_id)
+            if row.ended_at is None and kind == POST_DIVE_NOTE:
+                raise DiveConflictError(f"dive {dive_id} is running: add a note")
+            if row.ended_at is not None:
+                if kind != "note":
+                    raise DiveConflictError(
+                        f"dive {dive_id} ended at {row.ended_at.isoformat()}: "
+                        f"only a note can be added after its end, not a {kind}"
+                    )
+                kind = POST_DIVE_NOTE
             info = EventInfo.of(dives.add_event(session, dive_id, kind, text, by=by))
         self._hub.publish({"type": "dive_event", "event": _json(info)})
         return info
@@ -272,6 +319,11 @@ class DiveLog:
             return dives.get_dive(session, dive_id)
         except StoreError:
             raise DiveNotFoundError(f"no dive with id {dive_id}") from None
+
+
+def _utc(at: datetime.datetime) -> str:
+    """``2026-12-15T01:02:03.4Z``: a UTC time to a tenth of a second."""
+    return at.astimezone(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%S.%f")[:-5] + "Z"
 
 
 def _calibrations_text(session: Session, rig: Rig, medium: str) -> str:

@@ -29,11 +29,13 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from sqlalchemy import func, select
 from sqlalchemy.exc import SQLAlchemyError
 
 from backend.monitor.rules import CHANNELS
 from calib_store import telemetry
 from calib_store.db import Store, StoreError
+from calib_store.models import TelemetrySample as SampleRow
 from hw.serial.telemetry import TelemetrySample
 
 log = logging.getLogger(__name__)
@@ -69,6 +71,23 @@ def sample_rows(sample: TelemetrySample) -> list[Row]:
         for name, step in zip(STEP_CHANNELS, sample.steps, strict=True)
     ]
     return rows
+
+
+def last_sample_s(store: Store, *, since_s: float) -> float | None:
+    """The time of the newest canister sample at or after ``since_s`` (UTC seconds), or None.
+
+    One index lookup per channel (the series index is source, channel, time).
+    """
+    newest: float | None = None
+    with store.sessions() as session:
+        for channel in (*CHANNELS, *STEP_CHANNELS, LINK_CHANNEL):
+            statement = select(func.max(SampleRow.time)).where(
+                SampleRow.source == SOURCE, SampleRow.channel == channel, SampleRow.time >= since_s
+            )
+            t = session.scalar(statement)
+            if t is not None and (newest is None or t > newest):
+                newest = float(t)
+    return newest
 
 
 class HeldChannels:

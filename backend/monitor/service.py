@@ -15,9 +15,9 @@ from typing import Any
 
 from backend.config import Settings
 from backend.monitor.alarms import AlarmMonitor
-from backend.monitor.dives import DiveLog
+from backend.monitor.dives import SERVICE_STOP, DiveLog
 from backend.monitor.hub import Hub
-from backend.monitor.recorder import TelemetryRecorder
+from backend.monitor.recorder import TelemetryRecorder, last_sample_s
 from backend.monitor.rules import Rule, load_rules
 from backend.runtime import RigRuntime
 from calib_store.db import Store
@@ -51,6 +51,7 @@ class Monitor:
     ) -> None:
         self.settings = settings
         self.runtime = runtime
+        self._store = store
         self.rules = load_rules(settings.alarm_rules) if rules is None else rules
         self.hub = Hub()
         self.dives = DiveLog(
@@ -79,6 +80,7 @@ class Monitor:
         """Find the running dive, start the threads and subscribe to the telemetry."""
         self.hub.bind(loop)
         self.dives.load()
+        self._log_restart()
         self.recorder.start()
         self.alarms.start()
         self._running = True
@@ -92,6 +94,16 @@ class Monitor:
         self._running = False  # the reader has no unsubscribe: the callback does nothing now
         self.alarms.stop()
         self.recorder.stop()
+        self.dives.log_current(SERVICE_STOP, "service stopped")
+
+    def _log_restart(self) -> None:
+        """A dive found running at the start gets a line saying how long the service was away."""
+        dive_id = self.dives.current_id
+        if dive_id is None:
+            return
+        started = self.dives.get(dive_id).started_at.timestamp()
+        last = last_sample_s(self._store, since_s=started)
+        self.dives.log_restart(last_sample_s=last, now=datetime.datetime.now(datetime.UTC))
 
     def latest(self) -> TelemetrySample | None:
         """The newest telemetry sample, or None."""

@@ -129,11 +129,14 @@ def dive_events(user: CurrentUser, monitor: MonitorDep, dive_id: DiveId) -> list
 def add_event(
     user: OperatorUser, monitor: MonitorDep, dive_id: DiveId, body: EventCreate
 ) -> EventPublic:
-    """Add a note (or another kind of line) to a dive's log (operators)."""
+    """Add a note (or another kind of line) to a running dive's log (operators); after its end
+    only a note, stored as ``post_dive_note`` (409 for another kind)."""
     try:
         return _event(monitor.dives.add_event(dive_id, body.kind, body.text, by=user.name))
     except DiveNotFoundError as exc:
         raise HTTPException(404, str(exc)) from None
+    except DiveConflictError as exc:
+        raise HTTPException(409, str(exc)) from None
 
 
 @router.get(

@@ -4,6 +4,7 @@ calibrations at its start, events, refusals, the CSV export."""
 from __future__ import annotations
 
 import csv
+import datetime
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -12,6 +13,7 @@ import pytest
 
 from backend.monitor.dives import DiveConflictError, DiveLog, DiveNotFoundError
 from backend.monitor.hub import Hub
+from backend.monitor.recorder import last_sample_s
 from calib_store import telemetry, versions
 from calib_store.db import Store, open_store
 from tests.backend.rig.docs import stereo_at
@@ -65,9 +67,11 @@ def test_one_dive_at_a_time_and_the_running_one_is_found_after_a_restart(
     with pytest.raises(DiveConflictError, match="ended"):
         again.stop(dive.id, by="olga")
     again.log_current("gap", "no dive: nothing logged")
-    late = again.add_event(dive.id, "note", "pipe was 2 m long", by="olga")  # after the end
-    assert [e.kind for e in again.events(dive.id)] == ["calibration", "gap", "note"]
-    assert late.by == "olga"
+    late = again.add_event(dive.id, "note", "pipe was 2 m long", by="olga")  # the debrief
+    assert [e.kind for e in again.events(dive.id)] == ["calibration", "gap", "post_dive_note"]
+    assert late.by == "olga" and stopped.ended_at is not None and late.at >= stopped.ended_at
+    with pytest.raises(DiveConflictError, match=f"dive {dive.id} ended at .*not a sighting"):
+        again.add_event(dive.id, "sighting", "a seal at 14:02", by="olga")
     assert [d.id for d in again.recent()] == [dive.id]
     with pytest.raises(DiveNotFoundError):
         again.get(999)
@@ -100,3 +104,27 @@ def test_the_csv_export_has_the_dive_samples_and_events_only(store: Store, tmp_p
     assert rows[1]["value"] == "41.5"
     other = log.export_csv(dive.id)
     assert other != path and other.parent == tmp_path / "exports"  # one file per export
+
+
+def test_a_crash_mid_dive_is_logged_at_the_next_start_from_the_last_sample(
+    store: Store, tmp_path: Path
+) -> None:
+    log = dive_log(store, tmp_path)
+    dive = log.start(by="olga")
+    t_last = dive.started_at.timestamp() + 5.0
+    telemetry.write_samples(store, [(t_last - 1.0, "canister", "cpu_c", 40.0),
+                                    (t_last, "canister", "supply_v", 12.4)])  # fmt: skip
+    again = dive_log(store, tmp_path)  # no "service stopped": it crashed
+    since = dive.started_at.timestamp()
+    assert last_sample_s(store, since_s=since) == t_last
+    assert last_sample_s(store, since_s=t_last + 1.0) is None
+    now = datetime.datetime.fromtimestamp(t_last + 42.0, datetime.UTC)
+    again.log_restart(last_sample_s=t_last, now=now)
+    restart = again.events(dive.id)[-1]
+    assert (restart.kind, restart.by, restart.at) == ("service_restart", "system", now)
+    last = datetime.datetime.fromtimestamp(t_last, datetime.UTC).strftime("%H:%M:%S.%f")[:-5]
+    assert restart.text.startswith(f"service restarted: no telemetry from {now:%Y-%m-%d}T{last}Z")
+    assert restart.text.endswith(" (42 s)")
+    again.stop(dive.id, by="olga")
+    again.log_restart(last_sample_s=None, now=now)  # no dive running: nothing
+    assert again.events(dive.id)[-1].kind == "service_restart"
