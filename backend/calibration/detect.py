@@ -284,7 +284,7 @@ def detect_pairs(
         for k, (name, _, _) in enumerate(pairs)
     ]
     hits = sum(hit for _, hit in results)
-    log.info("detected %d images (%d from the cache)", len(results), hits)
+    log.debug("detected %d images (%d from the cache)", len(results), hits)
     return DetectionRun(detections, len(results) - hits, hits)
 
 

@@ -15,19 +15,27 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable
 
+from backend.log_format import IsoFormatter
 from calib_store import jobs
 from calib_store.db import Store, open_store
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("backend.jobs.worker")  # not __name__: "__main__" in the worker process
 
 ABANDONED = 3
 """Exit status of a worker whose service went away (its stdin closed) before the job ended."""
+
+STEP_COUNTER = re.compile(r"\s*\d+/\d+$")
+"""The ``K/N`` at the end of a stage's name (``detect 3/17``)."""
+
+WORKER_FORMAT = "%(asctime)s %(levelname)s %(name)s: job worker: %(message)s"
+"""A worker's log line on the service's stderr (``backend.log_format``, marked as a worker's)."""
 
 
 class ProgressWriter:
@@ -44,9 +52,18 @@ class ProgressWriter:
     ) -> None:
         self.store, self.job_id, self.clock = store, job_id, clock
         self.t0 = clock()
+        self._stage = ""
 
     def __call__(self, stage: str, fraction: float) -> None:
-        """Record ``stage`` at ``fraction`` (0-1) of the job."""
+        """Record ``stage`` at ``fraction`` (0-1) of the job; log one INFO line per stage.
+
+        A stage's steps (``detect 3/17``, ``S=-2 detect 3/17``) are one stage in the log
+        (``detect``, ``S=-2 detect``): the service's stderr gets a line per stage, not per pair.
+        """
+        name = STEP_COUNTER.sub("", stage)
+        if name != self._stage:
+            self._stage = name
+            log.info("job %d: %s", self.job_id, name)
         elapsed = self.clock() - self.t0
         eta = elapsed * (1.0 - fraction) / fraction if fraction > 0.01 else None
         with self.store.transaction() as session:
@@ -72,7 +89,9 @@ def run_job(store: Store, job_id: int) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the worker process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    logging.basicConfig(level=logging.INFO, format="job worker: %(message)s")
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(IsoFormatter(WORKER_FORMAT))
+    logging.basicConfig(level=logging.INFO, handlers=[handler])
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1 or not args[0].isdigit():
         log.error("usage: python -m backend.jobs.worker JOB_ID (store settings on stdin)")

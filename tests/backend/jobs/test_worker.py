@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import IO
 
 import pytest
 
@@ -27,9 +29,11 @@ def _running_job(store: Store, opencv_pairs: Path) -> int:
     return job_id
 
 
-def _worker(store: Store, job_id: int) -> subprocess.Popen[bytes]:
+def _worker(store: Store, job_id: int, stderr: IO[bytes] | None = None) -> subprocess.Popen[bytes]:
     process = subprocess.Popen(
-        [sys.executable, "-m", "backend.jobs.worker", str(job_id)], stdin=subprocess.PIPE
+        [sys.executable, "-m", "backend.jobs.worker", str(job_id)],
+        stdin=subprocess.PIPE,
+        stderr=stderr,
     )
     assert process.stdin is not None
     process.stdin.write(json.dumps({"data_dir": str(store.data_dir)}).encode() + b"\n")
@@ -41,13 +45,22 @@ def _worker(store: Store, job_id: int) -> subprocess.Popen[bytes]:
 def test_a_worker_runs_its_job_and_saves_the_version(tmp_path: Path, opencv_pairs: Path) -> None:
     store = open_store(tmp_path)
     job_id = _running_job(store, opencv_pairs)
-    process = _worker(store, job_id)
-    assert process.wait(timeout=HANG_S) == 0
+    with (tmp_path / "worker.log").open("wb") as log:
+        process = _worker(store, job_id, stderr=log)
+        assert process.wait(timeout=HANG_S) == 0
     with store.sessions() as session:
         job = jobs.get_job(session, job_id)
         assert (job.state, job.percent, job.stage) == ("finished", 100.0, "done")
         assert job.result_version_id is not None
+        version_id = job.result_version_id
     store.close()
+    # the service's stderr gets one line per stage (not one per pair), with time and level
+    lines = (tmp_path / "worker.log").read_text().splitlines()
+    messages = [line.split(": job worker: ", 1)[1] for line in lines]
+    stages = [f"job {job_id}: {stage}" for stage in ("unpack", "detect", "solve", "save")]
+    assert messages == [*stages, f"job {job_id} finished: version {version_id}"]
+    for line in lines:
+        assert re.match(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3}[+-]\d\d:\d\d INFO backend\.", line)
 
 
 @pytest.mark.slow
