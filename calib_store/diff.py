@@ -128,6 +128,7 @@ def diff_versions(
         parameters = tuple(_leaf_changes(_pick(doc_a, VERGED_FIELDS), _pick(doc_b, VERGED_FIELDS)))
     else:
         parameters = tuple(_leaf_changes(doc_a, doc_b))
+    warnings += size_warning(doc_a, doc_b)
     if rigs is not None and rigs[0] != rigs[1]:
         warnings += (f"A is of rig {rigs[0]!r}, B of rig {rigs[1]!r}",)
     if (
@@ -168,6 +169,28 @@ def range_warnings(doc_a: dict[str, Any], doc_b: dict[str, Any]) -> tuple[str, .
             "the range model here ignores the port"
         )
     return tuple(warnings)
+
+
+def size_warning(doc_a: dict[str, Any], doc_b: dict[str, Any]) -> tuple[str, ...]:
+    """A warning when both documents say their ``image_size`` [w, h] and the sizes differ.
+
+    K and the distortion are in pixels of the calibration's images: versions for other image
+    sizes (another camera, or another resolution of it) compare different cameras.
+    """
+    sizes = doc_a.get("image_size"), doc_b.get("image_size")
+    if None in sizes or sizes[0] == sizes[1]:
+        return ()
+    a, b = (_size_text(size) for size in sizes)
+    return (
+        f"A is for {a} images, B for {b}: other cameras or resolutions, "
+        "the pixel parameters and ranges do not compare",
+    )
+
+
+def _size_text(size: Any) -> str:
+    if isinstance(size, list | tuple) and len(size) == 2:
+        return f"{size[0]}x{size[1]}"
+    return str(size)
 
 
 def _medium_warning(doc_a: dict[str, Any], doc_b: dict[str, Any]) -> tuple[str, ...]:

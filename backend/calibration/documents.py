@@ -68,7 +68,11 @@ class Document:
 
 
 def read_document(
-    path: str | Path, fmt: str | None = None, *, medium: str | None = None
+    path: str | Path,
+    fmt: str | None = None,
+    *,
+    medium: str | None = None,
+    verge_steps: int | None = None,
 ) -> Document:
     """Read and validate a calibration file of any kind.
 
@@ -77,6 +81,9 @@ def read_document(
         fmt: "opencv", "ros", "kalibr" or "json"; None guesses it from the content.
         medium: "air" or "water" for files that do not record it; a file that records another
             medium is refused.
+        verge_steps: the verge position S (steps) of a stereo calibration or a distance curve
+            whose file does not record it (opencv, ros, kalibr never do; the project's json
+            does); a file that records another position is refused. None: the file's, if any.
 
     Raises:
         FormatError: one line naming the file and what is wrong; nothing is half-read.
@@ -85,48 +92,102 @@ def read_document(
     data = _json_object(path) if fmt in (None, "json") and path.is_file() else None
     if data is not None and data.get("kind") in JSON_ONLY_KINDS:
         try:
-            return document_from_dict(data, medium=medium)
+            return document_from_dict(data, medium=medium, verge_steps=verge_steps)
         except ValueError as exc:
             raise FormatError(f"{path}: {exc}") from None
-    return document_from_dict(import_calibration(path, fmt, medium=medium), medium=medium)
+    doc = import_calibration(path, fmt, medium=medium)
+    try:
+        return document_from_dict(doc, medium=medium, verge_steps=verge_steps)
+    except FormatError:
+        raise
+    except ValueError as exc:
+        raise FormatError(f"{path}: {exc}") from None
 
 
-def document_from_dict(data: Any, *, medium: str | None = None) -> Document:
+def document_from_dict(
+    data: Any, *, medium: str | None = None, verge_steps: int | None = None
+) -> Document:
     """Validate a calibration JSON object of any kind (see ``read_document``).
 
     Raises:
-        ValueError: not a known kind, a malformed document, or a medium that disagrees.
+        ValueError: not a known kind, a malformed document, or a medium or verge position that
+            disagrees with the one asked for.
     """
     if not isinstance(data, dict):
         raise ValueError("a calibration document is a JSON object")
     kind = data.get("kind")
     if kind == VERGED_KIND:
         model = VergedModel.from_dict(data)
+        if verge_steps is not None:
+            raise ValueError(
+                "a verged model holds its own verge positions "
+                f"{list(model.positions)}: give no verge position"
+            )
         return _document(kind, model.medium, medium, list(model.positions), model.to_dict(), {})
     if kind == CURVE_KIND:
         curve = DistanceCurve.from_dict(data)
         if curve.medium is None and medium is not None:  # the stored curve says its medium
             curve = dataclasses.replace(curve, medium=medium)
+        steps = _verge_steps(curve.verge_steps, verge_steps)
+        curve = dataclasses.replace(curve, verge_steps=steps)
         metrics = {"rmse_percent": curve.rmse_percent, "max_error_percent": curve.max_error_percent}
-        return _document(kind, curve.medium, medium, curve.verge_steps, curve.to_dict(), metrics)
+        return _document(kind, curve.medium, medium, steps, curve.to_dict(), metrics)
     from calib_store.calibration import normalize_calibration
 
     doc = normalize_calibration(data)
     metrics = {k: doc[k] for k in STEREO_METRIC_KEYS if k in doc}
-    return _document("stereo", doc["medium"], medium, doc.get("verge_steps"), doc, metrics)
+    steps = _verge_steps(doc.get("verge_steps"), verge_steps)
+    return _document("stereo", doc["medium"], medium, steps, doc, metrics)
 
 
-def export_document(kind: str, parameters: dict[str, Any], fmt: str, path: str | Path) -> None:
+def _verge_steps(recorded: Any, asked: int | None) -> int | None:
+    """The verge position of a stereo document or curve: the recorded one unless only ``asked``
+    says (and they agree).
+
+    Raises:
+        ValueError: a recorded value that is not an integer, or one that disagrees.
+    """
+    if recorded is not None and (isinstance(recorded, bool) or not isinstance(recorded, int)):
+        raise ValueError(f"field 'verge_steps' must be an integer (steps), got {recorded!r}")
+    if asked is not None and (isinstance(asked, bool) or not isinstance(asked, int)):
+        raise ValueError(f"the verge position must be an integer (steps), got {asked!r}")
+    if recorded is not None and asked is not None and recorded != asked:
+        raise ValueError(
+            f"field 'verge_steps' says {recorded} but verge position {asked} was asked for"
+        )
+    return recorded if recorded is not None else asked
+
+
+def export_document(
+    kind: str,
+    parameters: dict[str, Any],
+    fmt: str,
+    path: str | Path,
+    *,
+    verge_steps: Any = None,
+) -> None:
     """Write a stored document in a format (verged models and curves: json only).
+
+    Args:
+        kind: the version's kind.
+        parameters: the version's document.
+        fmt: "opencv", "ros", "kalibr" or "json".
+        path: the file (ros: the folder) to write.
+        verge_steps: the version's verge position (its ``verge_steps``): a stereo json export
+            carries it as the document's ``verge_steps`` (``read_document`` reads it back);
+            opencv, ros and kalibr have no place for it (import takes it as an argument).
+            Curves and verged models carry theirs in the document already.
 
     Raises:
         FormatError: a format that cannot hold the kind, or ``export_calibration``'s errors.
     """
     check_export(kind, fmt)
-    if kind not in JSON_ONLY_KINDS:
-        export_calibration(parameters, fmt, path)
-    else:
+    if kind in JSON_ONLY_KINDS:
         json_format.export(parameters, Path(path))
+        return
+    if fmt == "json" and verge_steps is not None:
+        parameters = {**parameters, "verge_steps": verge_steps}
+    export_calibration(parameters, fmt, path)
 
 
 def check_export(kind: str, fmt: str) -> None:

@@ -164,6 +164,13 @@ def add_parser(commands: Any) -> None:
     imported.add_argument(
         "--medium", choices=("air", "water"), help="for formats that do not record it"
     )
+    imported.add_argument(
+        "--verge-steps",
+        type=int,
+        metavar="S",
+        help="the verge position (steps) the calibration holds for, when the file does not say "
+        "(opencv, ros, kalibr never do; a json export does)",
+    )
     imported.add_argument("--notes", default="", help="free text kept with the version")
     command(
         "backup", _backup, "online backup of the database and blobs to a new folder"
@@ -684,7 +691,8 @@ def _lineage(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
 
 
 def _export(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
-    from backend.calibration.documents import check_export, export_document
+    from backend.calibration.documents import check_export
+    from backend.versions import operations
     from calib_store import versions
 
     _existing_parent(args.out, "--out")
@@ -694,7 +702,7 @@ def _export(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
         check_export(version.kind, args.format)
         if not args.force:
             _refuse_overwrite(args.out, args.format)
-        export_document(version.kind, version.parameters, args.format, args.out)
+        operations.export_file(version, args.format, args.out)
         return {"version": versions.version_dict(version), "format": args.format}
 
     data = _in_transaction(data_dir, work)
@@ -720,7 +728,7 @@ def _import(args: argparse.Namespace, data_dir: Path) -> tuple[Any, str]:
     from backend.versions import operations
     from calib_store.formats import ros
 
-    doc = read_document(args.path, args.format, medium=args.medium)
+    doc = read_document(args.path, args.format, medium=args.medium, verge_steps=args.verge_steps)
     if args.path.is_dir():  # a ros export: the two camera_info files, not the rest of the folder
         sources = [args.path / name for name in ros.FILES.values()]
     else:

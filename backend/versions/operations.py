@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from backend.calibration.documents import Document
+from backend.calibration.documents import Document, export_document
 from backend.versions import DEFAULT_RIG
 from calib_store import blobs, diff, versions
 from calib_store.models import Activation, Version
@@ -240,8 +240,8 @@ def import_document(
         notes: free text (default "imported from NAME").
 
     Returns:
-        The new version's object plus ``same_as``: ids of stored versions of the same kind whose
-        document is the same.
+        The new version's object plus ``same_as``: ids of the stored versions that hold the same
+        calibration (``same_documents``).
     """
     provenance = doc.parameters.get("provenance")
     if not isinstance(provenance, dict):
@@ -249,7 +249,7 @@ def import_document(
     parent = None if parent_id is None else versions.get_version(session, parent_id)
     if rig is None:
         rig = parent.rig.name if parent is not None else DEFAULT_RIG
-    same = same_documents(session, doc.kind, doc.parameters)
+    same = same_documents(session, doc)
     dataset = blobs.put_dataset(
         session, blobs_dir, list(sources), notes=f"imported file(s) of {source_name}"
     )
@@ -270,15 +270,61 @@ def import_document(
     return {**versions.version_dict(version), "same_as": same}
 
 
-def same_documents(session: Session, kind: str, parameters: dict[str, Any]) -> list[int]:
-    """Ids of the stored versions of ``kind`` whose document equals ``parameters``."""
+def same_documents(session: Session, doc: Document) -> list[int]:
+    """Ids of the stored versions that hold the same calibration as ``doc``.
+
+    The same kind, medium and verge position (the version's ``verge_steps``: a calibration for
+    S=0 is not the same as one for no recorded position, the live pipeline matches on it) and
+    the same numbers (``calibration_key``): metrics, notes and where the file came from do not
+    count, so an opencv export of a version imported back (RMS values lost) is still the same.
+    """
     from sqlalchemy import select
 
-    canonical = _canonical(parameters)
+    key = calibration_key(doc.kind, doc.parameters)
     rows = session.execute(
-        select(Version.id, Version.parameters).where(Version.kind == kind).order_by(Version.id)
+        select(Version.id, Version.parameters, Version.verge_steps)
+        .where(Version.kind == doc.kind, Version.medium == doc.medium)
+        .order_by(Version.id)
     )
-    return [version_id for version_id, stored in rows if _canonical(stored) == canonical]
+    return [
+        version_id
+        for version_id, stored, steps in rows
+        if steps == doc.verge_steps and calibration_key(doc.kind, stored) == key
+    ]
+
+
+STEREO_MODEL_KEYS = ("model", "image_size", "R", "T")
+"""Fields of a stereo document that make its camera model (with each camera's K, dist, port)."""
+
+
+def calibration_key(kind: str, parameters: Any) -> str:
+    """What makes two documents of ``kind`` the same calibration, as comparable text.
+
+    A stereo document: its model, image size, R, T and each camera's K, dist (trailing zero
+    coefficients dropped: 4 and 5 coefficients with k3 = 0 are one model) and port. Other
+    kinds: the whole document (a verged model's or a curve's numbers are all it holds).
+    """
+    if kind != "stereo" or not isinstance(parameters, dict):
+        return _canonical(parameters)
+    picked: dict[str, Any] = {k: parameters.get(k) for k in STEREO_MODEL_KEYS}
+    for side in ("left", "right"):
+        camera = parameters.get(side)
+        camera = camera if isinstance(camera, dict) else {}
+        dist = list(camera.get("dist") or [])
+        while dist and dist[-1] == 0:
+            dist.pop()
+        picked[side] = {"K": camera.get("K"), "dist": dist, "port": camera.get("port")}
+    return _canonical(picked)
+
+
+def export_file(version: Version, fmt: str, path: Path) -> None:
+    """Write a version's calibration in a format (``export_document``; a stereo json export
+    carries the version's verge position, the other formats have no place for it).
+
+    Raises:
+        FormatError: a format that cannot hold the version.
+    """
+    export_document(version.kind, version.parameters, fmt, path, verge_steps=version.verge_steps)
 
 
 def _canonical(document: Any) -> str:

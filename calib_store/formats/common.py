@@ -125,23 +125,31 @@ def require_pinhole(params: StereoParameters, fmt: str, path: Path) -> None:
         )
 
 
-def trimmed_distortion(dist: np.ndarray, keep: int, fmt: str, name: str, path: Path) -> np.ndarray:
+def trimmed_distortion(
+    dist: np.ndarray, keep: int, model: str, name: str, path: Path
+) -> np.ndarray:
     """The first ``keep`` coefficients, refusing to drop a non-zero one.
 
     Args:
         dist: (N,) distortion coefficients, OpenCV order.
         keep: how many the format holds.
-        fmt: the format's name, for the message.
+        model: the format's distortion model, for the message ("kalibr's radtan model").
         name: the field (e.g. "left.dist"), for the message.
         path: the file being written, for the message.
+
+    Raises:
+        FormatError: "cannot export to PATH: kalibr's radtan model has no k3; this calibration
+            has k3 = 0.163 (field 'left.dist'): export as opencv or json", never a silent drop.
     """
     dropped = dist[keep:]
     if np.any(dropped != 0.0):
         first = keep + int(np.flatnonzero(dropped)[0])
+        coefficient = COEFFICIENTS[first]
         raise FormatError(
-            f"cannot export to {path}: field '{name}' has a non-zero coefficient {first + 1} "
-            f"({COEFFICIENTS[first]} = {float(dist[first])!r}) and {fmt} holds only the first "
-            f"{keep} ({', '.join(COEFFICIENTS[:keep])}); dropping it would change the camera model"
+            f"cannot export to {path}: {model} has no {coefficient}; this calibration has "
+            f"{coefficient} = {float(dist[first])!r} (field '{name}', coefficient {first + 1}; "
+            f"the format holds {', '.join(COEFFICIENTS[:keep])}): export as opencv or json, "
+            "which hold it (dropping it would change the camera model)"
         )
     return dist[:keep]
 

@@ -58,7 +58,9 @@ def to_text(params: StereoParameters, path: Path) -> str:
                 f"cannot export to {path}: field '{side}.K' has a skew K[0][1] = {K[0, 1]!r} and "
                 "Kalibr's pinhole intrinsics [fu, fv, pu, pv] have none"
             )
-        dist = trimmed_distortion(camera.dist, RADTAN_COEFFICIENTS, "kalibr", f"{side}.dist", path)
+        dist = trimmed_distortion(
+            camera.dist, RADTAN_COEFFICIENTS, "kalibr's radtan model", f"{side}.dist", path
+        )
         entry: dict[str, Any] = {}
         if side == "right":
             T_right_left = np.eye(4)

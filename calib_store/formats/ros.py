@@ -90,7 +90,8 @@ def export(params: StereoParameters, path: Path) -> None:
 def _camera_info(params: StereoParameters, side: str, path: Path) -> dict[str, Any]:
     camera = params.camera(side)
     keep = 5 if len(camera.dist) == 5 else 8
-    dist = trimmed_distortion(camera.dist, keep, "ros", f"{side}.dist", path)
+    model = "ros's plumb_bob model" if keep == 5 else "ros's rational_polynomial model"
+    dist = trimmed_distortion(camera.dist, keep, model, f"{side}.dist", path)
     R1, R2, P1, P2, _Q = rectification(params)
     R_rect, P = (R1, P1) if side == "left" else (R2, P2)
     width, height = params.image_size

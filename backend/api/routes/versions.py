@@ -32,7 +32,7 @@ from starlette.background import BackgroundTask
 from backend.api.deps import AdminUser, CurrentUser, LabUser, StoreDep
 from backend.api.errors import invalid
 from backend.api.params import MAX_ID
-from backend.calibration.documents import check_export, export_document, read_document
+from backend.calibration.documents import check_export, read_document
 from backend.versions import operations
 from calib_store import versions
 from calib_store.db import StoreError
@@ -69,6 +69,9 @@ EXPORT_FILES = {
     "ros": ("zip", "application/zip"),
 }
 """Format -> (file extension, media type) of an export download."""
+
+STEPS_LIMIT = 10000
+"""Largest verge position (steps, either sign) an import takes, as the jobs' ``Steps``."""
 
 T = TypeVar("T")
 
@@ -231,6 +234,15 @@ def import_version(
     medium: Annotated[Medium | None, Form()] = None,
     parent: Annotated[int | None, Form(ge=1, le=MAX_ID)] = None,
     format: Annotated[Format | None, Form()] = None,
+    verge_steps: Annotated[
+        int | None,
+        Form(
+            ge=-STEPS_LIMIT,
+            le=STEPS_LIMIT,
+            description="the verge position S (steps) the calibration holds for, when the file "
+            "does not say (opencv, ros, kalibr never do; a json export does)",
+        ),
+    ] = None,
     notes: Annotated[str, Form(max_length=4000, pattern=r"^[^\x00]*$")] = "",
 ) -> dict[str, Any]:
     """Validate a calibration file and store it as a draft (422 a bad file, nothing stored)."""
@@ -245,7 +257,7 @@ def import_version(
         )
     with _uploaded(name, data) as (path, sources):
         try:
-            doc = read_document(path, format, medium=medium)
+            doc = read_document(path, format, medium=medium, verge_steps=verge_steps)
         except ValueError as exc:
             message = _first_line(exc).replace(f"{path.parent}/", "")
             raise invalid("body", "file", message) from None
@@ -376,7 +388,10 @@ def export(
         check_export(version.kind, format)
         with tempfile.TemporaryDirectory(prefix="vergecal-export-") as tmp:
             out = FsPath(tmp) / ("ros" if format == "ros" else filename)
-            export_document(version.kind, version.parameters, format, out)
+            try:
+                operations.export_file(version, format, out)
+            except ValueError as exc:  # the download's name, not the server's temporary path
+                raise ValueError(str(exc).replace(str(out), filename)) from None
             if format != "ros":
                 return out.read_bytes()
             buffer = io.BytesIO()

@@ -23,10 +23,13 @@ def test_a_refractive_model_is_only_json(fmt, refractive_calibration, tmp_path: 
 def test_kalibr_refuses_k3(real_calibration, tmp_path: Path) -> None:
     path = tmp_path / "k.yaml"
     with pytest.raises(
-        FormatError, match=r"'left.dist' has a non-zero coefficient 5 \(k3 = "
+        FormatError, match=r"kalibr's radtan model has no k3; this calibration has k3 = "
     ) as info:
         export_calibration(real_calibration, "kalibr", path)
-    assert "kalibr holds only the first 4 (k1, k2, p1, p2)" in str(info.value)
+    assert "(field 'left.dist', coefficient 5; the format holds k1, k2, p1, p2)" in str(info.value)
+    assert str(info.value).endswith(
+        "export as opencv or json, which hold it (dropping it would change the camera model)"
+    )
     assert not path.exists()
 
 
@@ -38,7 +41,9 @@ def test_kalibr_refuses_skew(no_k3_calibration, tmp_path: Path) -> None:
 
 def test_ros_refuses_thin_prism(real_calibration, tmp_path: Path) -> None:
     real_calibration["left"]["dist"] += [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.001]
-    with pytest.raises(FormatError, match=r"coefficient 12 \(s4 = 0.001\) and ros holds only"):
+    with pytest.raises(
+        FormatError, match=r"rational_polynomial model has no s4; this calibration has s4 = 0.001"
+    ):
         export_calibration(real_calibration, "ros", tmp_path / "ros")
     assert not (tmp_path / "ros").exists()
 
