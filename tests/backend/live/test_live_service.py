@@ -89,3 +89,20 @@ def test_the_status_route_when_the_pipeline_is_off(tmp_path: Path) -> None:
         response = client.get("/api/live/status", headers=headers)
         assert response.status_code == 503
         assert "off" in response.json()["detail"]
+
+
+@pytest.mark.slow
+def test_a_fresh_start_says_no_active_calibration_everywhere(tmp_path: Path) -> None:
+    settings = app_settings(tmp_path, admin_password=ADMIN_PASSWORD)  # a new store: no rig yet
+    none = "no active calibration: raw images only"
+    with running_app(settings) as base, httpx.Client(base_url=base, timeout=30) as client:
+        headers = login(client, "admin", ADMIN_PASSWORD)
+        body = poll(client, headers, lambda b: b["last"] is not None)
+        assert body["last"]["calibration"]["how"] == "none"
+        assert body["last"]["warnings"] == [none]
+        state = client.get("/api/rig/state", headers=headers).json()
+        assert state["calibration"]["how"] == "none", state
+        assert none in str(state["calibration"]) and "no rig named" not in str(state)
+        measured = client.get("/api/live/measure", params={"x": 10, "y": 10}, headers=headers)
+        assert measured.status_code == 409, measured.text
+        assert measured.json()["detail"] == f"no calibration in use ({none})"
