@@ -71,27 +71,19 @@ def run_serve(args: argparse.Namespace) -> int:
         app = create_app(settings)
     except RulesError as exc:
         raise CliError(str(exc)) from exc
-    _log_to_console()
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
+    from backend.cli.ws_protocol import WebSocketProtocol
+    from backend.log_format import uvicorn_log_config
+
+    # one log format for uvicorn's lines and vergecal's own (backend, hw, calib_store) at INFO:
+    # ISO time, level, logger (backend.log_format)
+    uvicorn.run(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_config=uvicorn_log_config(),
+        ws=WebSocketProtocol,
+    )
     return 0
-
-
-def _log_to_console() -> None:
-    """Send vergecal's own log lines (``backend``, ``hw``, ``calib_store``; INFO and up) to stderr.
-
-    Uvicorn configures only its own loggers; without this, only warnings reach the console and
-    without their level (e.g. a part of the rig working again would not be seen).
-    """
-    import logging
-    import sys
-
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("%(levelname)s:  %(name)s: %(message)s"))
-    for name in ("backend", "hw", "calib_store"):
-        logger = logging.getLogger(name)
-        logger.addHandler(handler)
-        logger.setLevel(logging.INFO)
-        logger.propagate = False
 
 
 def _run_check(settings: Any) -> int:

@@ -245,10 +245,10 @@ def test_late_cameras_and_a_wrong_then_right_controller_through_serve(tmp_path: 
         assert health["parts"]["cameras"]["ok"], health
 
     log = (tmp_path / "serve.log").read_text()
-    problems = [line for line in log.splitlines() if line.startswith("WARNING:  backend.runtime")]
+    problems = [line for line in log.splitlines() if " WARNING backend.runtime: " in line]
     assert len([p for p in problems if "cameras:" in p and "no such pairs folder" in p]) == 1
     assert len([p for p in problems if "controller:" in p and "no controller" in p]) == 1
-    assert "INFO:  backend.runtime: cameras: ok" in log
+    assert " INFO backend.runtime: cameras: ok" in log
 
     # the wrong device unplugged, the controller plugged in instead, while the service runs
     with serving(tmp_path, "--config", str(config), VERGECAL_VIEWER="false") as base:
