@@ -16,7 +16,8 @@ FRONTEND_DIR = Path(__file__).resolve().parent.parent / "frontend" / "dist"
 """The built dashboard of a checkout (``make frontend``); elsewhere: ``VERGECAL_FRONTEND_DIR``."""
 
 SIMULATED = "sim"
-"""Value of ``serial`` that starts the firmware simulator in-process on a pseudo-terminal."""
+"""Value of ``serial`` that starts the firmware simulator in-process on a pseudo-terminal (with
+options after a ``?``: ``backend.sim_controller``)."""
 
 
 class Settings(BaseSettings):
@@ -27,7 +28,8 @@ class Settings(BaseSettings):
         host: address to bind; 127.0.0.1 unless a deployment says otherwise.
         port: HTTP port of the dashboard and API.
         cameras: stereo source URL (``hw.cameras.open_source``); default: the simulated rig.
-        serial: the canister controller's port URL, or ``"sim"`` for the firmware simulator.
+        serial: the canister controller's port URL, or ``"sim"`` for the firmware simulator
+            (``"sim?medium=air&load=0.6&time_scale=50"``: its options, ``backend.sim_controller``).
         frontend_dir: the folder whose ``index.html`` is served at ``/``.
         database_url: a SQLAlchemy URL for the store's database (PostgreSQL for a shared lab
             server); None: ``vergecal.db`` in ``data_dir``. The blobs stay in ``data_dir``.

@@ -18,7 +18,8 @@ import time
 from dataclasses import dataclass
 from urllib.parse import parse_qs, urlsplit
 
-from backend.config import SIMULATED, Settings
+from backend.config import Settings
+from backend.sim_controller import is_simulated, parse_sim_url
 from hw.cameras import check_url as check_camera_url
 from hw.serial.link import resolve_url
 
@@ -71,14 +72,17 @@ def check_urls(settings: Settings) -> None:
 def check_serial_url(url: str) -> None:
     """Refuse a controller URL that ``SerialLink`` could never open, whatever is plugged in.
 
-    Accepted: ``"sim"``, a device path, ``serial://PATH[?baud=N]`` and the URLs of pyserial's
-    own handlers (``loop://``, ``socket://``, ``rfc2217://`` ...).
+    Accepted: ``"sim"`` or ``"sim?load=0.5&time_scale=10..."`` (``backend.sim_controller``), a
+    device path, ``serial://PATH[?baud=N]`` and the URLs of pyserial's own handlers
+    (``loop://``, ``socket://``, ``rfc2217://`` ...).
 
     Raises:
         ValueError: an unknown scheme, a ``serial://`` URL without a path, with an unknown
-            option or with a baud rate that is not a positive integer.
+            option or with a baud rate that is not a positive integer; a simulator option that
+            is unknown or out of range.
     """
-    if url == SIMULATED:
+    if is_simulated(url):
+        parse_sim_url(url)
         return
     if not url.strip():
         raise ValueError("empty port: give a device path, serial:///dev/ttyUSB0 or 'sim'")
@@ -108,7 +112,7 @@ def _pyserial_handler(scheme: str) -> bool:
 
 def device_path(url: str) -> str | None:
     """The local device file a controller URL names (watched for existence), or None."""
-    if url == SIMULATED:
+    if is_simulated(url):
         return None
     try:
         return resolve_url(url, 115200)[2]
@@ -190,8 +194,10 @@ def _probe_controller(url: str, timeout_s: float) -> Probe:
     from hw.serial.errors import LinkDown
     from hw.serial.link import SerialLink
 
-    if url == SIMULATED:
-        return Probe("controller", True, "sim: the firmware simulator (started with the service)")
+    if is_simulated(url):
+        return Probe(
+            "controller", True, f"{url}: the firmware simulator (started with the service)"
+        )
     link = SerialLink(url)
     try:
         link.start()

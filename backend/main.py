@@ -26,6 +26,7 @@ from backend.api.routes import (
     jobs,
     live,
     rig,
+    sim,
     telemetry,
     users,
     versions,
@@ -132,6 +133,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(dives.router)
     app.include_router(live.router)
     app.include_router(jobs.router)
+    app.include_router(sim.router)
     app.include_router(capture.router)
     app.include_router(live.ws_router)
     app.include_router(versions.router)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 
 import cv2
 
-from backend.config import SIMULATED, Settings
+from backend.config import Settings
 from backend.hardware_checks import (
     SILENT_AFTER_S,
     camera_problem,
@@ -33,6 +33,7 @@ from backend.hardware_checks import (
     port_problem,
     silent_problem,
 )
+from backend.sim_controller import is_simulated, make_sim, parse_sim_url
 from hw.cameras import FramePair, open_source
 from hw.cameras.base import BadFrameError, SourceClosed, SourceError, StereoSource
 from hw.serial.errors import LinkDown
@@ -86,7 +87,8 @@ class RigRuntime:
     """Cameras and controller of one rig, started with the service and stopped with it.
 
     Args:
-        settings: ``cameras`` (a source URL) and ``serial`` (a port URL or ``"sim"``).
+        settings: ``cameras`` (a source URL) and ``serial`` (a port URL, or ``"sim"`` or
+            ``"sim?load=0.5&..."`` for the firmware simulator: ``backend.sim_controller``).
     """
 
     def __init__(self, settings: Settings) -> None:
@@ -106,6 +108,8 @@ class RigRuntime:
         self._camera_thread: threading.Thread | None = None
         self._watch_thread: threading.Thread | None = None
         self._pty: PtyServer | None = None
+        self.sim: FirmwareSim | None = None
+        """The built-in firmware simulator (``serial`` = ``sim[?options]``), else None."""
         self.link: SerialLink | None = None
         self.stepper: StepperController | None = None
         self.telemetry: TelemetryReader | None = None
@@ -137,8 +141,9 @@ class RigRuntime:
     def _start_serial(self) -> None:
         url = self._settings.serial
         try:
-            if url == SIMULATED:
-                self._pty = PtyServer(FirmwareSim())
+            if is_simulated(url):
+                self.sim = make_sim(parse_sim_url(url))
+                self._pty = PtyServer(self.sim)
                 self._pty.start()
                 url = self._pty.device_path
             else:
