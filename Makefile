@@ -36,7 +36,7 @@ lock:
 # The dashboard (frontend/): npm ci when the lock changed, vite build when a source changed.
 NODE_STAMP := frontend/node_modules/.installed
 FRONT_SRC  := $(shell find frontend/src -type f 2>/dev/null) frontend/index.html frontend/vite.config.ts \
-              frontend/tsconfig.json
+              frontend/tsconfig.json frontend/scripts/copy-swagger.mjs
 
 $(NODE_STAMP): frontend/package.json frontend/package-lock.json | $(STAMP)
 	@node -e 'const [a, b] = process.versions.node.split(".").map(Number); process.exit(a > 20 || (a === 20 && b >= 19) ? 0 : 1)' \
@@ -45,7 +45,7 @@ $(NODE_STAMP): frontend/package.json frontend/package-lock.json | $(STAMP)
 	touch $@
 
 frontend/dist/index.html: $(NODE_STAMP) $(FRONT_SRC)
-	cd frontend && npx vite build --logLevel warn
+	cd frontend && npx vite build --logLevel warn && node scripts/copy-swagger.mjs
 
 frontend: frontend/dist/index.html
 

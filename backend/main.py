@@ -16,6 +16,7 @@ from fastapi.responses import FileResponse, HTMLResponse, Response
 from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from backend.api.docs_page import add_docs_page
 from backend.api.errors import http_error_handler, validation_error_handler
 from backend.api.routes import (
     alarms,
@@ -119,7 +120,11 @@ def create_app(settings: Settings) -> FastAPI:
             runtime.stop()
             store.close()
 
-    app = FastAPI(title="vergecal", version="0.1.0", lifespan=lifespan)
+    # /docs from local files (backend.api.docs_page); no /redoc: it would need the internet
+    app = FastAPI(
+        title="vergecal", version="0.1.0", lifespan=lifespan, docs_url=None, redoc_url=None
+    )
+    add_docs_page(app, settings)
     app.add_middleware(AuthMiddleware)
     app.add_exception_handler(RequestValidationError, validation_error_handler)
     app.add_exception_handler(StarletteHTTPException, http_error_handler)
