@@ -201,9 +201,14 @@ class AlarmMonitor:
         with self._store.sessions() as session:
             return [AlarmInfo.of(row) for row in dives.open_alarms(session)]
 
-    def history(self, *, limit: int = 200, dive_id: int | None = None) -> list[AlarmInfo]:
-        """The newest ``limit`` alarms (of one dive, if given), newest first."""
+    def history(
+        self, *, limit: int = 200, dive_id: int | None = None, unacknowledged: bool = False
+    ) -> list[AlarmInfo]:
+        """The newest ``limit`` alarms (of one dive, if given; only those nobody has acknowledged
+        yet, open or cleared, if ``unacknowledged``), newest first."""
         statement = select(Alarm).order_by(Alarm.raised_at.desc(), Alarm.id.desc()).limit(limit)
+        if unacknowledged:
+            statement = statement.where(Alarm.acknowledged_at.is_(None))
         if dive_id is not None:
             statement = statement.where(Alarm.dive_id == dive_id)
         with self._store.sessions() as session:

@@ -78,8 +78,12 @@ def test_an_operator_heats_the_builtin_simulator_until_the_alarms_go_and_acknowl
             history = http.get("/api/alarms", params={"state": "all"}, headers=sue).json()
             listed = [a for a in history if a["id"] == cleared["id"]]
             assert listed and listed[0]["cleared_at"]  # still in the list ...
+            unseen = http.get("/api/alarms", params={"state": "unacknowledged"}, headers=sue)
+            assert cleared["id"] in [a["id"] for a in unseen.json()]
             seen = http.post(f"/api/alarms/{cleared['id']}/acknowledge", headers=olga)
             assert seen.status_code == 200 and seen.json()["acknowledged_by"] == "olga"
+            unseen = http.get("/api/alarms", params={"state": "unacknowledged"}, headers=sue)
+            assert cleared["id"] not in [a["id"] for a in unseen.json()]
             ack = live.wait(
                 lambda m: m["type"] == "dive_event" and m["event"]["kind"] == "alarm_ack"
             )

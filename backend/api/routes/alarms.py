@@ -49,15 +49,19 @@ def _public(info: AlarmInfo) -> AlarmPublic:
 def list_alarms(
     user: CurrentUser,
     monitor: MonitorDep,
-    state: Literal["active", "all"] = "active",
+    state: Literal["active", "unacknowledged", "all"] = "active",
     dive_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     limit: Annotated[int, Query(ge=1, le=10_000)] = 200,
 ) -> list[AlarmPublic]:
-    """The active alarms (oldest first), or the history (``state=all``, newest first)."""
+    """The active alarms (oldest first), or the history (``state=all``, newest first), or the
+    alarms nobody has acknowledged yet, open or cleared (``state=unacknowledged``, newest first:
+    an alarm that came and went in seconds stays there until an operator has seen it)."""
     if state == "active":
         alarms = [a for a in monitor.alarms.active() if dive_id in (None, a.dive_id)][:limit]
     else:
-        alarms = monitor.alarms.history(limit=limit, dive_id=dive_id)
+        alarms = monitor.alarms.history(
+            limit=limit, dive_id=dive_id, unacknowledged=state == "unacknowledged"
+        )
     return [_public(a) for a in alarms]
 
 
