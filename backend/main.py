@@ -91,7 +91,9 @@ def create_app(settings: Settings) -> FastAPI:
         monitor = Monitor(settings, store, runtime, rules=alarm_rules)
         monitor.start(asyncio.get_running_loop())
         app.state.monitor = monitor
-        app.state.capture = CaptureSessions(runtime.latest_pair, publish=monitor.hub.publish)
+        app.state.capture = CaptureSessions(
+            runtime.latest_pair, publish=monitor.hub.publish, motion=rig_service.motion.motion
+        )
         app.state.pipeline = start_pipeline(settings, store, runtime)
         app.state.jobs = JobRunner(
             store,
@@ -136,9 +138,9 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(telemetry.ws_router)
     app.include_router(alarms.router)
     app.include_router(dives.router)
+    app.include_router(sim.router)
     app.include_router(live.router)
     app.include_router(jobs.router)
-    app.include_router(sim.router)
     app.include_router(capture.router)
     app.include_router(live.ws_router)
     app.include_router(versions.router)

@@ -8,6 +8,7 @@ from those of every kept view by more than ``NOVELTY`` (sum of absolute differen
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -44,16 +45,26 @@ def auto_reason(
         board: the chessboard.
     """
     if not current.both:
-        return "the board is not whole in both images"
+        return not_whole(current, board)
     if previous is None or previous.image_size != current.image_size:
-        return "the board is moving"
+        return "board steadiness not known yet: waiting for the next pair"
     moved = max(_moved_px(previous.left, current.left), _moved_px(previous.right, current.right))
+    if math.isinf(moved):
+        return "board not steady: it was not whole in the previous pair"
     if moved > STEADY_PX:
-        return "the board is moving"
+        return f"board not steady: moved {moved:.0f} px since the previous pair (<= {STEADY_PX:g})"
     assert current.left is not None
     params = np.array(view_parameters(current.left, board, current.image_size))
     for corners in kept_left:
         other = np.array(view_parameters(corners, board, current.image_size))
         if float(np.abs(params - other).sum()) <= NOVELTY:
-            return "the view adds no coverage"
+            return "no new coverage: the view is like a kept one (move or tilt the board)"
     return ""
+
+
+def not_whole(corners: PairCorners, board: ChessBoard) -> str:
+    """Why a detection is not a usable pair ("" when the whole board shows in both images)."""
+    missing = [s for s, c in (("left", corners.left), ("right", corners.right)) if c is None]
+    if not missing:
+        return ""
+    return f"the {board.cols}x{board.rows} board is not whole in the {' and '.join(missing)} image"

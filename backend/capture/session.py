@@ -1,10 +1,14 @@
 """Capture sessions: pairs grabbed from the live source, kept when both cameras see the board.
 
 A session lives in the service's memory (``CaptureSessions``, one open session at a time: the
-service drives one rig); it is lost when the service stops. Each grab takes the newest pair of the
-source (a newer one than the last grab's, waiting up to ``GRAB_WAIT_S`` for it), finds the board in
-both images (``backend.capture.detection``) and keeps the pair only when the whole board shows in
-both. ``finish`` stores the kept pairs as a dataset, the same as an upload of a pairs folder
+service drives one rig); it is lost when the service stops, and the last ``RECENT`` closed ones
+(finished or dropped) are remembered without their images. Each grab takes the newest pair of the
+source that is newer than the last grab's and **still**: captured after the last move of the
+steppers ended, with both cameras at the settled position (``backend.rig.motion``); it waits up to
+``GRAB_WAIT_S`` for one. It finds the board in both images (``backend.capture.detection``) and
+keeps the pair only when the whole board shows in both and the pair is at the session's verge
+position (the first kept pair's; both cameras at one symmetric position S). ``finish`` stores
+the kept pairs as a dataset, the same as an upload of a pairs folder
 (``left/NNNN.png`` + ``right/NNNN.png`` + ``frames.csv``, ``backend.jobs.uploads.store_folder``), so
 a stereo job runs on it.
 
@@ -14,7 +18,9 @@ board is steady and the view adds coverage (``backend.capture.auto``); manual gr
 
 from __future__ import annotations
 
+import collections
 import csv
+import dataclasses
 import datetime
 import io
 import logging
@@ -29,10 +35,11 @@ import numpy as np
 
 from backend.calibration.board import ChessBoard
 from backend.calibration.coverage import Coverage, coverage
-from backend.capture.auto import auto_reason
+from backend.capture.auto import auto_reason, not_whole
 from backend.capture.detection import PairCorners, detect_pair
 from backend.jobs.uploads import store_folder
 from backend.live.calibration import verge_position
+from backend.rig.motion import Motion
 from calib_store.db import Store
 from hw.cameras import FramePair
 from hw.cameras.pairs import FRAMES_COLUMNS, FRAMES_CSV, frames_csv_row
@@ -50,12 +57,16 @@ renders one in about 1.5 s at half size)."""
 AUTO_PERIOD_S = 0.2
 """The auto mode looks at a new pair at most this often, seconds (bounds its CPU)."""
 
+RECENT = 20
+"""Closed sessions remembered (their summary, not their images)."""
+
 _POLL_S = 0.01
 log = logging.getLogger(__name__)
 SIDES = ("left", "right")
 
 Publish = Callable[[dict[str, Any]], None]
 PairSource = Callable[[], FramePair | None]
+MotionSource = Callable[[], Motion]
 
 
 class CaptureError(Exception):
@@ -133,8 +144,8 @@ class Finished:
         session: the session's id.
         dataset: the store's dataset id (for ``POST /api/jobs``).
         pairs: the pair names in the dataset.
-        verge_steps: the symmetric verge position S of every pair, or None if they differ or
-            are unknown.
+        verge_steps: the symmetric verge position S of every pair (one per session), or None when
+            neither the source nor the controller knows it.
     """
 
     session: int
@@ -162,6 +173,11 @@ class CaptureSession:
         medium: ``"air"`` or ``"water"``: what the pairs are taken through.
         created_by: user name.
         auto_checked: pairs the auto mode has looked at.
+        auto_reason: why the auto mode did not keep the last pair it looked at ("" when it kept
+            it, or before the first).
+        verge_steps: (left, right) position of the session's pairs (the first kept one's).
+        state: ``open``, ``finished`` or ``dropped``.
+        dataset: the dataset id of a finished session.
     """
 
     id: int
@@ -173,6 +189,11 @@ class CaptureSession:
     kept: list[KeptPair] = field(default_factory=list)
     last_seq: int | None = None
     auto_checked: int = 0
+    auto_reason: str = ""
+    verge_steps: tuple[int, int] | None = None
+    state: str = "open"
+    dataset: int | None = None
+    closed_at: datetime.datetime | None = None
     auto_stop: threading.Event | None = field(default=None, repr=False)
     lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
@@ -201,6 +222,11 @@ class CaptureSession:
             "min_pairs": MIN_PAIRS,
             "auto": self.auto_stop is not None,
             "auto_checked": self.auto_checked,
+            "auto_reason": self.auto_reason,
+            "state": self.state,
+            "dataset": self.dataset,
+            "closed_at": None if self.closed_at is None else self.closed_at.isoformat(),
+            "verge_steps": verge_position(self.verge_steps),
             "coverage": coverage_dict(self.coverage()),
             "kept": [
                 {
@@ -213,22 +239,31 @@ class CaptureSession:
 
 
 class CaptureSessions:
-    """The service's capture sessions: at most one open at a time.
+    """The service's capture sessions: at most one open at a time, the last ``RECENT`` closed.
 
     Args:
         source: returns the newest frame pair, or None before the first (``latest_pair``).
         publish: called with a ``{"type": "capture", ...}`` message after every grab (the hub).
-        wait_s: how long a grab waits for a pair newer than the last grab's, seconds.
+        wait_s: how long a grab waits for a still pair newer than the last grab's, seconds.
+        motion: the steppers' motion now (``RigService.motion.motion``); None: no controller
+            (the pairs' own ``verge_steps`` only).
     """
 
     def __init__(
-        self, source: PairSource, *, publish: Publish | None = None, wait_s: float = GRAB_WAIT_S
+        self,
+        source: PairSource,
+        *,
+        publish: Publish | None = None,
+        wait_s: float = GRAB_WAIT_S,
+        motion: MotionSource | None = None,
     ) -> None:
         self._source = source
         self._wait_s = wait_s
         self._publish = publish
+        self._motion = motion
         self._lock = threading.Lock()
         self._sessions: dict[int, CaptureSession] = {}
+        self._closed: collections.OrderedDict[int, dict[str, Any]] = collections.OrderedDict()
         self._next_id = 1
 
     def open(self, board: ChessBoard, *, medium: str, by: str) -> CaptureSession:
@@ -247,22 +282,59 @@ class CaptureSessions:
             return session
 
     def get(self, session_id: int) -> CaptureSession:
-        """The open session with this id (404 if none)."""
+        """The open session with this id (409 if it is closed, 404 if unknown)."""
         with self._lock:
             found = self._sessions.get(session_id)
-        if found is None:
-            raise CaptureError(f"no capture session {session_id}", status=404)
-        return found
+            closed = self._closed.get(session_id)
+        if found is not None:
+            return found
+        if closed is not None:
+            done = f" (dataset {closed['dataset']})" if closed["dataset"] is not None else ""
+            raise CaptureError(
+                f"capture session {session_id} is {closed['state']}{done}: open a new one",
+                status=409,
+            )
+        raise CaptureError(f"no capture session {session_id}", status=404)
 
-    def drop(self, session_id: int) -> CaptureSession:
-        """Close a session and forget its pairs (404 if none)."""
+    def describe(self, session_id: int) -> dict[str, Any]:
+        """JSON form of an open or recently closed session (404 if unknown)."""
         with self._lock:
-            found = self._sessions.pop(session_id, None)
-        if found is None:
-            raise CaptureError(f"no capture session {session_id}", status=404)
-        with found.lock:
-            _stop_auto(found)
-        return found
+            found = self._sessions.get(session_id)
+            closed = self._closed.get(session_id)
+        if found is not None:
+            return found.to_dict()
+        if closed is not None:
+            return closed
+        raise CaptureError(f"no capture session {session_id}", status=404)
+
+    def recent(self) -> list[dict[str, Any]]:
+        """JSON forms of the open session and the last ``RECENT`` closed ones, newest first."""
+        with self._lock:
+            open_now = list(self._sessions.values())
+            closed = list(self._closed.values())
+        described = [s.to_dict() for s in open_now] + closed
+        return sorted(described, key=lambda d: -int(d["id"]))
+
+    def drop(self, session_id: int) -> dict[str, Any]:
+        """Close a session and forget its pairs (404 unknown, 409 already closed); its summary."""
+        return self._close(self.get(session_id), "dropped")
+
+    def _close(
+        self, session: CaptureSession, state: str, dataset: int | None = None
+    ) -> dict[str, Any]:
+        with self._lock:
+            if self._sessions.pop(session.id, None) is None:
+                raise CaptureError(f"capture session {session.id} is closed", status=409)
+        with session.lock:
+            _stop_auto(session)
+            session.state, session.dataset, session.closed_at = state, dataset, _utc_now()
+            summary = session.to_dict()
+            session.kept = []  # the images go (into the store, when finished)
+        with self._lock:
+            self._closed[session.id] = summary
+            while len(self._closed) > RECENT:
+                self._closed.popitem(last=False)
+        return summary
 
     def close(self) -> None:
         """Stop the auto mode of every session (the service is stopping)."""
@@ -272,36 +344,70 @@ class CaptureSessions:
             with session.lock:
                 _stop_auto(session)
 
-    def _newer_pair(self, last_seq: int | None) -> FramePair | None:
+    def _still(self, pair: FramePair) -> tuple[FramePair, str]:
+        """``pair`` (with the controller's positions when it has none) and why it is not still
+        ("" when it is: taken after the last move ended, at the settled position)."""
+        if self._motion is None:
+            return pair, ""
+        motion = self._motion()
+        if not motion.known:
+            return pair, ""
+        if not motion.settled:
+            return pair, "the rig is moving: waiting for it to settle"
+        if pair.t_left < motion.since:
+            return pair, "pair from before the move ended: waiting for a new pair"
+        if pair.verge_steps is None:
+            return dataclasses.replace(pair, verge_steps=motion.positions), ""
+        if tuple(pair.verge_steps) != motion.positions:
+            return pair, (
+                f"the pair was taken at verge steps {list(pair.verge_steps)}, the motors are at "
+                f"{list(motion.positions)}: waiting for a new pair"
+            )
+        return pair, ""
+
+    def _newer_pair(self, last_seq: int | None) -> tuple[FramePair | None, str]:
+        """The newest still pair newer than ``last_seq``, or the last one seen and why it is not
+        still, or (None, "") when no new pair came within the wait."""
         deadline = time.monotonic() + self._wait_s
+        seen: tuple[FramePair | None, str] = (None, "")
         while True:
             pair = self._source()
             if pair is not None and pair.seq != last_seq:
-                return pair
+                pair, why = self._still(pair)
+                if not why:
+                    return pair, ""
+                seen = (pair, why)
             if time.monotonic() >= deadline:
-                return None
+                return seen
             time.sleep(_POLL_S)
 
     def grab(self, session_id: int) -> GrabResult:
-        """Grab the newest pair into the session (503 no camera pairs; 409 session full)."""
+        """Grab the newest still pair into the session (503 no camera pairs; 409 session full)."""
         session = self.get(session_id)
         with session.lock:
             _check_room(session)
-            pair = self._newer_pair(session.last_seq)
+            pair, why = self._newer_pair(session.last_seq)
             if pair is None and self._source() is None:
                 raise CaptureError("no pairs from the cameras yet (see /api/health)", status=503)
             session.grabs += 1
             if pair is None:
                 result = self._result(session, None, None, "no new pair from the cameras")
+            elif why:
+                session.last_seq = pair.seq
+                result = self._result(session, pair, None, why)
             else:
                 session.last_seq = pair.seq
-                corners = detect_pair(pair.left, pair.right, session.board)
-                result = self._keep(session, pair, corners, _why_not(corners, session))
+                where = _wrong_position(pair, session)
+                if where:
+                    result = self._result(session, pair, None, where)
+                else:
+                    corners = detect_pair(pair.left, pair.right, session.board)
+                    result = self._keep(session, pair, corners, _why_not(corners, session))
         self._send(result)
         return result
 
     def set_auto(self, session_id: int, on: bool) -> CaptureSession:
-        """Start or stop the session's auto mode (404 no session; 409 session full)."""
+        """Start or stop the session's auto mode (404 no session; 409 session full or closed)."""
         session = self.get(session_id)
         with session.lock:
             if not on:
@@ -344,22 +450,35 @@ class CaptureSessions:
         stop: threading.Event,
         pair: FramePair,
         previous: PairCorners | None,
-    ) -> tuple[PairCorners, GrabResult | None]:
+    ) -> tuple[PairCorners | None, GrabResult | None]:
+        pair, why = self._still(pair)
+        if not why:
+            with session.lock:
+                why = _wrong_position(pair, session)
+        if why:  # not a pair to keep, nor to judge the next one's steadiness by
+            with session.lock:
+                if not stop.is_set():
+                    session.auto_reason = why
+                    session.auto_checked += 1
+            return None, None
         corners = detect_pair(pair.left, pair.right, session.board)
         with session.lock:
             if stop.is_set():
                 return corners, None
-            session.auto_checked += 1
+            result = None
             if len(session.kept) >= MAX_PAIRS:
                 _stop_auto(session)
-                return corners, None
-            kept_left = [k.corners.left for k in session.kept if k.corners.left is not None]
-            reason = auto_reason(previous, corners, kept_left, session.board)
-            if reason or _why_not(corners, session):
-                return corners, None
-            session.grabs += 1
-            session.last_seq = pair.seq
-            return corners, self._keep(session, pair, corners, "", auto=True)
+                session.auto_reason = f"the session holds {MAX_PAIRS} pairs, the most it takes"
+            else:
+                kept_left = [k.corners.left for k in session.kept if k.corners.left is not None]
+                reason = auto_reason(previous, corners, kept_left, session.board)
+                session.auto_reason = reason or _why_not(corners, session)
+                if not session.auto_reason:
+                    session.grabs += 1
+                    session.last_seq = pair.seq
+                    result = self._keep(session, pair, corners, "", auto=True)
+            session.auto_checked += 1  # last: a reader that sees the count sees the rest
+            return corners, result
 
     def _keep(
         self,
@@ -372,6 +491,8 @@ class CaptureSessions:
     ) -> GrabResult:
         if not reason:
             session.kept.append(KeptPair(pair, corners))
+            if session.verge_steps is None and pair.verge_steps is not None:
+                session.verge_steps = (int(pair.verge_steps[0]), int(pair.verge_steps[1]))
         return self._result(session, pair, corners, reason, auto=auto)
 
     def _send(self, result: GrabResult) -> None:
@@ -414,15 +535,13 @@ class CaptureSessions:
                 )
             _stop_auto(session)
             files = dataset_files(session.kept)
-            notes = f"capture session {session_id} by {by}: {len(session.kept)} pairs"
+            s = verge_position(session.verge_steps)
+            where = "" if s is None else f" at S={s}"
+            notes = f"capture session {session_id} by {by}: {len(session.kept)} pairs{where}"
             upload = store_folder(store, files, notes=notes)
-            positions = {verge_position(k.pair.verge_steps) for k in session.kept}
-        self.drop(session_id)
+        self._close(session, "finished", upload.dataset_id)
         return Finished(
-            session=session_id,
-            dataset=upload.dataset_id,
-            pairs=upload.pairs,
-            verge_steps=positions.pop() if len(positions) == 1 else None,
+            session=session_id, dataset=upload.dataset_id, pairs=upload.pairs, verge_steps=s
         )
 
 
@@ -449,9 +568,26 @@ def _why_not(corners: PairCorners, session: CaptureSession) -> str:
                 f"{session.kept[0].corners.image_size}"
             )
         return ""
-    missing = [s for s, c in (("left", corners.left), ("right", corners.right)) if c is None]
-    board = f"{session.board.cols}x{session.board.rows}"
-    return f"the {board} board is not whole in the {' and '.join(missing)} image"
+    return not_whole(corners, session.board)
+
+
+def _wrong_position(pair: FramePair, session: CaptureSession) -> str:
+    """Why ``pair`` cannot join the session by its verge position ("" when it can)."""
+    steps = pair.verge_steps
+    if steps is None:
+        return ""
+    if steps[0] != steps[1]:
+        return (
+            f"the cameras are at different positions (L {steps[0]}, R {steps[1]}): a session's "
+            "pairs are taken with both at one verge position S"
+        )
+    if session.verge_steps is not None and tuple(steps) != session.verge_steps:
+        return (
+            f"the pair is at verge position S={steps[0]}, the session's pairs are at "
+            f"S={session.verge_steps[0]}: move back there, or finish this session and open "
+            "another one for this position"
+        )
+    return ""
 
 
 def _png(image: np.ndarray) -> bytes:

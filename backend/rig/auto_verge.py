@@ -133,8 +133,8 @@ class AutoVergePlan:
             "medium": self.medium,
             "verge_steps": self.verge_steps,
             "expected_error_percent": rec["expected_error_percent"],
-            "best": rec["best"],
-            "runner_up": rec["runner_up"],
+            "best": _estimate_dict(rec["best"]),
+            "runner_up": None if rec["runner_up"] is None else _estimate_dict(rec["runner_up"]),
             "figures": self.figures,
             "candidates": [
                 {"verge_steps": c.verge_steps, "source": c.source, "version_id": c.version_id}
@@ -145,6 +145,13 @@ class AutoVergePlan:
             "not_active": list(self.not_active),
             "notes": notes,
         }
+
+
+def _estimate_dict(estimate: dict[str, Any]) -> dict[str, Any]:
+    """A position estimate's JSON form with each row's ``line``: its number in the request's
+    table (1 = first), or None for a row taken from the store (``ErrorRow.line`` 0)."""
+    rows = [{**row, "line": row["line"] or None} for row in estimate["rows"]]
+    return {**estimate, "rows": rows}
 
 
 def candidates(

@@ -31,6 +31,7 @@ from backend.live.calibration import LiveCalibration, load_calibration, verge_po
 from backend.rig.angles import RigAngles, rig_angles
 from backend.rig.auto_verge import AutoVergeError, AutoVergePlan, load_plan_inputs, plan_auto_verge
 from backend.rig.errors import RigConflictError, RigError, RigInputError, RigUnavailableError
+from backend.rig.motion import MotionWatch
 from backend.runtime import RigRuntime
 from backend.stereo.sensitivity import ErrorRow
 from calib_store import audit
@@ -47,6 +48,9 @@ LIMITS_MAX_AGE_S = 2.0
 """``state()`` reads the soft limits again (a ``STATUS``) when its copy is older, seconds."""
 CALIBRATION_MAX_AGE_S = 2.0
 """``state()`` looks the calibration up again when its copy is older, seconds."""
+STOP_SETTLE_S = 0.5
+"""After a ``STOP``, the answer waits up to this long for a status showing the motors at rest
+(the step in progress ends within one step period, 100 ms; ``TEL`` comes every 200 ms), seconds."""
 AXIS_INDEX = {"L": 0, "R": 1}
 ESTIMATING = ("exact", "predicted")
 """Choices of ``backend.live.calibration`` whose ``R_right_left`` estimates the angle here."""
@@ -103,7 +107,8 @@ class CommandResult:
     Attributes:
         action: ``move``, ``goto``, ``verge``, ``home``, ``stop``, ``limits``, ``auto_verge``.
         targets: (left, right) targets it set, steps (the stop's: where the axes hold).
-        arrived: with ``wait_s``, whether the motors reached them in time; None without.
+        arrived: with ``wait_s``, whether the motors reached them in time; None without (the
+            stop's: whether a status at rest came within ``STOP_SETTLE_S``).
         elapsed_s: from the call to the controller's acknowledgement, seconds.
         state: the steppers after it.
     """
@@ -158,6 +163,8 @@ class RigService:
         self._calibration: tuple[int | None, float, LiveCalibration] | None = None
         self._stop_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="rig-stop")
         """Threads of their own for ``stop_now``: a stop never waits for a worker thread."""
+        self.motion = MotionWatch(runtime.link)
+        """When the motors last moved and whether they settled since (capture sessions ask)."""
 
     def close(self) -> None:
         """Release the stop threads (the runtime is stopped by its owner)."""
@@ -254,11 +261,17 @@ class RigService:
         )
 
     def stop(self, *, who: str) -> CommandResult:
-        """Stop both axes at once: no lock, no status read before the ``STOP``."""
+        """Stop both axes at once: no lock, no status read before the ``STOP``.
+
+        The answer describes the rig after the stop: it waits (up to ``STOP_SETTLE_S``) for a
+        status at rest; ``arrived`` says whether one came (False: the state is the latest known,
+        the targets still where the axes will hold).
+        """
         started = time.monotonic()
         try:
             stepper = self._stepper()
             stepper.stop()
+            self.motion.commanded()
         except RigError as exc:
             self._audit(who, "stop", {}, f"refused: {exc}")
             raise
@@ -268,8 +281,14 @@ class RigService:
             raise error from None
         elapsed = time.monotonic() - started
         self._audit(who, "stop", {"ack_s": round(elapsed, 4)}, "accepted")
+        held = stepper.wait_idle(STOP_SETTLE_S)
+        if not held:
+            try:  # a STA at least gives the targets where the axes hold
+                self._status(stepper)
+            except RigError:
+                pass
         state = self.state()
-        return CommandResult("stop", state.targets, None, elapsed, state)
+        return CommandResult("stop", state.targets, held, elapsed, state)
 
     async def stop_now(self, *, who: str) -> CommandResult:
         """``stop`` from the event loop, on threads kept for it (not the shared worker pool)."""
@@ -401,7 +420,11 @@ class RigService:
                 _check_limits(targets, status.limits)
                 if check is not None:
                     check(status)
-                send(stepper, status)
+                try:
+                    send(stepper, status)
+                finally:  # even a failed send may have moved an axis (auto-verge sends two)
+                    if action != "limits":
+                        self.motion.commanded()
             except RigError as exc:
                 self._audit(who, action, details, f"refused: {exc}")
                 raise

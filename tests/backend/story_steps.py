@@ -88,8 +88,11 @@ def finish_session(client: httpx.Client, operator: Headers, session_id: int, kee
     assert finished.status_code == 201, finished.text
     done: Body = finished.json()
     assert len(done["pairs"]) == keep
-    gone = client.get(f"/api/capture/sessions/{session_id}", headers=operator)
-    assert gone.status_code == 404
+    closed = client.get(f"/api/capture/sessions/{session_id}", headers=operator)
+    assert closed.status_code == 200, closed.text
+    summary = closed.json()
+    assert summary["state"] == "finished" and summary["dataset"] == done["dataset"]
+    assert summary["verge_steps"] == done["verge_steps"]
     return done
 
 

@@ -1,5 +1,5 @@
-"""Capture sessions: open, grab pairs from the live source (corners and coverage), finish into a
-dataset for a stereo job, or drop."""
+"""Capture sessions: open, grab still pairs from the live source (corners and coverage), finish
+into a dataset for a stereo job, or drop; list the open and recently closed ones."""
 
 from __future__ import annotations
 
@@ -54,7 +54,13 @@ class KeptPublic(BaseModel):
 
 
 class SessionPublic(BaseModel):
-    """A capture session: its board, grabs, kept pairs and coverage per camera."""
+    """A capture session: its board, grabs, kept pairs and coverage per camera.
+
+    ``state``: ``open``, ``finished`` (``dataset``: its dataset id) or ``dropped``;
+    ``verge_steps``: the symmetric verge position S of its pairs (None before the first kept
+    one, or when unknown); ``auto_reason``: why the auto mode did not keep the last pair it
+    looked at ("" when it kept it).
+    """
 
     id: int
     board: str
@@ -67,6 +73,11 @@ class SessionPublic(BaseModel):
     min_pairs: int
     auto: bool
     auto_checked: int
+    auto_reason: str
+    state: Literal["open", "finished", "dropped"]
+    dataset: int | None
+    closed_at: str | None
+    verge_steps: int | None
     coverage: dict[str, CoveragePublic | None]
     kept: list[KeptPublic]
 
@@ -120,27 +131,34 @@ def open_session(body: SessionCreate, user: OperatorUser, sessions: SessionsDep)
         raise _http(exc) from None
 
 
+@router.get("/sessions")
+def list_sessions(user: CurrentUser, sessions: SessionsDep) -> list[SessionPublic]:
+    """The open session and the recently closed ones (finished: their dataset), newest first."""
+    return [_session(data) for data in sessions.recent()]
+
+
 @router.get("/sessions/{session_id}")
 def get_session(session_id: SessionId, user: CurrentUser, sessions: SessionsDep) -> SessionPublic:
-    """The open session (404 if none)."""
+    """An open or recently closed session (404 if unknown)."""
     try:
-        return _session(sessions.get(session_id).to_dict())
+        return _session(sessions.describe(session_id))
     except CaptureError as exc:
         raise _http(exc) from None
 
 
 @router.delete("/sessions/{session_id}")
 def drop_session(session_id: SessionId, user: OperatorUser, sessions: SessionsDep) -> SessionPublic:
-    """Close the session and drop its pairs (404 if none)."""
+    """Close the session and drop its pairs (404 unknown, 409 already closed)."""
     try:
-        return _session(sessions.drop(session_id).to_dict())
+        return _session(sessions.drop(session_id))
     except CaptureError as exc:
         raise _http(exc) from None
 
 
 @router.post("/sessions/{session_id}/grab")
 def grab(session_id: SessionId, user: OperatorUser, sessions: SessionsDep) -> GrabPublic:
-    """Grab the newest pair: kept when the whole board shows in both images (not an error else)."""
+    """Grab the newest still pair: kept when the whole board shows in both images, at the
+    session's verge position (not kept is not an error: ``reason`` says why)."""
     try:
         return GrabPublic.model_validate(sessions.grab(session_id).to_dict())
     except CaptureError as exc:

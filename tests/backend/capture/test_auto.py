@@ -4,6 +4,7 @@ chessboard pairs, a real thread watching a pair source)."""
 from __future__ import annotations
 
 import dataclasses
+import re
 import time
 from collections.abc import Callable
 from typing import Any
@@ -41,13 +42,23 @@ def test_steady_and_new_is_kept_moving_or_known_is_not(
 ) -> None:
     (_, first), (_, second) = good[0], good[1]
     assert first.left is not None
-    assert auto_reason(None, first, [], BOARD) == "the board is moving"
+    assert auto_reason(None, first, [], BOARD) == (
+        "board steadiness not known yet: waiting for the next pair"
+    )
     assert auto_reason(first, first, [], BOARD) == ""
-    assert auto_reason(first, second, [], BOARD) == "the board is moving"
-    assert auto_reason(first, first, [first.left], BOARD) == "the view adds no coverage"
+    assert re.fullmatch(
+        r"board not steady: moved \d+ px since the previous pair \(<= 2\)",
+        auto_reason(first, second, [], BOARD),
+    )
+    assert auto_reason(first, first, [first.left], BOARD) == (
+        "no new coverage: the view is like a kept one (move or tilt the board)"
+    )
     assert auto_reason(second, second, [first.left], BOARD) == ""
     none = PairCorners(first.left, None, first.image_size)
-    assert auto_reason(first, none, [], BOARD) == "the board is not whole in both images"
+    assert auto_reason(first, none, [], BOARD) == "the 9x6 board is not whole in the right image"
+    assert auto_reason(none, first, [], BOARD) == (
+        "board not steady: it was not whole in the previous pair"
+    )
 
 
 def test_the_auto_mode_keeps_each_steady_new_pose_once(
@@ -66,9 +77,19 @@ def test_the_auto_mode_keeps_each_steady_new_pose_once(
         feed.pair = dataclasses.replace(pair, seq=seq)
         _wait(lambda: session.auto_checked == seq, f"looked at pair {seq}")
 
+    reasons = []
     for pair, _ in good[:2]:
         for _ in range(3):  # the same pose three times: moving (first), kept, no new coverage
             show(pair)
+            reasons.append(session.to_dict()["auto_reason"])
+    assert [r.split(":")[0] for r in reasons] == [
+        "board steadiness not known yet",
+        "",
+        "no new coverage",
+        "board not steady",
+        "",
+        "no new coverage",
+    ]
     _wait(lambda: len(session.kept) == 2, "kept two pairs")
     assert [k.pair.seq for k in session.kept] == [2, 5]
     assert [m["capture"]["auto"] for m in messages] == [True, True]

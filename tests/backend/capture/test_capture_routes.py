@@ -92,8 +92,17 @@ def test_bad_input_is_answered_clearly(served: dict[str, Any]) -> None:
     assert stopped.status_code == 200 and stopped.json()["auto"] is False
     dropped = client.delete(f"/api/capture/sessions/{session['id']}", headers=operator)
     assert dropped.status_code == 200 and dropped.json()["id"] == session["id"]
+    assert dropped.json()["state"] == "dropped"
     gone = client.get(f"/api/capture/sessions/{session['id']}", headers=operator)
-    assert gone.status_code == 404
+    assert gone.status_code == 200 and gone.json()["state"] == "dropped"
+    for method, url in (("POST", "/grab"), ("POST", "/finish"), ("DELETE", "")):
+        again = client.request(
+            method, f"/api/capture/sessions/{session['id']}{url}", headers=operator
+        )
+        assert again.status_code == 409, (method, url, again.text)
+        assert (
+            again.json()["detail"] == f"capture session {session['id']} is dropped: open a new one"
+        )
 
 
 def test_capture_calibrate_activate_and_the_pipeline_switches(served: dict[str, Any]) -> None:
@@ -113,6 +122,11 @@ def test_capture_calibrate_activate_and_the_pipeline_switches(served: dict[str, 
 
     done = finish_session(client, operator, session["id"], KEEP)
     assert done["verge_steps"] == 0
+    listed = client.get("/api/capture/sessions", headers=roles["support"])
+    assert listed.status_code == 200, listed.text
+    newest = listed.json()[0]
+    assert newest["id"] == session["id"] and newest["state"] == "finished"
+    assert newest["dataset"] == done["dataset"] and newest["pairs"] == KEEP
     job = start_stereo_job(client, operator, done["dataset"])
     version_id = finished_job(client, operator, job["id"])["result_version_id"]
     activate(client, roles, version_id)

@@ -57,12 +57,17 @@ def test_one_session_at_a_time_and_unknown_ids() -> None:
     with pytest.raises(CaptureError, match="no pairs from the cameras yet") as exc:
         sessions.grab(first.id)
     assert exc.value.status == 503
-    for call in (sessions.get, sessions.grab, sessions.drop):
+    for call in (sessions.get, sessions.grab, sessions.drop, sessions.describe):
         with pytest.raises(CaptureError, match="no capture session 7") as exc:
             call(7)
         assert exc.value.status == 404
-    sessions.drop(first.id)
+    assert sessions.drop(first.id)["state"] == "dropped"
+    for call in (sessions.get, sessions.grab, sessions.drop):
+        with pytest.raises(CaptureError, match="session 1 is dropped: open a new one") as exc:
+            call(first.id)
+        assert exc.value.status == 409
     assert sessions.open(BOARD, medium="water", by="ivan").id == 2
+    assert [(s["id"], s["state"]) for s in sessions.recent()] == [(2, "open"), (1, "dropped")]
 
 
 def test_kept_pairs_grow_coverage_and_finish_into_a_pairs_dataset(
@@ -100,7 +105,10 @@ def test_kept_pairs_grow_coverage_and_finish_into_a_pairs_dataset(
             assert dataset is not None
             names = blobs.manifest(dataset)
         assert "frames.csv" in names and "left/0000.png" in names and "right/0000.png" in names
-        with pytest.raises(CaptureError, match="no capture session"):
-            sessions.get(session.id)
+        with pytest.raises(CaptureError, match=f"is finished \\(dataset {done.dataset}\\)"):
+            sessions.grab(session.id)
+        summary = sessions.describe(session.id)
+        assert summary["state"] == "finished" and summary["dataset"] == done.dataset
+        assert summary["pairs"] == kept and summary["verge_steps"] == 0
     finally:
         store.close()

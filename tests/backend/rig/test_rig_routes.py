@@ -109,11 +109,17 @@ FAR = 40
 def test_stop_mid_move_holds_where_the_axes_are(home: App) -> None:
     home.ok("limits", {"axis": "L", "min_steps": -FAR, "max_steps": FAR})
     home.ok("goto", {"axis": "L", "position": FAR})
+    wait_until(lambda: home.get("state").json()["positions"]["L"] >= 3, "the move under way")
     body = home.ok("stop")
     assert body["action"] == "stop"
+    # The answer is the rig after the stop (a status at rest came): held, not still moving.
+    assert body["arrived"] is True
+    stopped = body["state"]
+    assert stopped["state"] == "IDLE" and stopped["targets"] == stopped["positions"]
+    assert body["targets"] == stopped["targets"] and 0 < stopped["targets"]["L"] < FAR
     settled = home.ok("verge", {"steps": 0, "wait_s": 10})  # waits for rest
     positions = settled["state"]["positions"]
-    assert 0 < positions["L"] < FAR
+    assert positions == stopped["positions"]
     assert settled["state"]["targets"] == positions
     assert settled["state"]["state"] == "IDLE"
     home.ok("home", {"wait_s": 10})
