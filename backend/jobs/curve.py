@@ -19,6 +19,8 @@ from dataclasses import dataclass
 from sqlalchemy.orm import Session
 
 from backend.calibration.curve import (
+    MIN_DISTANCES,
+    MIN_POINTS,
     SpotSettings,
     fit_curve,
     measure_manifest,
@@ -69,7 +71,9 @@ class CurveInputs:
 
 
 def check_curve(session: Session, inputs: CurveInputs) -> None:
-    """Refuse a missing dataset, or a background or distance naming a pair it does not hold."""
+    """Refuse a missing dataset, a background or distance naming a pair it does not hold, or
+    fewer target pairs (or distinct distances) than the fit needs (``fit_curve``'s
+    ``MIN_POINTS`` and ``MIN_DISTANCES``: the worker would fail on them later)."""
     names = set(pair_names(input_dataset(session, inputs.dataset)))
     if inputs.background not in names:
         raise JobInputError(
@@ -84,6 +88,13 @@ def check_curve(session: Session, inputs: CurveInputs) -> None:
         raise JobInputError(
             "distances",
             f"dataset {inputs.dataset} holds no pair {', '.join(repr(n) for n in missing[:5])}",
+        )
+    if len(inputs.distances) < MIN_POINTS or len(set(inputs.distances.values())) < MIN_DISTANCES:
+        raise JobInputError(
+            "distances",
+            f"the curve fit needs at least {MIN_POINTS} target pairs at {MIN_DISTANCES} or more "
+            f"distinct distances, got {len(inputs.distances)} pair(s) at "
+            f"{len(set(inputs.distances.values()))} distance(s)",
         )
 
 

@@ -4,10 +4,14 @@ A browser's folder upload (the folder's files, each named by its path) is checke
 (``store_files``). An archive holds a pairs folder (``left/NAME.ext`` + ``right/NAME.ext``, or
 ``leftNN.ext`` + ``rightNN.ext``; ``hw.cameras.pairs``), at its top or inside one folder. Refused,
 with nothing stored: something that is not a zip or tar archive; a member whose path is absolute,
-climbs out with ``..``, or is a link or a device; a file that is neither an image (checked by its
-first bytes, not only its name) nor the folder's metadata (``frames.csv``, ``steps.json``,
-``truth.json``); more than ``max_bytes`` once unpacked or ``MAX_FILES`` files; an image without a
-partner of the same name; no pair at all. Hidden files and ``__MACOSX/`` are skipped. The dataset
+climbs out with ``..``, or is a link or a device; a file named like an image that is not one
+(checked by its first bytes, not only its name); a file that is neither an image, nor the
+folder's metadata (``frames.csv``, ``steps.json``, ``truth.json``), nor a text document
+(``SKIPPED_EXTENSIONS``: ``.yml``, ``.json``, ``.xml``, ``.txt``, ``.md``, ``.csv`` ...); more
+than ``max_bytes`` once unpacked or ``MAX_FILES`` files; an image without a partner of the same
+name; no pair at all. Hidden files and ``__MACOSX/`` are skipped silently; text documents (a
+shared folder's ``calibration.yml``, ``stereo_calib.xml``, a README) are skipped and listed in
+the answer (``Upload.skipped``), not stored. The dataset
 names each file by its path inside the pairs folder (``left01.jpg``, ``left/0001.png``); label
 images of the pairs' left views, ``masks/NAME.png`` (as ``vergecal sim capture --target pipes``
 writes them, for the maris underwater job), are kept too.
@@ -35,6 +39,11 @@ MAX_FILES = 5000
 
 METADATA_FILES = frozenset({"frames.csv", "steps.json", "truth.json"})
 """Files of a pairs folder kept beside its images (``hw.cameras.pairs``)."""
+
+SKIPPED_EXTENSIONS = frozenset(
+    {".yml", ".yaml", ".json", ".xml", ".txt", ".md", ".csv", ".log", ".ini", ".toml"}
+)
+"""Text documents that are plainly not pairs (a calibration, notes): skipped and listed."""
 
 MASKS = "masks"
 """The subfolder of per-pair label images ``masks/NAME.png`` (kept beside the pairs)."""
@@ -64,12 +73,15 @@ class Upload:
         pairs: the pair names, sorted naturally.
         files: the dataset's file names.
         layout: ``"subfolders"`` or ``"side_by_side"``.
+        skipped: the uploaded text documents left out (``SKIPPED_EXTENSIONS``), by their
+            path in the upload.
     """
 
     dataset_id: int
     pairs: list[str]
     files: list[str]
     layout: str
+    skipped: tuple[str, ...] = ()
 
 
 def is_image_bytes(data: bytes) -> bool:
@@ -145,8 +157,8 @@ def _safe_path(name: str) -> PurePosixPath | None:
     return PurePosixPath(*parts)
 
 
-def read_archive(data: bytes, *, max_bytes: int) -> dict[str, bytes]:
-    """The files of the pairs folder in an archive: path inside the folder -> bytes.
+def read_archive(data: bytes, *, max_bytes: int) -> tuple[dict[str, bytes], list[str]]:
+    """The files of the pairs folder in an archive (``pairs_folder``).
 
     Raises:
         UploadError: see the module docstring.
@@ -154,13 +166,18 @@ def read_archive(data: bytes, *, max_bytes: int) -> dict[str, bytes]:
     return pairs_folder(_members(data, max_bytes))
 
 
-def pairs_folder(members: Iterable[tuple[str, bytes]]) -> dict[str, bytes]:
-    """Check the files of an uploaded folder (path, bytes); path inside the pairs folder -> bytes.
+def pairs_folder(members: Iterable[tuple[str, bytes]]) -> tuple[dict[str, bytes], list[str]]:
+    """Check the files of an uploaded folder (path, bytes).
+
+    Returns:
+        Path inside the pairs folder -> bytes, and the text documents skipped (their paths in
+        the upload, sorted).
 
     Raises:
         UploadError: see the module docstring.
     """
     files: dict[PurePosixPath, bytes] = {}
+    skipped: list[str] = []
     for name, content in members:
         path = _safe_path(name)
         if path is None:
@@ -169,7 +186,13 @@ def pairs_folder(members: Iterable[tuple[str, bytes]]) -> dict[str, bytes]:
             if not is_image_bytes(content):
                 raise UploadError(f"{name}: named like an image but it is not one")
         elif path.name not in METADATA_FILES:
-            raise UploadError(f"{name}: not an image (only images and {_metadata()} are taken)")
+            if path.suffix.lower() in SKIPPED_EXTENSIONS:
+                skipped.append(str(path))
+                continue
+            raise UploadError(
+                f"{name}: not an image (only images and {_metadata()} are taken; text "
+                f"documents {', '.join(sorted(SKIPPED_EXTENSIONS))} are skipped)"
+            )
         if path in files:
             raise UploadError(f"{name}: given twice")
         files[path] = content
@@ -180,7 +203,7 @@ def pairs_folder(members: Iterable[tuple[str, bytes]]) -> dict[str, bytes]:
         top = next(iter(tops))
         if top.lower() not in ("left", "right"):  # one folder around the pairs folder
             files = {PurePosixPath(*p.parts[1:]): c for p, c in files.items()}
-    return {str(p): c for p, c in files.items()}
+    return {str(p): c for p, c in files.items()}, sorted(skipped)
 
 
 def _is_mask(name: str, pairs: set[str]) -> bool:
@@ -209,7 +232,8 @@ def store_upload(store: Store, data: bytes, *, max_bytes: int, notes: str = "") 
         raise UploadError(
             f"the archive is {len(data)} bytes, more than the limit of {max_bytes}", status=413
         )
-    return store_folder(store, read_archive(data, max_bytes=max_bytes), notes=notes)
+    files, skipped = read_archive(data, max_bytes=max_bytes)
+    return store_folder(store, files, notes=notes, skipped=skipped)
 
 
 def store_files(
@@ -223,11 +247,20 @@ def store_files(
     """
     _check_count(len(members))
     _check_total(sum(len(content) for _, content in members), max_bytes)
-    return store_folder(store, pairs_folder(members), notes=notes)
+    files, skipped = pairs_folder(members)
+    return store_folder(store, files, notes=notes, skipped=skipped)
 
 
-def store_folder(store: Store, files: dict[str, bytes], *, notes: str = "") -> Upload:
+def store_folder(
+    store: Store, files: dict[str, bytes], *, notes: str = "", skipped: Iterable[str] = ()
+) -> Upload:
     """Match checked files (``pairs_folder``) into pairs and store them as one dataset.
+
+    Args:
+        store: the calibration store.
+        files: path inside the pairs folder -> bytes.
+        notes: the dataset's notes.
+        skipped: the upload's files left out (reported in ``Upload.skipped``).
 
     Raises:
         UploadError: an image without a partner, or no pair.
@@ -265,4 +298,5 @@ def store_folder(store: Store, files: dict[str, bytes], *, notes: str = "") -> U
         pairs=[name for name, _, _ in listing.pairs],
         files=sorted(kept),
         layout=listing.layout,
+        skipped=tuple(skipped),
     )

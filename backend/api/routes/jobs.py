@@ -44,12 +44,21 @@ RunnerDep = Annotated[JobRunner, Depends(get_runner)]
 
 
 class UploadPublic(BaseModel):
-    """A stored pairs folder: its dataset id (for ``POST /api/jobs``), pairs and files."""
+    """A stored pairs folder: its dataset id (for ``POST /api/jobs``), pairs and files, and
+    the text documents of the upload left out (``skipped``)."""
 
-    dataset: int
+    dataset: int = Field(
+        description="the id of the new dataset: give it as a job's dataset (dataset ids are "
+        "shared with the datasets jobs and capture sessions store)"
+    )
     pairs: list[str]
     files: list[str]
     layout: str
+    skipped: list[str] = Field(
+        default_factory=list,
+        description="files of the upload not stored: text documents (.yml, .json, .xml, .txt, "
+        ".md, .csv, ...) that are plainly not pairs, by their path in the upload",
+    )
 
 
 Id = Annotated[int, Field(ge=1, le=MAX_ID, strict=True)]
@@ -301,7 +310,11 @@ def upload_pairs(
     except UploadError as exc:
         raise HTTPException(exc.status, f"{names}: {exc}") from None
     return UploadPublic(
-        dataset=upload.dataset_id, pairs=upload.pairs, files=upload.files, layout=upload.layout
+        dataset=upload.dataset_id,
+        pairs=upload.pairs,
+        files=upload.files,
+        layout=upload.layout,
+        skipped=list(upload.skipped),
     )
 
 

@@ -348,15 +348,15 @@ def test_a_curve_job_fits_the_curve_the_cli_fits(served: dict[str, Any]) -> None
     assert version["metrics"]["rmse_percent"] == pytest.approx(expected["rmse_percent"])
 
 
-def test_a_curve_job_on_too_few_points_fails_with_the_engines_message(
-    served: dict[str, Any],
-) -> None:
+def test_a_curve_job_on_too_few_points_is_refused_at_once(served: dict[str, Any]) -> None:
     two = dict(list(_spot_distances(served).items())[:2])
     body = {"kind": "curve", "dataset": served["datasets"]["spot"], "background": "0001"}
-    job = start(served, {**body, "distances": two})
-    done = follow(served, job["id"])[-1]
-    assert done["state"] == "failed" and done["result_version_id"] is None
-    assert "3" in done["error"] and "point" in done["error"], done["error"]
+    client, operator = served["client"], served["roles"]["operator"]
+    before = len(client.get("/api/jobs", headers=operator).json())
+    response = client.post("/api/jobs", json={**body, "distances": two}, headers=operator)
+    assert response.status_code == 422, response.text
+    assert "at least 3 target pairs" in response.json()["detail"][0]["msg"]
+    assert len(client.get("/api/jobs", headers=operator).json()) == before  # nothing queued
 
 
 def test_cancelling_a_running_maris_job_kills_it(served: dict[str, Any], true_air: int) -> None:

@@ -72,7 +72,7 @@ def ids(store: Store) -> dict[str, int]:
             out[name] = versions.save_version(
                 session, "tank", "stereo", medium, parameters, created_by="ann"
             ).id
-        for name, pairs in (("three", 3), ("two", 2)):
+        for name, pairs in (("three", 3), ("two", 2), ("four", 4)):
             files = {f"{side}/{k:04d}.png": PNG for k in range(pairs) for side in ("left", "right")}
             out[name] = blobs.put_dataset(session, store.blobs_dir, files).id
     return out
@@ -147,9 +147,9 @@ def test_verged_checks(store: Store, ids: dict[str, int]) -> None:
 def test_curve_checks(store: Store, ids: dict[str, int]) -> None:
     def curve(**changes: Any) -> CurveInputs:
         fields: dict[str, Any] = {
-            "dataset": ids["three"],
+            "dataset": ids["four"],
             "background": "0000",
-            "distances": {"0001": 1.0, "0002": 2.0},
+            "distances": {"0001": 1.0, "0002": 2.0, "0003": 3.0},
             "medium": "water",
             "verge_steps": None,
             "rig": "tank",
@@ -161,5 +161,9 @@ def test_curve_checks(store: Store, ids: dict[str, int]) -> None:
     assert "no pair '0009'" in str(refusal(store, "curve", curve(background="0009")))
     error = refusal(store, "curve", curve(distances={"0000": 1.0}))
     assert error.field == "distances" and "is the background" in str(error)
+    error = refusal(store, "curve", curve(distances={"0001": 1.0, "0002": 2.0}))
+    assert error.field == "distances" and "at least 3 target pairs" in str(error)
+    error = refusal(store, "curve", curve(distances={"0001": 1.0, "0002": 1.0, "0003": 1.0}))
+    assert error.field == "distances" and "at 1 distance(s)" in str(error)
     error = refusal(store, "curve", curve(dataset=999))
     assert (error.field, error.status) == ("dataset", 404)

@@ -213,7 +213,7 @@ def test_bad_archives_are_refused_and_nothing_is_stored(
         "no pairs": (zip_of({"left01.jpg": jpg}), 400, "without a partner of the same name"),
         "no images": (zip_of({"truth.json": b"{}"}), 400, "no image pairs"),
         "empty": (zip_of({}), 400, "holds no images"),
-        "not images": (zip_of({"left01.jpg": jpg, "notes.txt": b"x"}), 400, "not an image"),
+        "not images": (zip_of({"left01.jpg": jpg, "notes.exe": b"x"}), 400, "not an image"),
         "fake image": (zip_of({"left01.jpg": jpg, "right01.jpg": b"text"}), 400, "not one"),
         "too large": (os.urandom(UPLOAD_LIMIT + 10), 413, "more than the limit"),
         "unpacks too large": (
