@@ -13,10 +13,17 @@ The store holds one active stereo version per rig and medium (``calib_store`` sl
 and rule 3 look at the same version: it is exact when its position matches. S is the symmetric
 verge position (both steppers at S); an asymmetric pair of positions has no S, and only rule 3
 (with a warning) applies. ``load_calibration`` is the thin part that reads the store.
+
+The image size: the rectification stage scales a calibration to the frames' size when the two
+have one aspect ratio (a camera streaming at half size). ``with_frame_size`` adds a warning
+when the frames are not the calibration's size scaled by one factor (within rounding,
+``SIZE_TOLERANCE_PX``): another camera's calibration (OpenCV's 640x480 sample on 646x482
+frames), whose ranges are doubtful even where the scaling works.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,6 +33,7 @@ from sqlalchemy import select
 from sqlalchemy.exc import SQLAlchemyError
 
 from backend.calibration.verged import VergedError, VergedModel, predicted_calibration
+from backend.live.rectify_stage import ASPECT_TOLERANCE
 from backend.stereo.calib_file import CalibrationFileError, stereo_model_from_dict
 from backend.stereo.model import StereoModel
 from calib_store import versions
@@ -36,6 +44,10 @@ log = logging.getLogger(__name__)
 
 HOW = ("exact", "predicted", "other_position", "none")
 """How a live calibration was chosen (``LiveCalibration.how``)."""
+
+SIZE_TOLERANCE_PX = 1.0
+"""How far each side of a frame may be from the calibration's scaled by one factor, pixels
+(the rounding of a camera's reduced resolutions: 1292x964 at half size is 646x482)."""
 
 NO_CALIBRATION = "no active calibration: raw images only"
 """The warning of rule 4 without a more precise reason (also a fresh store: no rig yet)."""
@@ -86,6 +98,53 @@ class LiveCalibration:
             "medium": None if self.model is None else self.model.medium,
             "warnings": list(self.warnings),
         }
+
+
+def size_warning(
+    calibration: LiveCalibration,
+    frame_size: tuple[int, int],
+    *,
+    tolerance_px: float = SIZE_TOLERANCE_PX,
+) -> str | None:
+    """Why a calibration does not fit the frames' size, or None when it does.
+
+    Args:
+        calibration: the calibration chosen (None model: nothing to say).
+        frame_size: (width, height) of the camera frames, pixels.
+        tolerance_px: how far each side may be from the calibration's size scaled by one
+            factor, pixels.
+
+    Returns:
+        "calibration v3 is for 640x480 images, the cameras give 646x482: scaled; ranges are
+        doubtful" (or "...: another aspect ratio, not usable" beyond the rectification's own
+        tolerance), or None for the calibration's size or a clean scale of it.
+    """
+    model = calibration.model
+    if model is None:
+        return None
+    w, h = (int(v) for v in model.image_size)
+    fw, fh = (int(v) for v in frame_size)
+    if (fw, fh) == (w, h) or min(w, h, fw, fh) <= 0:
+        return None
+    # one scale factor s with |fw - s w| <= tol and |fh - s h| <= tol: the two ranges overlap
+    low = max((fw - tolerance_px) / w, (fh - tolerance_px) / h)
+    high = min((fw + tolerance_px) / w, (fh + tolerance_px) / h)
+    if low <= high:
+        return None
+    sx, sy = fw / w, fh / h
+    usable = abs(sx - sy) <= ASPECT_TOLERANCE * max(sx, sy)
+    what = "scaled; ranges are doubtful" if usable else "another aspect ratio, not usable"
+    return (
+        f"calibration {calibration.key} is for {w}x{h} images, the cameras give {fw}x{fh}: {what}"
+    )
+
+
+def with_frame_size(calibration: LiveCalibration, frame_size: tuple[int, int]) -> LiveCalibration:
+    """The calibration with ``size_warning``'s warning added (itself when there is none)."""
+    warning = size_warning(calibration, frame_size)
+    if warning is None or warning in calibration.warnings:
+        return calibration
+    return dataclasses.replace(calibration, warnings=(*calibration.warnings, warning))
 
 
 def verge_position(steps: tuple[int, int] | None) -> int | None:

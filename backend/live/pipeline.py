@@ -29,7 +29,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from backend.live.calibration import LiveCalibration, verge_position
+from backend.live.calibration import LiveCalibration, verge_position, with_frame_size
 from backend.live.frame import FrameProcessor
 from backend.live.results import LiveResult, LiveStatus
 from backend.live.settings import LiveSettings, SettingsBox
@@ -360,6 +360,7 @@ class LivePipeline:
         t0 = time.perf_counter()
         settings = self.settings.get()
         calibration = self._current_calibration(verge_position(steps), settings)
+        calibration = with_frame_size(calibration, (left.shape[1], left.shape[0]))
         load_ms = 1000.0 * (time.perf_counter() - t0)
         frame = self._processor.process(left, right, calibration, settings)
         if frame.rectified:  # arrays the pipeline made: published read-only
