@@ -256,6 +256,11 @@ def test_auto_verge_on_a_small_table(home: App) -> None:
     assert body["verge_steps"] == -2
     assert body["expected_error_percent"] == pytest.approx(1.0)
     assert body["figures"] == "request"
+    # The rows used, with their number in the request's table (1 = first).
+    assert body["best"]["rows"] == [
+        {"verge_steps": -2, "distance_m": 1.0, "range_error_percent": 0.5, "line": 3},
+        {"verge_steps": -2, "distance_m": 2.0, "range_error_percent": 1.5, "line": 4},
+    ]
     assert {"verge_steps": 2, "reason": "no approved or active water calibration at S=2"} in (
         body["refused"]
     )
@@ -272,6 +277,8 @@ def test_auto_verge_on_the_stores_figures_and_its_refusals(home: App) -> None:
     # 1-sigma at 1.2 m: S=0 0.6 %, S=-2 0.36 %, S=-4 0.34 %.
     body = home.ok("auto-verge", {"distance_m": 1.2, "wait_s": 10})
     assert body["verge_steps"] == -4 and body["figures"] == "store"
+    rows = body["best"]["rows"] + body["runner_up"]["rows"]
+    assert rows and all(row["line"] is None for row in rows)  # not from a file or a request
     assert body["command"]["state"]["positions"] == {"L": -4, "R": -4}
     response = home.post("auto-verge", {"distance_m": 4.0})
     assert response.status_code == 422
