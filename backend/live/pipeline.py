@@ -294,6 +294,7 @@ class LivePipeline:
             except Exception as exc:  # a bug in a stage: report it, keep the thread alive
                 log.exception("live pipeline stage failed")
                 self._set_state("error", f"processing failed: {type(exc).__name__}: {exc}")
+            last_new = time.monotonic()  # idle from the end of the work: a slow pair is not a stop
 
     def _take_faults(self) -> None:
         """Count the cameras' new bad frames and failures, and say what the last one was."""
