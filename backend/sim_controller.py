@@ -19,6 +19,8 @@ from hw.serial.firmware_sim import FirmwareSim
 
 SIM_QUERY = ("medium", "load", "time_scale", "leak", "seed", "ambient")
 """The options a ``sim?...`` URL may carry."""
+MIN_TIME_SCALE = 0.01
+"""The slowest physics, times real time."""
 MAX_TIME_SCALE = 1000.0
 """The fastest physics, times real time."""
 MAX_LEAK = 600.0
@@ -133,8 +135,8 @@ def check_knobs(knobs: SimKnobs) -> None:
 
     Raises:
         ValueError: load outside 0..1, a negative leak or one above ``MAX_LEAK``, a time scale
-            outside (0, ``MAX_TIME_SCALE``], an ambient outside -5..60 C, a humidity outside
-            0..100 %.
+            outside ``MIN_TIME_SCALE``..``MAX_TIME_SCALE``, an ambient outside -5..60 C, a
+            humidity outside 0..100 %.
     """
     checks = (
         ("load", knobs.load, 0.0, 1.0),
@@ -146,8 +148,10 @@ def check_knobs(knobs: SimKnobs) -> None:
         if value is not None and not low <= value <= high:
             raise ValueError(f"{name} must be within {low:g}..{high:g}, not {value:g}")
     scale = knobs.time_scale
-    if scale is not None and not 0.0 < scale <= MAX_TIME_SCALE:
-        raise ValueError(f"time_scale must be within (0, {MAX_TIME_SCALE:g}], not {scale:g}")
+    if scale is not None and not MIN_TIME_SCALE <= scale <= MAX_TIME_SCALE:
+        raise ValueError(
+            f"time_scale must be within {MIN_TIME_SCALE:g}..{MAX_TIME_SCALE:g}, not {scale:g}"
+        )
 
 
 def make_sim(options: SimOptions) -> FirmwareSim:

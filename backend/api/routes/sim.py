@@ -7,12 +7,20 @@ Only when the service's serial port is the built-in simulator (``VERGECAL_SERIAL
 from __future__ import annotations
 
 from dataclasses import asdict
+from typing import Any
 
 from fastapi import APIRouter, HTTPException
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from backend.api.deps import CurrentUser, OperatorUser, RuntimeDep, StoreDep
-from backend.sim_controller import MAX_LEAK, MAX_TIME_SCALE, SimKnobs, knobs_of, turn_knobs
+from backend.sim_controller import (
+    MAX_LEAK,
+    MAX_TIME_SCALE,
+    MIN_TIME_SCALE,
+    SimKnobs,
+    knobs_of,
+    turn_knobs,
+)
 from calib_store import audit
 from hw.serial.firmware_sim import FirmwareSim
 
@@ -31,22 +39,21 @@ class SimControllerState(BaseModel):
     state: str
 
 
-class SimControllerChange(BaseModel):
-    """What to change (the fields left out stay as they are)."""
+def _knob(low: float, high: float, what: str) -> Any:
+    """An optional number in ``low..high`` (strict: ``true`` is not 1)."""
+    return Field(default=None, ge=low, le=high, strict=True, description=what)
 
-    load: float | None = Field(default=None, ge=0.0, le=1.0, description="compute load 0..1")
-    ambient_c: float | None = Field(
-        default=None, ge=-5.0, le=60.0, description="the water's or air's temperature, C"
-    )
-    leak: float | None = Field(
-        default=None, ge=0.0, le=MAX_LEAK, description="humidity rise, %RH per minute; 0 stops"
-    )
-    rh_pct: float | None = Field(
-        default=None, ge=0.0, le=100.0, description="set the canister's humidity now, %"
-    )
-    time_scale: float | None = Field(
-        default=None, gt=0.0, le=MAX_TIME_SCALE, description="physics time per second"
-    )
+
+class SimControllerChange(BaseModel):
+    """What to change (the fields left out stay as they are; numbers only)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    load: float | None = _knob(0.0, 1.0, "compute load 0..1")
+    ambient_c: float | None = _knob(-5.0, 60.0, "the water's or air's temperature, C")
+    leak: float | None = _knob(0.0, MAX_LEAK, "humidity rise, %RH per minute; 0 stops")
+    rh_pct: float | None = _knob(0.0, 100.0, "set the canister's humidity now, %")
+    time_scale: float | None = _knob(MIN_TIME_SCALE, MAX_TIME_SCALE, "physics time per second")
 
 
 def _sim(runtime: RuntimeDep) -> FirmwareSim:
