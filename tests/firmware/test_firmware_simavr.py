@@ -131,9 +131,16 @@ def runner() -> Iterator[AvrRunner]:
     avr.close()
 
 
+SLACK = 8.0
+"""How much longer than ``timeout_s`` a wait may take: simavr runs the firmware slower than real
+time on a loaded machine (a CI run at load 15 saw the watchdog's 4 s wait expire). What the tests
+check is the order of things in the firmware's own time (the watchdog stops a move before its
+end), never how fast the host is."""
+
+
 def wait_for(condition: Callable[[], object], timeout_s: float) -> bool:
-    """Poll ``condition`` until it is true or ``timeout_s`` passed (a wait, not a time limit)."""
-    deadline = time.monotonic() + timeout_s
+    """Poll ``condition`` until it is true or ``timeout_s * SLACK`` passed (a wait, not a limit)."""
+    deadline = time.monotonic() + timeout_s * SLACK
     while time.monotonic() < deadline:
         if condition():
             return True
