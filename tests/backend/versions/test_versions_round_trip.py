@@ -14,6 +14,7 @@ import httpx
 import pytest
 
 from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
+from tests.backend.calibration.test_verged import write_verged_model
 from tests.backend.cli.store_cli import DATABASE_URL, Cli
 from tests.backend.service_helpers import app_settings, running_app
 from tests.calib_store.store_docs import stereo_doc
@@ -75,6 +76,13 @@ def test_the_verge_position_survives_a_json_round_trip(served: Served) -> None:
     refused = _import(served, "exp.json", exported.content, rig="verge", verge_steps=3)
     assert refused.status_code == 422, refused.text
     assert "says 0 but verge position 3" in refused.json()["detail"][0]["msg"]
+
+
+def test_a_verged_model_takes_no_verge_position(served: Served, tmp_path: Path) -> None:
+    model = write_verged_model(tmp_path / "m.json").read_bytes()
+    refused = _import(served, "m.json", model, rig="verged", verge_steps=0)
+    assert refused.status_code == 422, refused.text
+    assert "holds its own verge positions" in refused.json()["detail"][0]["msg"]
 
 
 @pytest.mark.parametrize("fmt", ["opencv", "ros", "kalibr"])
