@@ -1,90 +1,24 @@
 """The dashboard in real headless Chromium against the real app on a real port (simulated rig).
 
-One app for the module: the simulated tank in water at quarter size, 5 fps, with its exact
-refractive calibration active (so the live view shows rectified images and a disparity with its
-scale), a user of each role. Screenshots go to ``build/screenshots/`` (``make screenshots``:
-to ``docs/img/``).
+The app, the browser and the page come from ``conftest.py`` (one app for every module).
+Screenshots go to ``build/screenshots/`` (``make screenshots``: to ``docs/img/``).
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
 
-from hw.sim import SimRig
-from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, add_user, login, role_headers
-from tests.backend.live.helpers import water_doc_from_truth
-from tests.backend.live.test_live_service import save_active
+from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, add_user, login
 from tests.backend.service_helpers import app_settings, running_app
-from tests.frontend.browser import DESKTOP, PHONE, chromium, require_browser, screenshot
+from tests.frontend.browser import DESKTOP, PHONE, screenshot
+from tests.frontend.pages import PATIENCE_MS, log_in, wait_for_live
 
 pytestmark = pytest.mark.slow
-
-PATIENCE_MS = 60_000
-"""How long to wait for the page to get somewhere (a hang guard, not a limit)."""
-
-
-@pytest.fixture(scope="module")
-def base(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    """The base URL of the running app, with a user of each role (password ``ROLE-password``)."""
-    require_browser()
-    from calib_store.db import open_store
-
-    folder = tmp_path_factory.mktemp("dashboard")
-    rules = folder / "rules.yaml"  # a warning raised at once that stays: the top bar counts it
-    rules.write_text("rules:\n  - {name: cpu_warning, threshold: 1.0}\n")
-    settings = app_settings(folder, admin_password=ADMIN_PASSWORD, alarm_rules=rules)
-    store = open_store(settings.data_dir)
-    try:
-        rig = SimRig(medium="water", target="scene", image_scale=0.25)
-        save_active(store, water_doc_from_truth(rig.truth()), 0)
-    finally:
-        store.close()
-    with running_app(settings) as url, httpx.Client(base_url=url, timeout=60) as client:
-        role_headers(client)
-        yield url
-
-
-@pytest.fixture(scope="module")
-def browser(base: str) -> Iterator[Any]:
-    with chromium() as browser:
-        yield browser
-
-
-@pytest.fixture
-def page(browser: Any) -> Iterator[Any]:
-    context = browser.new_context(viewport=DESKTOP)
-    page = context.new_page()
-    page.set_default_timeout(PATIENCE_MS)
-    errors: list[str] = []
-    page.on("pageerror", lambda exc: errors.append(str(exc)))
-    yield page
-    context.close()
-    assert not errors, f"the page raised: {errors}"
-
-
-def log_in(page: Any, base: str, user: str, password: str) -> None:
-    page.goto(base + "/")
-    page.get_by_label("User").fill(user)
-    page.get_by_label("Password").fill(password)
-    page.get_by_role("button", name="Log in").click()
-
-
-def wait_for_live(page: Any) -> None:
-    """Until the live view shows frames (every image set) and the top bar says connected."""
-    for name in ("left", "right", "disparity"):
-        page.wait_for_function(
-            f"() => document.querySelector('[data-testid=live-{name}]')?.naturalWidth > 0"
-        )
-    page.wait_for_function(
-        "() => document.querySelector('[data-testid=connection-state]')?.textContent"
-        " === 'connected'"
-    )
 
 
 def test_a_wrong_password_shows_a_clear_error_and_stays_on_the_log_in(page: Any, base: str) -> None:

@@ -3,20 +3,19 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 from urllib.parse import urlsplit
 
 import pytest
 
 from tests.backend.service_helpers import app_settings, running_app
-from tests.frontend.browser import chromium, require_browser
 
 pytestmark = pytest.mark.slow
 
 
-def test_docs_renders_offline(tmp_path: Path) -> None:
-    require_browser()
+def test_docs_renders_offline(tmp_path: Path, browser: Any) -> None:
     settings = app_settings(tmp_path, live=False, viewer=False)
-    with running_app(settings) as base, chromium() as browser:
+    with running_app(settings) as base:
         page = browser.new_page()
         hosts: set[str] = set()
         page.on("request", lambda request: hosts.add(urlsplit(request.url).netloc))
