@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { alarmSummary, applyAlarmMessage, type AlarmMap } from "./alarms";
+import { alarmLine, alarmSummary, applyAlarmMessage, mergeAlarms, type AlarmMap } from "./alarms";
 import type { AlarmPublic } from "./types";
 
 function alarm(id: number | null, level = "warning", extra: Partial<AlarmPublic> = {}): AlarmPublic {
@@ -29,5 +29,25 @@ describe("alarms from the telemetry stream", () => {
     const map = applyAlarmMessage(new Map(), { type: "alarm", change: "raised", alarm: alarm(null) });
     expect([...map.keys()]).toEqual(["rulenull@2026-12-15T00:00:00Z"]);
     expect(applyAlarmMessage(map, { type: "sample", sample: {} })).toBe(map);
+  });
+});
+
+describe("an alarm that cleared before anyone acknowledged it", () => {
+  it("stays (cleared, new) until acknowledged, across a reconnect, and from the unacknowledged list", () => {
+    let map: AlarmMap = applyAlarmMessage(new Map(), { type: "alarm", change: "raised", alarm: alarm(5) });
+    map = applyAlarmMessage(map, { type: "alarm", change: "cleared", alarm: alarm(5, "warning", { cleared_at: "x" }) });
+    expect(alarmSummary(map)).toEqual({ active: 0, unacknowledged: 1, critical: false });
+    expect(alarmLine(alarmSummary(map))).toBe("no alarms (1 cleared, new)");
+    map = applyAlarmMessage(map, { type: "hello", user: "ann", alarms: [alarm(6)], dive_id: null, latest: null });
+    expect([...map.keys()].sort()).toEqual(["#5", "#6"]);
+    expect(alarmLine(alarmSummary(map))).toBe("1 alarm (2 new)");
+    map = applyAlarmMessage(map, {
+      type: "alarm", change: "acknowledged", alarm: alarm(5, "warning", { cleared_at: "x", acknowledged_by: "op" }),
+    });
+    expect([...map.keys()]).toEqual(["#6"]);
+    const listed = [alarm(7, "warning", { cleared_at: "y" }), alarm(6), alarm(8, "warning", { cleared_at: "y", acknowledged_by: "op" })];
+    map = mergeAlarms(map, listed);
+    expect([...map.keys()].sort()).toEqual(["#6", "#7"]);
+    expect(mergeAlarms(map, listed)).toBe(map);
   });
 });

@@ -1,6 +1,6 @@
 // The top bar: connection state (big, coloured), active alarms, rig health, the user and role,
 // log-out, and the STOP button for the roles that may stop the motors.
-import { alarmSummary, applyAlarmMessage, type AlarmMap } from "../api/alarms";
+import { alarmLine, alarmSummary, applyAlarmMessage, mergeAlarms, type AlarmMap } from "../api/alarms";
 import { ApiError } from "../api/errors";
 import { stateLabel, type LinkState } from "../api/link";
 import { LiveSocket } from "../api/socket";
@@ -46,9 +46,22 @@ export function topBar(context: ViewContext, userName: string, onLogOut: () => v
   let active: AlarmMap = new Map();
   const showAlarms = () => {
     const s = alarmSummary(active);
-    alarms.className = `pill big ${s.active === 0 ? "connected" : s.critical ? "offline" : "stale"}`;
-    alarms.textContent = s.active === 0 ? "no alarms" : `${s.active} alarm${s.active > 1 ? "s" : ""}` +
-      (s.unacknowledged ? ` (${s.unacknowledged} new)` : "");
+    const quiet = s.active === 0 && s.unacknowledged === 0;
+    alarms.className = `pill big ${quiet ? "connected" : s.critical ? "offline" : "stale"}`;
+    alarms.textContent = alarmLine(s);
+  };
+  // alarms that cleared before anyone acknowledged them: the hello lists only the open ones
+  const readUnacknowledged = () => {
+    context.api
+      .get("/api/alarms", { query: { state: "unacknowledged" } })
+      .then((listed) => {
+        const next = mergeAlarms(active, listed);
+        if (next !== active) {
+          active = next;
+          showAlarms();
+        }
+      })
+      .catch(() => undefined);
   };
   const setLink = (state: LinkState) => {
     link.className = `pill big ${state}`;
@@ -65,6 +78,7 @@ export function topBar(context: ViewContext, userName: string, onLogOut: () => v
       } catch {
         return;
       }
+      if (message.type === "hello") readUnacknowledged();
       const next = applyAlarmMessage(active, message);
       if (next !== active) {
         active = next;
