@@ -11,11 +11,17 @@ export type UserBrief = Schemas["UserBrief"];
 export type HealthPublic = Schemas["HealthPublic"];
 export type AlarmPublic = Schemas["AlarmPublic"];
 export type CommandPublic = Schemas["CommandPublic"];
+export type RigState = Schemas["RigStatePublic"];
+export type AutoVergePublic = Schemas["AutoVergePublic"];
 export type LiveSettings = Schemas["LiveSettings"];
 export type LiveStatusPublic = Schemas["LiveStatusPublic"];
 export type LastPairPublic = Schemas["LastPairPublic"];
 export type ScalePublic = Schemas["ScalePublic"];
 export type ValidationErrorItem = Schemas["ValidationError"];
+export type DivePublic = Schemas["DivePublic"];
+export type DiveCreate = Schemas["DiveCreate"];
+export type DiveEventPublic = Schemas["EventPublic"];
+export type DiveEventCreate = Schemas["EventCreate"];
 
 /** The roles of the service (docs/service.md, "Policy"). */
 export type Role = "operator" | "support" | "lab" | "admin";
