@@ -1,0 +1,183 @@
+"""The Rig view in headless Chromium against the session's app (conftest.py): an operator verges
+with the slider (sent on release only, the target shown before), steps each camera, stops a move
+and homes; auto-verge answers plainly; support sees readouts and no control; lab only STOP.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import httpx
+import pytest
+
+from tests.backend.auth.auth_helpers import login
+from tests.frontend.browser import PHONE, screenshot
+from tests.frontend.pages import PATIENCE_MS, log_in
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture
+def operator_api(base: str) -> Iterator[tuple[httpx.Client, dict[str, str]]]:
+    """An HTTP client and an operator's headers, the rig homed first (tests share the app)."""
+    with httpx.Client(base_url=base, timeout=60) as client:
+        headers = login(client, "operator", "operator-password")
+        answer = client.post("/api/rig/home", json={"wait_s": 20}, headers=headers)
+        assert answer.status_code == 200, answer.text
+        assert answer.json()["arrived"] is True
+        yield client, headers
+
+
+def text_of(page: Any, testid: str, expected: str) -> None:
+    """Wait until the element ``testid`` reads ``expected``."""
+    page.wait_for_function(
+        "([id, want]) => document.querySelector(`[data-testid=${id}]`)?.textContent === want",
+        arg=[testid, expected],
+    )
+
+
+def open_rig(page: Any, base: str, user: str, password: str) -> None:
+    log_in(page, base, user, password)
+    page.get_by_test_id("who").wait_for()
+    page.goto(base + "/#/rig")
+    page.get_by_test_id("view-rig").wait_for()
+    page.wait_for_function(
+        "() => document.querySelector('[data-testid=rig-position-L]')?.textContent !== '–'"
+    )
+
+
+def drag_slider_to(page: Any, value: int) -> None:
+    """Press on the slider's thumb and move the mouse until it reads ``value``; do not release."""
+    slider = page.get_by_test_id("rig-slider")
+    box = slider.bounding_box()
+    low, high = float(slider.get_attribute("min")), float(slider.get_attribute("max"))
+    now = float(slider.input_value())
+    y = box["y"] + box["height"] / 2
+    x = box["x"] + 8 + (box["width"] - 16) * (now - low) / (high - low)  # the thumb's centre
+    page.mouse.move(x, y)
+    page.mouse.down()
+    direction = -1 if value < now else 1
+    for _ in range(int(box["width"])):
+        if int(slider.input_value()) == value:
+            return
+        x += direction * 2
+        page.mouse.move(x, y)
+    raise AssertionError(f"the slider never read {value}: {slider.input_value()}")
+
+
+def test_an_operator_verges_with_the_slider_steps_stops_and_homes(
+    page: Any, base: str, operator_api: tuple[httpx.Client, dict[str, str]]
+) -> None:
+    client, headers = operator_api
+    sent: list[str] = []
+    page.on(
+        "request",
+        lambda r: (
+            sent.append(f"{r.url.split('/api/rig/')[1]} {r.post_data}")
+            if "/api/rig/" in r.url and r.method == "POST"
+            else None
+        ),
+    )
+    open_rig(page, base, "operator", "operator-password")
+    text_of(page, "rig-position-L", "0")
+    text_of(page, "rig-position-R", "0")
+    text_of(page, "rig-state", "idle")
+    assert page.get_by_test_id("rig-convergence").inner_text() == "0.00"
+    assert "soft limits" in page.get_by_test_id("rig-limits-L").inner_text()
+
+    # the slider: the target shows while dragged, nothing is sent before the release
+    drag_slider_to(page, -2)
+    preview = page.get_by_test_id("rig-preview").inner_text()
+    assert "target −2 steps · 22.5° converged" in preview and "release" in preview
+    page.wait_for_timeout(300)
+    assert sent == []
+    page.mouse.up()
+    text_of(page, "rig-position-L", "−2")
+    text_of(page, "rig-position-R", "−2")
+    assert sent == ['verge {"steps":-2,"wait_s":0}']
+    assert page.get_by_test_id("rig-angle-L").inner_text() == "−11.25"
+    assert page.get_by_test_id("rig-angle-R").inner_text() == "−11.25"
+    assert page.get_by_test_id("rig-convergence").inner_text() == "22.50"
+    assert page.get_by_test_id("rig-verge-steps").inner_text() == "−2"
+    assert "accepted" in page.get_by_test_id("rig-message").inner_text()
+    text_of(page, "rig-state", "idle")
+
+    # the step buttons, one camera each
+    page.get_by_test_id("rig-step-L+").click()
+    text_of(page, "rig-position-L", "−1")
+    page.get_by_test_id("rig-step-R-").click()
+    text_of(page, "rig-position-R", "−3")
+    text_of(page, "rig-state", "idle")
+    assert page.get_by_test_id("rig-verge-steps").inner_text() == "apart"
+    assert page.get_by_test_id("rig-convergence").inner_text() == "22.50"  # -(-1 - 3) x 5.625
+    assert "accepted" in page.get_by_test_id("rig-message").inner_text()
+    screenshot(page, "dashboard-rig")
+
+    # STOP mid-move: the left camera sent far away, held part of the way
+    answer = client.post("/api/rig/goto", json={"axis": "L", "position": 8}, headers=headers)
+    assert answer.status_code == 200, answer.text
+    page.get_by_test_id("rig-stop").click()
+    page.get_by_test_id("rig-message").filter(has_text="motors stopped").wait_for()
+    text_of(page, "rig-state", "idle")
+    held = int(page.get_by_test_id("rig-position-L").inner_text().replace("−", "-"))
+    assert -1 <= held < 8
+    assert (
+        page.get_by_test_id("rig-target-L").inner_text()
+        == page.get_by_test_id("rig-position-L").inner_text()
+    )
+
+    # auto-verge: a bad distance is said plainly; with a measured table the answer says where,
+    # why and the calibration (only S = 0 has one here: S = -2's rows are left out, said so)
+    page.get_by_test_id("rig-distance").fill("abc")
+    page.get_by_test_id("rig-auto-verge").click()
+    page.get_by_test_id("rig-auto-answer").filter(has_text="metres").wait_for()
+    page.get_by_test_id("rig-distance").fill("1.5")
+    page.locator(".rig-table-box summary").click()
+    page.get_by_test_id("rig-table").fill("0 1.0 1.0\n0 2.0 2.0\n-2 1.0 0.5\n-2 2.0 1.0")
+    page.get_by_test_id("rig-auto-verge").click()
+    text_of(page, "rig-auto-headline", "verged to 0 steps for 1.5 m")
+    answer_text = page.get_by_test_id("rig-auto-answer").inner_text()
+    assert "+1.5 % at 1.5 m" in answer_text, answer_text
+    assert "(line 1)" in answer_text and "left out −2 steps" in answer_text, answer_text
+    calibration = page.get_by_test_id("rig-auto-calibration").inner_text()
+    assert calibration == "the pipeline will use: v1 (exact, water)", calibration
+    text_of(page, "rig-position-L", "0")
+    text_of(page, "rig-position-R", "0")
+    assert sent[-1].startswith("auto-verge ")
+    page.get_by_test_id("rig-auto-answer").scroll_into_view_if_needed()
+    screenshot(page, "dashboard-rig-auto-verge")
+
+    # home, from one step off
+    page.get_by_test_id("rig-step-R-").click()
+    text_of(page, "rig-position-R", "−1")
+    page.get_by_test_id("rig-home").click()
+    text_of(page, "rig-position-L", "0")
+    text_of(page, "rig-position-R", "0")
+    assert "home: accepted" in page.get_by_test_id("rig-message").inner_text()
+    text_of(page, "rig-state", "idle")
+
+
+def test_support_sees_the_readouts_and_no_control(browser: Any, base: str) -> None:
+    context = browser.new_context(viewport=PHONE)
+    page = context.new_page()
+    page.set_default_timeout(PATIENCE_MS)
+    try:
+        open_rig(page, base, "support", "support-password")
+        text_of(page, "rig-state", "idle")
+        assert page.get_by_test_id("rig-convergence").inner_text() != "–"
+        assert "calibration in use" in page.get_by_test_id("rig-calibration").inner_text()
+        assert page.locator("[data-control]").count() == 0
+        assert page.get_by_test_id("rig-slider").count() == 0
+        assert page.get_by_test_id("rig-stop").count() == 0
+        screenshot(page, "dashboard-rig-support-phone")
+    finally:
+        context.close()
+
+
+def test_lab_staff_see_stop_but_cannot_move(page: Any, base: str) -> None:
+    open_rig(page, base, "lab", "lab-password")
+    page.get_by_test_id("rig-stop").wait_for()
+    assert page.get_by_test_id("rig-slider").count() == 0
+    assert page.get_by_test_id("rig-home").count() == 0
+    assert page.get_by_test_id("rig-distance").count() == 0
