@@ -41,6 +41,7 @@ ENV VERGECAL_DATA_DIR=/data \
 VOLUME /data
 # 8000: the dashboard and API (VERGECAL_PORT); 8080: the 3D viewer (VERGECAL_VIEWER_PORT)
 EXPOSE 8000 8080
+# the health route needs no log-in and answers 200 while the service runs (missing hardware too)
 HEALTHCHECK --interval=30s --timeout=5s --start-period=60s --retries=3 \
-    CMD ["python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=4)"]
+    CMD ["python", "-c", "import os, urllib.request; urllib.request.urlopen('http://127.0.0.1:' + os.environ.get('VERGECAL_PORT', '8000') + '/api/health', timeout=4)"]
 CMD ["vergecal", "serve", "--host", "0.0.0.0"]
