@@ -1,0 +1,48 @@
+import { describe, expect, it } from "vitest";
+import { barWidth, coverageAdvice, parseBoard, percent, rangeAt, readResults, timeLeft } from "./logic";
+
+describe("calibrate logic", () => {
+  it("parses boards", () => {
+    expect(parseBoard("9x6")).toEqual({ cols: 9, rows: 6 });
+    expect(parseBoard(" 7 X 5 ")).toEqual({ cols: 7, rows: 5 });
+    expect(parseBoard("9")).toBeNull();
+    expect(parseBoard("2x6")).toBeNull();
+    expect(parseBoard("9x6x2")).toBeNull();
+  });
+  it("says the missing poses in words", () => {
+    expect(coverageAdvice(null)[0]).toMatch(/first pair/);
+    const advice = coverageAdvice({ x: 0.5, y: 1, size: 0.3, skew: 1, low: ["x", "size"] });
+    expect(advice).toHaveLength(2);
+    expect(advice[0]).toMatch(/left and the right edges/);
+    expect(advice[1]).toMatch(/nearer/);
+    expect(coverageAdvice({ x: 1, y: 1, size: 1, skew: 1, low: [] })).toEqual([]);
+  });
+  it("percent and time left", () => {
+    expect(percent(0.684)).toBe(68);
+    expect(percent(1.7)).toBe(100);
+    expect(percent(null)).toBe(0);
+    expect(timeLeft(null)).toMatch(/not known/);
+    expect(timeLeft(4.4)).toBe("4 s left");
+    expect(timeLeft(125)).toBe("2 min 5 s left");
+  });
+  it("reads a stereo version's metrics", () => {
+    const r = readResults({
+      rms_px: 0.36,
+      per_view_rms_px: { "0000": 0.3, "0001": 0.6 },
+      views_rejected: ["0001", "0005"],
+      uncertainty: { range_error: [{ distance_m: 1, sigma_m: 0.002, percent: 0.2 }, { distance_m: 2, sigma_m: 0.008, percent: 0.4 }, { distance_m: 5, sigma_m: 0.05, percent: 1 }] },
+    });
+    expect(r.rms_px).toBe(0.36);
+    expect(r.views).toEqual([
+      { name: "0000", rms_px: 0.3, rejected: false },
+      { name: "0001", rms_px: 0.6, rejected: true },
+    ]);
+    expect(r.rejectedOnly).toEqual(["0005"]);
+    expect(rangeAt(r.range).map((x) => x.distance_m)).toEqual([1, 2]);
+    expect(barWidth(0.3, r.views)).toBe(50);
+  });
+  it("reads empty metrics", () => {
+    expect(readResults(null)).toEqual({ rms_px: null, views: [], rejectedOnly: [], range: [] });
+    expect(readResults({ per_view_rms_px: { a: "x" } }).views).toEqual([]);
+  });
+});

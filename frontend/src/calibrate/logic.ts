@@ -1,0 +1,98 @@
+// Pure logic of the Calibrate wizard: the board field, the coverage in words, the job's time left,
+// and the results read from a stereo version's metrics (docs/capture.md, docs/jobs.md).
+import type { components } from "../api/schema";
+
+export type Coverage = components["schemas"]["CoveragePublic"];
+
+/** `"9x6"` -> `{cols: 9, rows: 6}`, or null when it is not COLSxROWS inner corners (3..40 each). */
+export function parseBoard(text: string): { cols: number; rows: number } | null {
+  const match = /^\s*(\d+)\s*[x×]\s*(\d+)\s*$/i.exec(text);
+  if (!match) return null;
+  const cols = Number(match[1]);
+  const rows = Number(match[2]);
+  if (cols < 3 || rows < 3 || cols > 40 || rows > 40) return null;
+  return { cols, rows };
+}
+
+/** What to do for each coverage parameter below 1 (ROS's calibrator's X, Y, size, skew). */
+const ADVICE: Record<string, string> = {
+  x: "move the board across the image: to the left and the right edges",
+  y: "move the board up and down: to the top and the bottom edges",
+  size: "bring the board nearer and take it farther away",
+  skew: "tilt the board (left, right, up, down)",
+};
+
+/** The poses still missing, in words; "" when none is (or nothing is known yet). */
+export function coverageAdvice(coverage: Coverage | null | undefined): string[] {
+  if (!coverage) return ["grab a first pair: show the whole board to both cameras"];
+  return coverage.low.map((name) => ADVICE[name] ?? `more views for ${name}`);
+}
+
+/** Coverage 0..1 as a whole percentage, clamped. */
+export function percent(value: number | null | undefined): number {
+  if (value === null || value === undefined || !Number.isFinite(value)) return 0;
+  return Math.round(Math.min(1, Math.max(0, value)) * 100);
+}
+
+/** `eta_s` as "12 s left", "2 min 5 s left", or "time left not known yet". */
+export function timeLeft(seconds: number | null | undefined): string {
+  if (seconds === null || seconds === undefined || !Number.isFinite(seconds)) return "time left not known yet";
+  const s = Math.max(0, Math.round(seconds));
+  if (s < 60) return `${s} s left`;
+  return `${Math.floor(s / 60)} min ${s % 60} s left`;
+}
+
+export interface ViewError {
+  name: string;
+  rms_px: number;
+  rejected: boolean;
+}
+
+export interface RangeError {
+  distance_m: number;
+  sigma_m: number;
+  percent: number;
+}
+
+export interface Results {
+  rms_px: number | null;
+  views: ViewError[];
+  /** Views left out as outliers that have no error of their own in `views`. */
+  rejectedOnly: string[];
+  range: RangeError[];
+}
+
+function num(value: unknown): number | null {
+  return typeof value === "number" && Number.isFinite(value) ? value : null;
+}
+
+/** Read a stereo version's metrics (`rms_px`, `per_view_rms_px`, `views_rejected`,
+ * `uncertainty.range_error`); anything missing is left empty. */
+export function readResults(metrics: unknown): Results {
+  const m = (metrics && typeof metrics === "object" ? metrics : {}) as Record<string, unknown>;
+  const rejected = Array.isArray(m.views_rejected) ? m.views_rejected.map(String) : [];
+  const perView = (m.per_view_rms_px && typeof m.per_view_rms_px === "object" ? m.per_view_rms_px : {}) as Record<string, unknown>;
+  const views: ViewError[] = Object.entries(perView)
+    .filter(([, v]) => num(v) !== null)
+    .map(([name, v]) => ({ name, rms_px: v as number, rejected: rejected.includes(name) }));
+  const rejectedOnly = rejected.filter((name) => !(name in perView));
+  const uncertainty = (m.uncertainty && typeof m.uncertainty === "object" ? m.uncertainty : {}) as Record<string, unknown>;
+  const rows = Array.isArray(uncertainty.range_error) ? (uncertainty.range_error as Record<string, unknown>[]) : [];
+  const range = rows
+    .map((r) => ({ distance_m: num(r.distance_m), sigma_m: num(r.sigma_m), percent: num(r.percent) }))
+    .filter((r): r is RangeError => r.distance_m !== null && r.sigma_m !== null && r.percent !== null);
+  return { rms_px: num(m.rms_px), views, rejectedOnly, range };
+}
+
+/** The range errors at the given distances (1, 2, 3 m), those the metrics carry. */
+export function rangeAt(range: RangeError[], distances: number[] = [1, 2, 3]): RangeError[] {
+  return distances
+    .map((d) => range.find((r) => Math.abs(r.distance_m - d) < 1e-6))
+    .filter((r): r is RangeError => r !== undefined);
+}
+
+/** A bar's width in percent of the largest error (at least 1 px of scale). */
+export function barWidth(value: number, views: ViewError[]): number {
+  const top = Math.max(1e-9, ...views.map((v) => v.rms_px));
+  return Math.round((value / top) * 100);
+}

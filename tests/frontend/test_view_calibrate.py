@@ -1,0 +1,162 @@
+"""The Calibrate wizard in headless Chromium: an operator goes from the board's setup through a
+chessboard capture and the stereo job to a draft version; support sees the session read-only.
+
+The shared app's camera shows the water tank (no chessboard), so this module starts its own app
+on the simulated rig's chessboard in air (a new board pose every pair, so each grab is a new view).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from backend.config import FRONTEND_DIR
+from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
+from tests.backend.service_helpers import app_settings, running_app
+from tests.backend.story_steps import wait_for_cameras
+from tests.frontend.browser import DESKTOP, PHONE, require_browser, screenshot
+from tests.frontend.pages import log_in
+
+pytestmark = pytest.mark.slow
+
+CAMERAS = "sim://?target=chessboard&medium=air&scale=0.5&fps=5&view_every=1"
+KEEP = 5
+
+
+def _snapshot(folder: Path) -> Path:
+    """A copy of the built dashboard, whole (index.html and every asset it names): other test runs
+    may rebuild ``frontend/dist`` while this module's pages load."""
+    for _ in range(20):
+        shutil.rmtree(folder, ignore_errors=True)
+        try:
+            shutil.copytree(FRONTEND_DIR, folder)
+            index = (folder / "index.html").read_text()
+            names = re.findall(r'(?:src|href)="/(assets/[^"]+)"', index)
+        except (OSError, shutil.Error):
+            names = []
+        if names and all((folder / name).is_file() for name in names):
+            return folder
+        time.sleep(0.5)
+    raise AssertionError(f"no whole build in {FRONTEND_DIR}")
+
+
+@pytest.fixture(scope="module")
+def chess(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    """An app of its own whose cameras show the chessboard (the live pipeline off: less CPU)."""
+    require_browser()
+    folder = tmp_path_factory.mktemp("calibrate")
+    settings = app_settings(
+        folder,
+        frontend_dir=_snapshot(folder / "dist"),
+        admin_password=ADMIN_PASSWORD,
+        cameras=CAMERAS,
+        medium="air",
+        live=False,
+    )
+    with running_app(settings) as url, httpx.Client(base_url=url, timeout=60) as client:
+        roles = role_headers(client)
+        wait_for_cameras(client, roles["operator"])
+        yield {"url": url, "client": client, "roles": roles}
+
+
+def _step(page: Any, name: str) -> None:
+    page.wait_for_function(
+        f"() => document.querySelector('[data-testid=view-calibrate]')?.dataset.step === '{name}'"
+    )
+
+
+def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
+    page: Any, browser: Any, chess: dict[str, Any]
+) -> None:
+    base, client, roles = chess["url"], chess["client"], chess["roles"]
+    log_in(page, base, "operator", "operator-password")
+    page.get_by_test_id("connection-state").wait_for()
+    page.goto(base + "/#/calibrate")
+    _step(page, "setup")
+    page.get_by_test_id("cal-verge").filter(has_text="S = 0 steps").wait_for()
+    page.locator("[data-control=cal-board]").fill("9 6")
+    page.locator("[data-control=cal-square]").fill("34")
+    page.get_by_role("button", name="Start capture").click()
+    page.get_by_test_id("cal-setup-line").filter(has_text="COLSxROWS").wait_for()
+    page.locator("[data-control=cal-board]").fill("9x6")
+    screenshot(page, "dashboard-calibrate-setup")
+    page.get_by_role("button", name="Start capture").click()
+
+    _step(page, "capture")
+    page.wait_for_function(
+        "() => document.querySelector('[data-testid=cal-image-left]')?.naturalWidth > 0"
+    )
+    assert "first pair" in page.get_by_test_id("cal-advice").inner_text()
+    assert page.locator("[data-control=cal-finish]").is_disabled()
+    grab = page.locator("[data-control=cal-grab]")
+    for _ in range(20):
+        grab.click()
+        page.wait_for_function(
+            "() => !document.querySelector('[data-control=cal-grab]').disabled"
+            " && !/grabbing/.test(document.querySelector('[data-testid=cal-grab-line]')"
+            ".textContent)"
+        )
+        line = page.get_by_test_id("cal-grab-line").inner_text()
+        assert re.match(r"(pair \d+ kept|not kept: )", line), line
+        if int(page.get_by_test_id("cal-pairs").inner_text()) >= KEEP:
+            break
+    assert int(page.get_by_test_id("cal-pairs").inner_text()) >= KEEP
+    kept_line = page.get_by_test_id("cal-grab-line").inner_text()
+    assert kept_line.startswith("pair "), kept_line
+    # the last (kept) grab's 54 corners over each image, coverage bars with percentages
+    assert page.locator("[data-testid=cal-corners-left] circle").count() == 54
+    assert page.locator("[data-testid=cal-corners-right] circle").count() == 54
+    assert re.fullmatch(r"\d+ %", page.get_by_test_id("cal-cov-left-x").inner_text())
+    assert int(page.get_by_test_id("cal-cov-left-skew").inner_text().split()[0]) > 0
+    page.locator("[data-control=cal-auto]").check()
+    page.get_by_test_id("cal-grab-line").filter(has_text="auto mode on").wait_for()
+    page.locator("[data-control=cal-auto]").uncheck()
+    page.get_by_test_id("cal-grab-line").filter(has_text="auto mode off").wait_for()
+    screenshot(page, "dashboard-calibrate-capture")
+
+    # support, meanwhile, sees the open session read-only at phone width, with no controls
+    other = browser.new_context(viewport=PHONE)
+    try:
+        watcher = other.new_page()
+        log_in(watcher, base, "support", "support-password")
+        watcher.get_by_test_id("connection-state").wait_for()
+        watcher.goto(base + "/#/calibrate")
+        watcher.get_by_test_id("cal-readonly").filter(has_text="pairs kept").wait_for()
+        assert watcher.locator("[data-control]").count() == 0
+        screenshot(watcher, "dashboard-calibrate-support-phone")
+    finally:
+        other.close()
+
+    page.locator("[data-control=cal-finish]").click()
+    _step(page, "run")
+    page.get_by_test_id("cal-job-line").filter(has_text="job ").wait_for()
+    screenshot(page, "dashboard-calibrate-run")
+    page.wait_for_function(
+        "() => document.querySelector('[data-testid=view-calibrate]')?.dataset.step === 'results'",
+        timeout=120_000,
+    )
+    rms = page.get_by_test_id("cal-rms")
+    rms.filter(has_text="px").wait_for()
+    rms_px = float(rms.inner_text().split()[0])
+    assert 0 < rms_px < 2
+    assert page.locator("[data-testid=cal-views] .cal-bar").count() >= 3
+    page.get_by_test_id("cal-range").wait_for()
+    assert "1 m" in page.get_by_test_id("cal-range").inner_text()
+    found = re.search(r"draft version (\d+)", page.get_by_test_id("cal-version").inner_text())
+    assert found, page.get_by_test_id("cal-version").inner_text()
+    screenshot(page, "dashboard-calibrate-results")
+
+    version = client.get(f"/api/versions/{found.group(1)}", headers=roles["operator"]).json()
+    assert version["state"] == "draft" and version["kind"] == "stereo"
+    assert version["metrics"]["rms_px"] == pytest.approx(rms_px, abs=0.001)
+    assert page.get_by_role("link", name="see it in Calibrations").get_attribute("href") == (
+        "#/calibrations"
+    )
+    page.set_viewport_size(DESKTOP)
