@@ -14,10 +14,13 @@ once. Over the same span of ``--seconds`` the benchmark reads:
 - missed: the frames the server skipped for the page (the stream's ``client.missed``: with
   ``ack=true`` the page gets the newest frame once it has shown the last one).
 
-Each ratio is shown / produced over the span (1.00: the page keeps up).
+A run lasts ``--seconds`` and at least ``--results`` results (a loaded machine makes few). Its
+ratio is frames shown / results produced meanwhile, both read in the page (the view's count and
+the result index of its newest frame), so the span's edges miscount nothing: 1.00 is a page
+that shows every result.
 
-    .venv/bin/python bench/dashboard_fps.py [--seconds 20] [--scales 0.5,0.25] [--pages 1,3]
-                                            [--fps 5]
+    .venv/bin/python bench/dashboard_fps.py [--seconds 20] [--results 8] [--longest 180]
+                                            [--scales 0.5,0.25] [--pages 1,3] [--fps 5]
 """
 
 from __future__ import annotations
@@ -73,6 +76,7 @@ right before the page paints, so a changed, loaded image is on screen in that fr
 
 READ = """() => ({
   shown: Number(document.querySelector('[data-testid=view-live]').dataset.shown || 0),
+  index: Number(document.querySelector('[data-testid=view-live]').dataset.index || 0),
   painted: window.__paint.painted,
   missed: Number(document.querySelector('[data-testid=live-missed]').textContent) || 0,
   now: performance.now(),
@@ -159,27 +163,42 @@ def open_live(browser: Any, base: str) -> Any:
 
 
 def measure(
-    pages: list[Any], client: httpx.Client, headers: dict[str, str], seconds: float
+    pages: list[Any], client: httpx.Client, headers: dict[str, str], args: argparse.Namespace
 ) -> tuple[float, list[dict[str, float]]]:
-    """Over ``seconds``: the pipeline's results per second, and per page its rates (per s)."""
+    """At least ``args.seconds`` and ``args.results`` results (at most ``args.longest`` s): the
+    pipeline's results per second, and per page its rates (per s of the browser's clock), its
+    frames shown per result produced meanwhile (the page's newest result index before and
+    after: no frame at the span's edges miscounted) and the frames the server skipped for it."""
     time.sleep(2.0)  # the probes' first frames
     before = [page.evaluate(READ) for page in pages]
     produced0, t0 = processed(client, headers), time.monotonic()
-    time.sleep(seconds)
-    produced1, t1 = processed(client, headers), time.monotonic()
+    while True:
+        time.sleep(1.0)
+        produced1, t1 = processed(client, headers), time.monotonic()
+        enough = t1 - t0 >= args.seconds and produced1 - produced0 >= args.results
+        if enough or t1 - t0 >= args.longest:
+            break
     after = [page.evaluate(READ) for page in pages]
     rate = (produced1 - produced0) / (t1 - t0)
     rates = []
     for a, b in zip(before, after, strict=True):
         span = (b["now"] - a["now"]) / 1000.0  # the browser's own clock
+        results = max(b["index"] - a["index"], 1)
         rates.append(
             {
                 "shown": (b["shown"] - a["shown"]) / span,
-                "painted": (b["painted"] - a["painted"]) / span,
+                "ratio": (b["shown"] - a["shown"]) / results,
+                "painted": (b["painted"] - a["painted"]) / results,
+                "results": b["index"] - a["index"],
                 "missed": b["missed"] - a["missed"],
             }
         )
     return rate, rates
+
+
+def each(rates: list[dict[str, float]], key: str, form: str) -> str:
+    """One figure of every page, formatted, in a line."""
+    return " ".join(format(r[key], form) for r in rates)
 
 
 def run_size(browser: Any, scale: float, args: argparse.Namespace) -> None:
@@ -194,19 +213,17 @@ def run_size(browser: Any, scale: float, args: argparse.Namespace) -> None:
                 for n in args.pages:
                     pages = [open_live(browser, base) for _ in range(n)]
                     try:
-                        rate, rates = measure(pages, client, headers, args.seconds)
+                        rate, rates = measure(pages, client, headers, args)
                     finally:
                         for page in pages:
                             page.context.close()
-                    shown = [r["shown"] for r in rates]
-                    painted = [r["painted"] for r in rates]
-                    missed = [int(r["missed"]) for r in rates]
                     print(
                         f"  {n} page{'s' if n > 1 else ' '}: pipeline {rate:.2f} results/s; "
-                        f"shown {' '.join(f'{s:.2f}' for s in shown)} /s "
-                        f"(ratio {' '.join(f'{s / rate:.2f}' for s in shown)}); "
-                        f"painted {' '.join(f'{p / rate:.2f}' for p in painted)}; "
-                        f"missed {' '.join(map(str, missed))}"
+                        f"shown {each(rates, 'shown', '.2f')} /s; "
+                        f"shown/produced {each(rates, 'ratio', '.2f')} "
+                        f"over {each(rates, 'results', '.0f')} results; "
+                        f"painted {each(rates, 'painted', '.2f')}; "
+                        f"missed {each(rates, 'missed', '.0f')}"
                     )
         finally:
             server.terminate()
@@ -216,7 +233,9 @@ def run_size(browser: Any, scale: float, args: argparse.Namespace) -> None:
 def main() -> int:
     """Run the benchmark and print its figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=20.0, help="span of each measurement")
+    parser.add_argument("--seconds", type=float, default=20.0, help="shortest span of a run")
+    parser.add_argument("--results", type=int, default=8, help="fewest results in a run")
+    parser.add_argument("--longest", type=float, default=180.0, help="longest span of a run, s")
     parser.add_argument("--scales", default="0.5,0.25", help="simulated image scales")
     parser.add_argument("--pages", default="1,3", help="browser pages at once, per run")
     parser.add_argument("--fps", type=float, default=5.0, help="simulated camera rate")
@@ -232,8 +251,9 @@ def main() -> int:
     from playwright.sync_api import sync_playwright
 
     print(
-        f"Live view in headless Chromium against the pipeline, {args.seconds:g} s per run "
-        f"(ratio: frames shown in the page / results produced; painted: reached the screen)"
+        f"Live view in headless Chromium against the pipeline, runs of {args.seconds:g} s and "
+        f"{args.results} results at least (shown/produced: frames shown in the page per result "
+        f"produced meanwhile; painted: reached the screen, per result)"
     )
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=executable, args=ARGS)
