@@ -125,7 +125,7 @@ export const calibrationsView: View = {
       h(
         "thead",
         {},
-        h("tr", {}, ...["diff", "version", "kind", "method", "medium", "verge", "state", "created", "RMS / key metric"].map((t) => h("th", {}, t))),
+        h("tr", {}, ...["diff", "version", "rig", "kind", "method", "medium", "verge", "state", "created", "RMS"].map((t) => h("th", {}, t))),
       ),
       tbody,
     );
@@ -144,8 +144,8 @@ export const calibrationsView: View = {
         "section",
         { class: "calibrations", "data-testid": "view-calibrations" },
         filterForm,
-        h("div", { class: "calibrations-main" }, listPanel, detailPanel),
-        diffPanel,
+        listPanel,
+        h("div", { class: "calibrations-main" }, detailPanel, diffPanel),
         importPanel,
       ),
     );
@@ -185,13 +185,14 @@ export const calibrationsView: View = {
               tabindex: 0,
             },
             h("td", {}, box),
-            h("td", { class: "vid" }, `v${v.id}`, h("span", { class: "muted small" }, ` ${v.rig}`)),
+            h("td", { class: "vid" }, `v${v.id}`, v.state === "active" ? h("span", { class: "in-use small" }, " in use") : null),
+            h("td", {}, v.rig),
             h("td", {}, v.kind.replace(/_/g, " ")),
             h("td", {}, v.method.replace(/_/g, " ")),
             h("td", {}, v.medium),
             h("td", { class: "num" }, vergeLabel(v.verge_steps)),
             h("td", {}, pill(v.state)),
-            h("td", { class: "small" }, v.created_by, h("br"), h("span", { class: "muted" }, timeLabel(v.created_at))),
+            h("td", { class: "small created" }, `${v.created_by} · `, h("span", { class: "muted" }, timeLabel(v.created_at))),
             metricCell(v),
           );
           row.addEventListener("click", () => void pick(v.id));
@@ -216,13 +217,21 @@ export const calibrationsView: View = {
       }
     }
 
-    async function detail(id: number, fresh = false): Promise<VersionDetail> {
+    const pending = new Map<number, Promise<VersionDetail>>();
+    function detail(id: number, fresh = false): Promise<VersionDetail> {
       const known = details.get(id);
-      if (known && !fresh) return known;
-      const parsed = parseDetail(await context.api.get("/api/versions/{version_id}", { params: { version_id: id } }));
-      if (parsed === null) throw new Error(`version ${id}: not a version object`);
-      details.set(id, parsed);
-      return parsed;
+      if (known && !fresh) return Promise.resolve(known);
+      const asked = pending.get(id);
+      if (asked && !fresh) return asked;
+      const request = context.api.get("/api/versions/{version_id}", { params: { version_id: id } }).then((answer) => {
+        const parsed = parseDetail(answer);
+        if (parsed === null) throw new Error(`version ${id}: not a version object`);
+        details.set(id, parsed);
+        return parsed;
+      });
+      pending.set(id, request);
+      void request.finally(() => pending.delete(id)).catch(() => undefined);
+      return request;
     }
 
     function toggleCompare(id: number, on: boolean): void {

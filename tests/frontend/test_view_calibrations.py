@@ -1,0 +1,158 @@
+"""The Calibrations view in headless Chromium against the session's app (``conftest.py``).
+
+Each test makes its own versions through the API, on a rig name of its own (the app is shared by
+every view's module): lab approves and activates a draft and sees it active, with the confirm step
+naming what changes; the diff of two versions shows the range change and the parameter that moved;
+a support user sees no control that changes anything and downloads an export, and a format that
+cannot hold the calibration shows the server's reason.
+"""
+
+from __future__ import annotations
+
+import json
+import secrets
+from typing import Any
+
+import httpx
+import pytest
+
+from tests.backend.auth.auth_helpers import login
+from tests.calib_store.store_docs import stereo_doc
+from tests.frontend.browser import PHONE, screenshot
+from tests.frontend.pages import log_in
+
+pytestmark = pytest.mark.slow
+
+
+def _import(base: str, rig: str, doc: dict[str, Any], **fields: str) -> dict[str, Any]:
+    """Import ``doc`` as a draft of ``rig`` as lab; the new version object."""
+    with httpx.Client(base_url=base, timeout=60) as client:
+        headers = login(client, "lab", "lab-password")
+        response = client.post(
+            "/api/versions/import",
+            files={"file": ("calib.json", json.dumps(doc).encode())},
+            data={"rig": rig, "verge_steps": "0", **fields},
+            headers=headers,
+        )
+    assert response.status_code == 201, response.text
+    return response.json()
+
+
+def _open_view(page: Any, base: str, user: str, rig: str, count: int) -> None:
+    """Log in, open Calibrations and filter on ``rig`` until its ``count`` versions are listed."""
+    log_in(page, base, user, f"{user}-password")
+    page.get_by_role("link", name="Calibrations").click()
+    page.get_by_test_id("view-calibrations").wait_for()
+    page.locator("[data-testid=version-filters] input[name=rig]").fill(rig)
+    page.get_by_test_id("versions-state").filter(has_text=f"{count} versions").wait_for()
+    rows = page.locator("[data-testid=versions-table] tbody tr")
+    page.wait_for_function(
+        "([rig, n]) => [...document.querySelectorAll('[data-testid=versions-table] tbody tr')]"
+        ".filter((r) => r.textContent.includes(rig)).length === n && "
+        "document.querySelectorAll('[data-testid=versions-table] tbody tr').length === n",
+        arg=[rig, count],
+    )
+    assert rows.count() == count
+
+
+def _row(page: Any, version_id: int) -> Any:
+    return page.get_by_test_id(f"version-row-{version_id}")
+
+
+def test_lab_approves_and_activates_a_draft_and_compares_two(page: Any, base: str) -> None:
+    rig = f"ui-{secrets.token_hex(3)}"
+    a = _import(base, rig, stereo_doc(), notes="tank, 20 views")["id"]
+    b = _import(base, rig, stereo_doc(baseline_m=0.2929), parent=str(a), notes="re-shot")["id"]
+    _open_view(page, base, "lab", rig, 2)
+    _row(page, b).wait_for()
+    assert _row(page, a).get_by_test_id("version-state").text_content() == "draft"
+    _row(page, b).get_by_test_id("version-metric").filter(has_text="0.200 px").wait_for()
+
+    _row(page, b).click()
+    detail = page.get_by_test_id("version-detail")
+    detail.get_by_test_id("detail-title").filter(has_text=f"v{b}").wait_for()
+    assert "re-shot" in detail.get_by_test_id("detail-notes").inner_text()
+    assert detail.get_by_test_id(f"lineage-{a}").is_visible()  # the tree from its parent
+    assert "current" in (detail.get_by_test_id(f"lineage-{b}").get_attribute("class") or "")
+
+    # approve: the confirm step says what changes, then the new state shows
+    page.locator("[data-control=version-approve]").click()
+    confirm = page.get_by_test_id("confirm-text")
+    confirm.wait_for()
+    assert confirm.inner_text().startswith(f"approve v{b} (draft → approved)")
+    page.locator("[data-control=version-confirm]").click()
+    detail.locator(".form-message.done").filter(has_text=f"v{b} is now approved").wait_for()
+
+    # activate: names the slot and that none is active in it yet
+    page.locator("[data-control=version-activate]").click()
+    confirm.wait_for()
+    assert confirm.inner_text() == (
+        f"activate v{b} as the air stereo calibration of rig {rig}: none is active now"
+    )
+    page.locator("[data-control=version-confirm]").click()
+    detail.locator(".form-message.done").filter(has_text=f"v{b} is now active").wait_for()
+    assert _row(page, b).get_by_test_id("version-state").text_content() == "active"
+    assert "is-active" in (_row(page, b).get_attribute("class") or "")
+    assert detail.locator(".detail-head .version-state").text_content() == "active"
+
+    # activating the other one names what it replaces (then cancelled: nothing changes)
+    _row(page, a).click()
+    detail.get_by_test_id("detail-title").filter(has_text=f"v{a}").wait_for()
+    page.locator("[data-control=version-activate]").click()
+    confirm.wait_for()
+    assert confirm.inner_text().endswith(f"replaces v{b}, which retires")
+    page.get_by_role("button", name="Cancel").click()
+    assert not confirm.is_visible()
+
+    # the diff of the two: the baseline moved, so the range changes by +1 % at 1, 2 and 3 m
+    page.get_by_test_id(f"compare-{a}").check()
+    page.get_by_test_id(f"compare-{b}").check()
+    diff = page.get_by_test_id("version-diff")
+    diff.get_by_test_id("diff-range").wait_for()
+    ranges = diff.get_by_test_id("diff-range").inner_text()
+    assert "1.0 m" in ranges and "3.0 m" in ranges and "+1.00 %" in ranges, ranges
+    changed = diff.get_by_test_id("diff-parameters").locator("tr.changed")
+    baseline = changed.filter(has_text="baseline_mm").inner_text()
+    assert "290.00 mm" in baseline and "+2.900 mm" in baseline, baseline
+    assert changed.count() == 2  # baseline and T.x; the unchanged rows follow, dimmed
+    screenshot(page, "dashboard-calibrations")
+    diff.scroll_into_view_if_needed()
+    screenshot(page, "dashboard-calibrations-diff")
+
+
+def test_support_reads_only_and_downloads_an_export(browser: Any, base: str) -> None:
+    rig = f"ui-{secrets.token_hex(3)}"
+    plain = _import(base, rig, stereo_doc())["id"]
+    with_k3 = stereo_doc()
+    with_k3["left"]["dist"] = [-0.12, 0.05, 0.0, 0.0, 0.16]
+    k3 = _import(base, rig, with_k3, medium="air")["id"]
+    context = browser.new_context(viewport=PHONE)
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    try:
+        _open_view(page, base, "support", rig, 2)
+        _row(page, k3).wait_for()
+        screenshot(page, "dashboard-calibrations-support-phone")
+        _row(page, plain).click()
+        detail = page.get_by_test_id("version-detail")
+        detail.get_by_test_id("export-opencv").wait_for()
+        assert page.locator("[data-control]").count() == 0  # no approve, activate, import ...
+        assert page.get_by_test_id("import-form").count() == 0
+        with page.expect_download() as info:
+            detail.get_by_test_id("export-opencv").click()
+        assert info.value.suggested_filename == f"version-{plain}-opencv.yaml"
+        detail.get_by_test_id("export-message").filter(has_text="downloaded").wait_for()
+
+        _row(page, k3).click()
+        detail.get_by_test_id("detail-title").filter(has_text=f"v{k3}").wait_for()
+        detail.get_by_test_id("export-kalibr").click()
+        refused = detail.get_by_test_id("export-message").filter(has_text="k3")
+        refused.wait_for()
+        assert f"version-{k3}-kalibr.yaml" in refused.inner_text()
+        assert "error" in (refused.get_attribute("class") or "")
+        assert page.locator("[data-control]").count() == 0
+        screenshot(page, "dashboard-calibrations-support-phone-export")
+    finally:
+        context.close()
+    assert not errors, f"the page raised: {errors}"
