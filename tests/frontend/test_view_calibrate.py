@@ -119,6 +119,7 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     page.get_by_test_id("cal-grab-line").filter(has_text="auto mode on").wait_for()
     page.locator("[data-control=cal-auto]").uncheck()
     page.get_by_test_id("cal-grab-line").filter(has_text="auto mode off").wait_for()
+    page.evaluate("window.scrollTo(0, 0)")
     screenshot(page, "dashboard-calibrate-capture")
 
     # support, meanwhile, sees the open session read-only at phone width, with no controls
@@ -136,8 +137,14 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
 
     page.locator("[data-control=cal-finish]").click()
     _step(page, "run")
-    page.get_by_test_id("cal-job-line").filter(has_text="job ").wait_for()
-    screenshot(page, "dashboard-calibrate-run")
+    page.wait_for_function(  # a stage with progress, or done already
+        "() => /detect|solve|save/.test(document.querySelector('[data-testid=cal-job-line]')"
+        "?.textContent ?? '') || document.querySelector('[data-testid=view-calibrate]')"
+        ".dataset.step === 'results'",
+        timeout=120_000,
+    )
+    if page.get_by_test_id("cal-job-line").count():
+        screenshot(page, "dashboard-calibrate-run")
     page.wait_for_function(
         "() => document.querySelector('[data-testid=view-calibrate]')?.dataset.step === 'results'",
         timeout=120_000,
@@ -151,6 +158,7 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     assert "1 m" in page.get_by_test_id("cal-range").inner_text()
     found = re.search(r"draft version (\d+)", page.get_by_test_id("cal-version").inner_text())
     assert found, page.get_by_test_id("cal-version").inner_text()
+    page.evaluate("window.scrollTo(0, 0)")
     screenshot(page, "dashboard-calibrate-results")
 
     version = client.get(f"/api/versions/{found.group(1)}", headers=roles["operator"]).json()

@@ -98,7 +98,9 @@ function drawCorners(svg: SVGSVGElement, img: HTMLImageElement, corners: number[
 }
 
 function jobLine(job: Job): string {
-  return `job ${job.id} (${job.kind}): ${job.state} · ${job.stage || "–"} · ${fmt(job.percent, 0, "%")} · ${timeLeft(job.eta_s)}`;
+  const stage = job.stage && job.stage !== job.state ? ` · ${job.stage}` : "";
+  const left = job.state === "running" ? ` · ${timeLeft(job.eta_s)}` : "";
+  return `job ${job.id} (${job.kind}): ${job.state}${stage} · ${fmt(job.percent, 0, "%")}${left}`;
 }
 
 function progressBar(testid: string): { element: HTMLElement; set: (percentDone: number) => void } {
@@ -343,21 +345,33 @@ export const calibrateView: View = {
 
       body.append(
         head,
-        imageLine,
-        h("div", { class: "cal-images" }, frames.left.element, frames.right.element),
         h(
           "div",
-          { class: "cal-actions" },
-          grab,
-          h("label", { class: "check big" }, auto, "Auto (keeps a pair when the board is still in a new pose)"),
-          h("span", { class: "big" }, "kept pairs: ", count),
+          { class: "cal-capture" },
+          h(
+            "div",
+            {},
+            imageLine,
+            h("div", { class: "cal-images" }, frames.left.element, frames.right.element),
+            h(
+              "div",
+              { class: "cal-actions" },
+              grab,
+              h("label", { class: "check big" }, auto, "Auto: keep a pair each time the board holds still in a new pose"),
+            ),
+            grabLine,
+          ),
+          h(
+            "div",
+            { class: "cal-side" },
+            h("p", { class: "big" }, "kept pairs: ", count, h("span", { class: "muted" }, ` (at least ${s0.min_pairs})`)),
+            h("h3", {}, "Coverage (100 % = the poses ROS's calibrator asks for)"),
+            cover,
+            h("h3", {}, "Still missing"),
+            advice,
+            h("div", { class: "cal-actions" }, finish, drop),
+          ),
         ),
-        grabLine,
-        h("h3", {}, "Coverage (100 % = every pose ROS's calibrator asks for)"),
-        cover,
-        h("h3", {}, "Still missing"),
-        advice,
-        h("div", { class: "cal-actions" }, finish, drop),
       );
       render(s0);
       if (lastGrab && lastGrab.session === s0.id) showGrab(lastGrab);
