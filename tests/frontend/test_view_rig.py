@@ -156,6 +156,9 @@ def test_an_operator_verges_with_the_slider_steps_stops_and_homes(
     text_of(page, "rig-position-R", "0")
     assert "home: accepted" in page.get_by_test_id("rig-message").inner_text()
     text_of(page, "rig-state", "idle")
+    page.set_viewport_size(PHONE)
+    page.evaluate("window.scrollTo(0, 0)")
+    screenshot(page, "dashboard-rig-operator-phone")
 
 
 def test_support_sees_the_readouts_and_no_control(browser: Any, base: str) -> None:

@@ -84,6 +84,7 @@ export const rigView: View = {
 
     // --- feedback of the commands: pending, done, the server's one-line error
     const message = h("p", { class: "rig-message", role: "status", "data-testid": "rig-message" }, "");
+    message.hidden = !canMove && !canStop; // readouts only: no feedback line to keep room for
     const say = (text: string, tone: "pending" | "done" | "error") => {
       message.className = `rig-message ${tone}`;
       message.textContent = text;
@@ -304,6 +305,7 @@ export const rigView: View = {
       }
       commanded.value.textContent = fmt(s.angles.commanded_convergence_deg, 2);
       estimated.value.textContent = fmt(s.angles.estimated_convergence_deg, 2);
+      estimated.unit.hidden = s.angles.estimated_convergence_deg === null;
       symmetric.value.textContent = s.verge_steps === null ? "apart" : signed(s.verge_steps);
       symmetric.unit.hidden = s.verge_steps === null;
       estimateSource.textContent = s.angles.estimated_convergence_deg === null
