@@ -1,6 +1,6 @@
 import { describe, expect, it } from "vitest";
 import type { DiveEventPublic } from "../api/types";
-import { clock, diveSeconds, diveTitle, eventText, formatDuration, kindStyle, mergeEvents, sinceStart } from "./timeline";
+import { clock, dateTime, diveSeconds, diveTitle, eventText, formatDuration, kindStyle, mergeEvents, sinceStart } from "./timeline";
 
 const event = (id: number, at: string, kind = "note"): DiveEventPublic => ({ id, dive_id: 1, at, kind, text: `e${id}`, by: "olga" });
 
@@ -26,9 +26,11 @@ describe("dive timeline", () => {
   it("gives clock times and the time into the dive", () => {
     const start = new Date(2026, 11, 15, 9, 5, 0);
     expect(clock(new Date(2026, 11, 15, 9, 5, 7))).toBe("09:05:07");
-    expect(sinceStart(new Date(2026, 11, 15, 9, 17, 5), start)).toBe("+12:05");
-    expect(sinceStart(new Date(2026, 11, 15, 10, 7, 5), start)).toBe("+1:02:05");
+    expect(sinceStart(new Date(2026, 11, 15, 9, 17, 5), start)).toBe("+12 min 05 s");
+    expect(sinceStart(new Date(2026, 11, 15, 10, 7, 5), start)).toBe("+1 h 02 min");
     expect(sinceStart(new Date(2026, 11, 15, 9, 4, 0), start)).toBe("");
+    expect(dateTime(new Date(2026, 11, 15, 9, 5, 0), new Date(2026, 11, 15, 23, 0, 0))).toBe("today 09:05");
+    expect(dateTime(new Date(2026, 11, 14, 9, 5, 0), new Date(2026, 11, 15, 1, 0, 0))).toBe("2026-12-14 09:05");
   });
 
   it("merges live and read lines once each, in time order", () => {

@@ -67,18 +67,16 @@ export function clock(at: Date): string {
   return `${pad(at.getHours())}:${pad(at.getMinutes())}:${pad(at.getSeconds())}`;
 }
 
-/** "2026-12-15 14:03", in the browser's time zone. */
-export function dateTime(at: Date): string {
+/** "2026-12-15 14:03" in the browser's time zone; "today 14:03" on the day of `now`. */
+export function dateTime(at: Date, now: Date = new Date()): string {
+  if (at.toDateString() === now.toDateString()) return `today ${pad(at.getHours())}:${pad(at.getMinutes())}`;
   return `${at.getFullYear()}-${pad(at.getMonth() + 1)}-${pad(at.getDate())} ${pad(at.getHours())}:${pad(at.getMinutes())}`;
 }
 
-/** "+12:05" into the dive (minutes:seconds, hours when longer: "+1:02:05"); "" before it. */
+/** How far into the dive: "+12 min 05 s" ("+2 s", "+1 h 02 min"); "" before its start. */
 export function sinceStart(at: Date, startedAt: Date): string {
-  const s = Math.floor((at.getTime() - startedAt.getTime()) / 1000);
-  if (s < 0) return "";
-  const h = Math.floor(s / 3600);
-  const m = Math.floor((s % 3600) / 60);
-  return h ? `+${h}:${pad(m)}:${pad(s % 60)}` : `+${pad(m)}:${pad(s % 60)}`;
+  const s = (at.getTime() - startedAt.getTime()) / 1000;
+  return s < 0 ? "" : `+${formatDuration(s)}`;
 }
 
 /** The lines of a dive in time order (ties by id), each once: HTTP reads and live lines mixed. */

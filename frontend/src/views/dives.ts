@@ -91,6 +91,31 @@ export const divesView: View = {
 
     const durationOf = (dive: DivePublic): string => formatDuration(diveSeconds(dive));
 
+    // the start form, built once (a refresh must not clear what is typed)
+    const name = h("input", { name: "dive-name", maxlength: 200, placeholder: "e.g. Pipe survey, north wall" });
+    const more = h("textarea", { name: "dive-notes", rows: 2, maxlength: 3500, placeholder: "divers, site, water, plan…" });
+    const medium = h(
+      "select",
+      { name: "dive-medium" },
+      h("option", { value: "" }, "the service's medium"),
+      h("option", { value: "water" }, "water"),
+      h("option", { value: "air" }, "air"),
+    );
+    const start = h("button", { class: "primary big", type: "submit", "data-control": "dive-start" }, "Start dive");
+    const form = h(
+      "form",
+      { class: "dive-start-form", "data-testid": "dive-start-form" },
+      h("label", {}, "Name", name),
+      h("label", {}, "Notes", more),
+      h("label", {}, "Calibration of", medium),
+      start,
+    );
+    form.addEventListener("submit", (event) => {
+      event.preventDefault();
+      const text = [name.value.trim(), more.value.trim()].filter(Boolean).join("\n");
+      void startDive(text, medium.value === "" ? null : (medium.value as "air" | "water"), start);
+    });
+
     function renderNow(): void {
       if (current) {
         const dive = current;
@@ -115,15 +140,15 @@ export const divesView: View = {
             h("span", { class: "pill big connected", "data-testid": "dive-state" }, "DIVE RUNNING"),
             h("span", { class: "dive-name", "data-testid": "dive-name" }, diveTitle(dive)),
             h("span", { class: "dive-duration", "data-testid": "dive-duration" }, durationOf(dive)),
+            controls.length ? h("div", { class: "dive-stop-row" }, ...controls) : null,
           ),
           h(
             "p",
             { class: "dive-facts" },
             `dive ${dive.id} · started ${clock(new Date(dive.started_at))} by ${dive.created_by} · `,
             h("span", { "data-testid": "dive-calibration" }, calibrationLine(dive)),
+            rest ? h("span", { class: "muted" }, ` · ${rest}`) : null,
           ),
-          rest ? h("p", { class: "muted" }, rest) : null,
-          controls.length ? h("div", { class: "dive-stop-row" }, ...controls) : null,
         );
         return;
       }
@@ -131,29 +156,10 @@ export const divesView: View = {
         replace(now, h("div", { class: "dive-now-head" }, h("span", { class: "pill big dive-idle", "data-testid": "dive-state" }, "NO DIVE RUNNING")));
         return;
       }
-      const name = h("input", { name: "dive-name", maxlength: 200, placeholder: "e.g. Pipe survey, north wall" });
-      const more = h("textarea", { name: "dive-notes", rows: 2, maxlength: 3500, placeholder: "divers, site, water, plan…" });
-      const medium = h(
-        "select",
-        { name: "dive-medium" },
-        h("option", { value: "" }, "the service's medium"),
-        h("option", { value: "water" }, "water"),
-        h("option", { value: "air" }, "air"),
-      );
-      const start = h("button", { class: "primary big", type: "submit", "data-control": "dive-start" }, "Start dive");
-      const form = h(
-        "form",
-        { class: "dive-start-form", "data-testid": "dive-start-form" },
-        h("label", {}, "Name", name),
-        h("label", {}, "Notes", more),
-        h("label", {}, "Calibration of", medium),
-        start,
-      );
-      form.addEventListener("submit", (event) => {
-        event.preventDefault();
-        const text = [name.value.trim(), more.value.trim()].filter(Boolean).join("\n");
-        void startDive(text, medium.value === "" ? null : (medium.value as "air" | "water"), start);
-      });
+      start.disabled = false;
+      if (form.isConnected) return; // a refresh keeps what is being typed
+      name.value = "";
+      more.value = "";
       replace(
         now,
         h("div", { class: "dive-now-head" }, h("span", { class: "pill big dive-idle", "data-testid": "dive-state" }, "NO DIVE RUNNING")),
@@ -295,7 +301,7 @@ export const divesView: View = {
               "span",
               { class: "dive-event-body" },
               h("span", { class: "dive-event-kind" }, style.label),
-              h("span", { class: "dive-event-text" }, event.text),
+              event.text !== style.label ? h("span", { class: "dive-event-text" }, event.text) : null,
               event.by && event.by !== "system" ? h("span", { class: "dive-event-by" }, event.by) : null,
             ),
           );
@@ -321,7 +327,7 @@ export const divesView: View = {
             h("td", {}, h("strong", {}, `#${dive.id} `), diveTitle(dive)),
             h("td", {}, dateTime(new Date(dive.started_at))),
             h("td", { class: "num" }, dive.ended_at ? durationOf(dive) : h("span", { class: "dive-running" }, "running")),
-            h("td", { class: "dive-actions" }, show, csv),
+            h("td", {}, h("div", { class: "dive-actions" }, show, csv)),
           );
         }),
       );
