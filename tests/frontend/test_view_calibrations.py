@@ -119,6 +119,35 @@ def test_lab_approves_and_activates_a_draft_and_compares_two(page: Any, base: st
     diff.scroll_into_view_if_needed()
     screenshot(page, "dashboard-calibrations-diff")
 
+    # activate the other one for real (v_b retires), then roll back: v_b returns
+    page.locator("[data-control=version-activate]").click()
+    confirm.wait_for()
+    page.locator("[data-control=version-confirm]").click()
+    detail.locator(".form-message.done").filter(has_text=f"v{a} is now active").wait_for()
+    assert _row(page, b).get_by_test_id("version-state").text_content() == "retired"
+    page.locator("[data-control=version-rollback]").click()
+    confirm.wait_for()
+    assert confirm.inner_text() == (
+        f"roll back the air stereo calibration of rig {rig}: v{a} retires, v{b} returns"
+    )
+    page.locator("[data-control=version-confirm]").click()
+    detail.locator(".form-message.done").filter(has_text=f"v{b} is now active").wait_for()
+    _row(page, a).get_by_test_id("version-state").filter(has_text="retired").wait_for()
+
+    # import through the form: a new draft of this rig, shown and selected
+    form = page.get_by_test_id("import-form")
+    document = json.dumps(stereo_doc(fx=1610.0)).encode()
+    form.locator("input[name=file]").set_input_files(
+        {"name": "tank.json", "mimeType": "application/json", "buffer": document}
+    )
+    form.locator("input[name=rig]").fill(rig)
+    form.locator("input[name=verge_steps]").fill("-2")
+    form.locator("[data-control=version-import]").click()
+    done = page.get_by_test_id("import-message").filter(has_text="imported as v")
+    done.wait_for()
+    assert f"(draft, rig {rig})" in done.inner_text()
+    detail.get_by_text("-2 steps").wait_for()
+
 
 def test_support_reads_only_and_downloads_an_export(browser: Any, base: str) -> None:
     rig = f"ui-{secrets.token_hex(3)}"
