@@ -27,7 +27,7 @@ from tests.frontend.pages import log_in
 pytestmark = pytest.mark.slow
 
 CAMERAS = "sim://?target=chessboard&medium=air&scale=0.5&fps=5&view_every=1"
-KEEP = 5
+KEEP = 4
 
 
 def _snapshot(folder: Path) -> Path:
@@ -116,9 +116,9 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     assert re.fullmatch(r"\d+ %", page.get_by_test_id("cal-cov-left-x").inner_text())
     assert int(page.get_by_test_id("cal-cov-left-skew").inner_text().split()[0]) > 0
     page.locator("[data-control=cal-auto]").check()
-    page.get_by_test_id("cal-grab-line").filter(has_text="auto mode on").wait_for()
+    page.get_by_test_id("cal-grab-line").filter(has_text=re.compile(r"^auto mode on")).wait_for()
     page.locator("[data-control=cal-auto]").uncheck()
-    page.get_by_test_id("cal-grab-line").filter(has_text="auto mode off").wait_for()
+    page.get_by_test_id("cal-grab-line").filter(has_text=re.compile(r"^auto mode off$")).wait_for()
     page.evaluate("window.scrollTo(0, 0)")
     screenshot(page, "dashboard-calibrate-capture")
 

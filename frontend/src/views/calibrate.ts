@@ -280,7 +280,7 @@ export const calibrateView: View = {
       auto.checked = s0.auto;
       const finish = h("button", { class: "big", "data-control": "cal-finish" }, "Finish and calibrate");
       const drop = h("button", { "data-control": "cal-drop" }, "Drop session");
-      const head = h("p", { class: "big" }, `2 · Capture: session ${s0.id}, ${s0.board} board, ${+(s0.square_m * 1000).toFixed(2)} mm, ${s0.medium}`);
+      const head = h("h2", {}, `2 · Capture: session ${s0.id}, ${s0.board} board, ${+(s0.square_m * 1000).toFixed(2)} mm, ${s0.medium}`);
       const imageLine = h("p", { class: "muted", "data-testid": "cal-image-line" }, "waiting for the cameras…");
 
       const render = (s: Session) => {
@@ -365,11 +365,11 @@ export const calibrateView: View = {
             "div",
             { class: "cal-side" },
             h("p", { class: "big" }, "kept pairs: ", count, h("span", { class: "muted" }, ` (at least ${s0.min_pairs})`)),
-            h("h3", {}, "Coverage (100 % = the poses ROS's calibrator asks for)"),
+            h("div", { class: "cal-actions" }, finish, drop),
+            h("h3", {}, "Coverage ", h("span", { class: "muted" }, "(100 % = every pose ROS's calibrator asks for)")),
             cover,
             h("h3", {}, "Still missing"),
             advice,
-            h("div", { class: "cal-actions" }, finish, drop),
           ),
         ),
       );
