@@ -51,12 +51,15 @@ describe("history and thresholds", () => {
       rule({ name: "rh_warning", channel: "rh_pct" }),
       rule({ name: "air_cold", kind: "below", channel: "air_c", threshold: 2 }),
       rule({ name: "off", enabled: false }),
+      rule({ name: "bat_warning", channel: "bat_c", threshold: 45 }),
+      rule({ name: "air_warning", channel: "air_c", threshold: 45 }),
       rule({ name: "telemetry_lost", kind: "silence", channel: null, threshold: 3 }),
     ];
     expect(thresholds(rules, TEMPERATURES)).toEqual([
       { value: 60, level: "warning", label: "cpu_warning ≥ 60 °C" },
       { value: 70, level: "critical", label: "cpu_critical ≥ 70 °C" },
       { value: 2, level: "warning", label: "air_cold < 2 °C" },
+      { value: 45, level: "warning", label: "bat_warning, air_warning ≥ 45 °C" },
     ]);
     expect(thresholds(rules, HUMIDITY).map((t) => t.label)).toEqual(["rh_warning ≥ 60 %RH"]);
   });

@@ -105,13 +105,17 @@ export interface Threshold {
 /** The enabled level rules (above/below) of `channels` as lines: "cpu_warning 60 °C". */
 export function thresholds(rules: readonly Rule[], channels: readonly Channel[]): Threshold[] {
   const units = new Map(channels.map((c) => [c.id as string, c.unit]));
-  return rules
-    .filter((r) => r.enabled !== false && (r.kind === "above" || r.kind === "below") && r.channel && units.has(r.channel))
-    .map((r) => ({
-      value: r.threshold,
-      level: r.level === "critical" ? "critical" : "warning",
-      label: `${r.name} ${r.kind === "below" ? "<" : "≥"} ${r.threshold} ${units.get(r.channel as string)}`,
-    }));
+  const lines = new Map<string, { value: number; level: Threshold["level"]; names: string[]; sign: string; unit: string }>();
+  for (const r of rules) {
+    if (r.enabled === false || (r.kind !== "above" && r.kind !== "below") || !r.channel || !units.has(r.channel)) continue;
+    const level = r.level === "critical" ? "critical" : "warning";
+    const sign = r.kind === "below" ? "<" : "≥";
+    const key = `${r.threshold}${level}${sign}`; // rules on one line: one label naming them all
+    const line = lines.get(key) ?? { value: r.threshold, level, names: [], sign, unit: units.get(r.channel) as string };
+    line.names.push(r.name);
+    lines.set(key, line);
+  }
+  return [...lines.values()].map((l) => ({ value: l.value, level: l.level, label: `${l.names.join(", ")} ${l.sign} ${l.value} ${l.unit}` }));
 }
 
 /** A y range holding the data and the thresholds, padded: a limit is always in sight. */
