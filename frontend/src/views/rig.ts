@@ -130,6 +130,9 @@ export const rigView: View = {
       dragging = true;
       preview.textContent = `${sliderPreview(Number(slider.value), degPerStep())} (release to send)`;
     });
+    // released where it started: no change event, so the state shows again on the next poll
+    slider.addEventListener("pointerup", () => setTimeout(() => (dragging = false), 0));
+    slider.addEventListener("blur", () => (dragging = false));
     slider.addEventListener("change", () => {
       dragging = false;
       const target = Number(slider.value);
