@@ -147,6 +147,15 @@ def test_lab_approves_and_activates_a_draft_and_compares_two(page: Any, base: st
     done.wait_for()
     assert f"(draft, rig {rig})" in done.inner_text()
     detail.get_by_text("-2 steps").wait_for()
+    new = int(detail.get_by_test_id("detail-title").inner_text().lstrip("v"))
+
+    # the new draft deleted again (nothing derives from it): gone from the table
+    page.locator("[data-control=version-delete]").click()
+    confirm.wait_for()
+    assert confirm.inner_text().startswith(f"delete draft v{new} of the air stereo calibration")
+    page.locator("[data-control=version-confirm]").click()
+    detail.filter(has_text=f"draft v{new} deleted").wait_for()
+    _row(page, new).wait_for(state="detached")
 
 
 def test_support_reads_only_and_downloads_an_export(browser: Any, base: str) -> None:

@@ -70,7 +70,7 @@ describe("metrics", () => {
 
 describe("state changes", () => {
   it("offers what the store accepts", () => {
-    expect(changesFor("draft")).toEqual(["approve", "activate"]);
+    expect(changesFor("draft")).toEqual(["approve", "activate", "retire", "delete"]);
     expect(changesFor("active")).toEqual(["retire", "rollback"]);
     expect(changesFor("retired")).toEqual(["activate"]);
   });
@@ -87,6 +87,9 @@ describe("state changes", () => {
       "roll back the water stereo calibration of rig tank: v7 retires, v5 returns",
     );
     expect(confirmText("approve", v(7), null)).toContain("does not become active");
+    expect(confirmText("delete", v(7), null)).toBe(
+      "delete draft v7 of the water stereo calibration of rig tank and its dataset (refused when a version derives from it)",
+    );
   });
 
   it("finds the version a roll back returns to", () => {

@@ -178,13 +178,13 @@ export function slotName(v: Pick<Version, "rig" | "kind" | "medium">): string {
   return `the ${v.medium} ${v.kind.replace(/_/g, " ")} calibration of rig ${v.rig}`;
 }
 
-export type Change = "approve" | "activate" | "retire" | "rollback";
+export type Change = "approve" | "activate" | "retire" | "rollback" | "delete";
 
 /** Which changes a version's state allows (what the store accepts, docs/store.md). */
 export function changesFor(state: string): Change[] {
   switch (state) {
     case "draft":
-      return ["approve", "activate"];
+      return ["approve", "activate", "retire", "delete"];
     case "approved":
       return ["activate", "retire"];
     case "active":
@@ -216,6 +216,8 @@ export function confirmText(change: Change, v: Version, active: number | null, p
       return v.state === "active"
         ? `retire v${v.id}, the active one: ${slot} is left with none active`
         : `retire v${v.id} (${v.state}) of ${slot}`;
+    case "delete":
+      return `delete draft v${v.id} of ${slot} and its dataset (refused when a version derives from it)`;
     case "rollback": {
       const back = previous === null ? "the version active before it returns" : `v${previous} returns`;
       return `roll back ${slot}: v${v.id} retires, ${back}`;
@@ -229,6 +231,7 @@ export const CHANGE_LABEL: Record<Change, string> = {
   activate: "Activate",
   retire: "Retire",
   rollback: "Roll back",
+  delete: "Delete draft",
 };
 
 /** The version a roll back of the slot returns to: the `previous` of the newest activation. */

@@ -322,7 +322,7 @@ export const calibrationsView: View = {
       for (const change of changesFor(d.state)) {
         const button = h(
           "button",
-          { type: "button", class: change === "activate" ? "primary" : "quiet", "data-control": `version-${change}` },
+          { type: "button", class: change === "activate" ? "primary" : change === "delete" ? "danger" : "quiet", "data-control": `version-${change}` },
           CHANGE_LABEL[change],
         );
         button.addEventListener("click", () => void askConfirm(change, d, line, confirmBox));
@@ -365,7 +365,18 @@ export const calibrationsView: View = {
         if (change === "approve") answer = await context.api.post("/api/versions/{version_id}/approve", undefined, params);
         else if (change === "activate") answer = await context.api.post("/api/versions/{version_id}/activate", undefined, params);
         else if (change === "retire") answer = await context.api.post("/api/versions/{version_id}/retire", undefined, params);
-        else answer = await context.api.post("/api/versions/rollback", slotOf(d));
+        else if (change === "rollback") answer = await context.api.post("/api/versions/rollback", slotOf(d));
+        else {
+          await context.api.request("delete", "/api/versions/{version_id}", params);
+          box.hidden = true;
+          selected = null;
+          details.delete(d.id);
+          compare.splice(0, compare.length, ...compare.filter((id) => id !== d.id));
+          await load();
+          void showDiff();
+          replace(detailPanel, h("p", { class: "form-message done" }, `done: draft v${d.id} deleted`));
+          return;
+        }
         const o = (answer ?? {}) as Record<string, unknown>;
         const changed = parseVersion(o.version);
         const activation = (o.activation ?? {}) as Record<string, unknown>;
