@@ -41,6 +41,15 @@ describe("calibrate logic", () => {
     expect(rangeAt(r.range).map((x) => x.distance_m)).toEqual([1, 2]);
     expect(barWidth(0.3, r.views)).toBe(50);
   });
+  it("takes the rejected views' errors from the document's rejections", () => {
+    const r = readResults(
+      { rms_px: 0.3, per_view_rms_px: { "0000": 0.3, "0002": 0.2 }, views_rejected: ["0001"] },
+      { rejections: [{ name: "0001", rms_px: 2.5, threshold_px: 1.0 }] },
+    );
+    expect(r.views.map((v) => [v.name, v.rejected])).toEqual([["0000", false], ["0001", true], ["0002", false]]);
+    expect(r.views[1]?.rms_px).toBe(2.5);
+    expect(r.rejectedOnly).toEqual([]);
+  });
   it("reads empty metrics", () => {
     expect(readResults(null)).toEqual({ rms_px: null, views: [], rejectedOnly: [], range: [] });
     expect(readResults({ per_view_rms_px: { a: "x" } }).views).toEqual([]);

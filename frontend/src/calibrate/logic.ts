@@ -67,15 +67,27 @@ function num(value: unknown): number | null {
 }
 
 /** Read a stereo version's metrics (`rms_px`, `per_view_rms_px`, `views_rejected`,
- * `uncertainty.range_error`); anything missing is left empty. */
-export function readResults(metrics: unknown): Results {
+ * `uncertainty.range_error`) and, from its parameters (the calibration document), the rejected
+ * views' own errors (`rejections`: name, rms_px); anything missing is left empty. */
+export function readResults(metrics: unknown, parameters?: unknown): Results {
   const m = (metrics && typeof metrics === "object" ? metrics : {}) as Record<string, unknown>;
   const rejected = Array.isArray(m.views_rejected) ? m.views_rejected.map(String) : [];
   const perView = (m.per_view_rms_px && typeof m.per_view_rms_px === "object" ? m.per_view_rms_px : {}) as Record<string, unknown>;
   const views: ViewError[] = Object.entries(perView)
     .filter(([, v]) => num(v) !== null)
     .map(([name, v]) => ({ name, rms_px: v as number, rejected: rejected.includes(name) }));
-  const rejectedOnly = rejected.filter((name) => !(name in perView));
+  const p = (parameters && typeof parameters === "object" ? parameters : {}) as Record<string, unknown>;
+  const rejections = Array.isArray(p.rejections) ? (p.rejections as Record<string, unknown>[]) : [];
+  for (const r of rejections) {
+    const name = String(r.name);
+    const rms = num(r.rms_px);
+    if (rms !== null && !(name in perView) && !views.some((v) => v.name === name)) {
+      views.push({ name, rms_px: rms, rejected: true });
+      if (!rejected.includes(name)) rejected.push(name);
+    }
+  }
+  views.sort((a, b) => (a.name < b.name ? -1 : a.name > b.name ? 1 : 0));
+  const rejectedOnly = rejected.filter((name) => !views.some((v) => v.name === name));
   const uncertainty = (m.uncertainty && typeof m.uncertainty === "object" ? m.uncertainty : {}) as Record<string, unknown>;
   const rows = Array.isArray(uncertainty.range_error) ? (uncertainty.range_error as Record<string, unknown>[]) : [];
   const range = rows

@@ -243,12 +243,31 @@ export const calibrateView: View = {
         })
         .catch((error) => (verge.textContent = message(error)));
       api
+        .get("/api/jobs", { query: { limit: 5 } })
+        .then((jobs) => {
+          const running = jobs.find((j) => j.kind === "stereo" && (j.state === "running" || j.state === "queued"));
+          if (!running || stopped || step !== 0) return;
+          resume.prepend(
+            h("div", { class: "cal-actions" },
+              h("span", { class: "cal-line warn" }, `stereo job ${running.id} is ${running.state} (${fmt(running.percent, 0, "%")})`),
+              h("button", { "data-control": "cal-follow", onclick: () => {
+                job = running;
+                session = null;
+                go(2, run);
+              } }, "Follow it"),
+            ),
+          );
+        })
+        .catch(() => undefined);
+      api
         .get("/api/capture/sessions")
         .then((sessions) => {
           const open = sessions.find((s) => s.state === "open");
           if (!open || stopped) return;
+          const row = h("div", { class: "cal-actions" });
+          resume.append(row);
           replace(
-            resume,
+            row,
             h("span", { class: "cal-line warn" }, `session ${open.id} (${open.board}, ${open.pairs} pairs, by ${open.created_by}) is open`),
             h("button", { "data-control": "cal-resume", onclick: () => {
               session = open;
@@ -259,7 +278,7 @@ export const calibrateView: View = {
             } }, "Resume it"),
             h("button", { "data-control": "cal-drop-open", onclick: () => {
               api.request("delete", "/api/capture/sessions/{session_id}", { params: { session_id: open.id } })
-                .then(() => replace(resume, h("span", { class: "cal-line ok" }, `session ${open.id} dropped`)))
+                .then(() => replace(row, h("span", { class: "cal-line ok" }, `session ${open.id} dropped`)))
                 .catch((error) => say(status, message(error), "bad"));
             } }, "Drop it"),
           );
@@ -419,8 +438,8 @@ export const calibrateView: View = {
 
     // --- 3 run ---
     const run = () => {
-      const s = session as Session;
-      const stage = h("p", { class: "big", "data-testid": "cal-job-line" }, `finishing session ${s.id}…`);
+      const s = session;
+      const stage = h("p", { class: "big", "data-testid": "cal-job-line" }, s ? `finishing session ${s.id}…` : "");
       const bar = progressBar("cal-job-progress");
       const status = line("cal-run-line");
       const cancel = h("button", { class: "big", "data-control": "cal-cancel", disabled: true }, "Cancel the job");
@@ -463,6 +482,15 @@ export const calibrateView: View = {
           .catch((error) => say(status, message(error), "bad"));
       });
 
+      if (!s && job) {
+        // a job started before (the view was left while it ran): follow it
+        stage.textContent = jobLine(job);
+        bar.set(job.percent);
+        cancel.disabled = false;
+        follow(job.id);
+        return;
+      }
+      if (!s) return;
       api
         .post("/api/capture/sessions/{session_id}/finish", undefined, { params: { session_id: s.id } })
         .then((done) => {
@@ -503,7 +531,7 @@ export const calibrateView: View = {
       api
         .get("/api/versions/{version_id}", { params: { version_id: id } })
         .then((version) => {
-          const r = readResults((version as Record<string, unknown>).metrics);
+          const r = readResults((version as Record<string, unknown>).metrics, (version as Record<string, unknown>).parameters);
           const range = rangeAt(r.range);
           replace(
             content,
