@@ -58,7 +58,8 @@ def test_a_nak_raises_command_rejected_with_its_reason() -> None:
 
 
 def test_a_lost_ack_is_retransmitted_and_not_carried_out_twice() -> None:
-    with simulated_link(ack_timeout_s=0.2) as (server, link):
+    # no heartbeat: a PING's ACK could take the dropped place (a CI run saw it under load)
+    with simulated_link(ack_timeout_s=0.2, ping_interval_s=None) as (server, link):
         server.drop_to_host(1, "ACK")
         ack = link.command("MOVE", "R", 3)
         assert ack.args[1] == "MOVE"
@@ -67,7 +68,8 @@ def test_a_lost_ack_is_retransmitted_and_not_carried_out_twice() -> None:
 
 
 def test_no_reply_at_all_is_a_timeout_after_the_retries() -> None:
-    with simulated_link(ack_timeout_s=0.1, retries=2) as (server, link):
+    # no heartbeat: a PING's ACK could take one of the three drops (a CI run saw it under load)
+    with simulated_link(ack_timeout_s=0.1, retries=2, ping_interval_s=None) as (server, link):
         server.drop_to_host(3, "ACK")
         with pytest.raises(LinkTimeout):
             link.command("MOVE", "L", 1)
