@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 from hw.protocol.framing import Message
 from hw.serial.link import SerialLink
+from hw.serial.stepper import axes_of
 
 SETTLE_S = 0.1
 """Margin after the first status at rest before a pair counts as still, seconds (the mount rings
@@ -77,15 +78,10 @@ class MotionWatch:
 
     def observe(self, msg: Message) -> None:
         """Take one line from the controller (the link calls it for each; other types are left)."""
-        if msg.type not in ("TEL", "STA"):
-            return
-        f = msg.fields()
-        try:
-            positions = (int(f["l"]), int(f["r"]))
-            targets = (int(f["lt"]), int(f["rt"]))
-            state = f["st"]
-        except (KeyError, ValueError):
-            return  # a malformed line is the telemetry reader's to report
+        axes = axes_of(msg)
+        if axes is None:
+            return  # another line, or a malformed one (the telemetry reader's to report)
+        positions, targets, state = axes
         at_rest = positions == targets and state != "MOVING"
         now = time.time()
         with self._lock:

@@ -70,6 +70,19 @@ def _check_axis(axis: str) -> None:
         raise ValueError(f"axis must be 'L' or 'R', not {axis!r}")
 
 
+def axes_of(msg: Message) -> tuple[tuple[int, int], tuple[int, int], str] | None:
+    """The steppers' part of a ``TEL`` or ``STA`` line: positions (L, R) and targets (L, R) in
+    logical steps, and the state (``IDLE``, ``MOVING``, ...); None for another type of line or a
+    malformed one (the telemetry reader reports those)."""
+    if msg.type not in ("TEL", "STA"):
+        return None
+    f = msg.fields()
+    try:
+        return (int(f["l"]), int(f["r"])), (int(f["lt"]), int(f["rt"])), f["st"]
+    except (KeyError, ValueError):
+        return None
+
+
 class StepperController:
     """Commands for the verge steppers, and their latest known state.
 
@@ -171,13 +184,11 @@ class StepperController:
         return self.positions == self.targets and self.state not in ("MOVING", "UNKNOWN")
 
     def _on_message(self, msg: Message) -> None:
-        if msg.type not in ("TEL", "STA"):
+        axes = axes_of(msg)
+        if axes is None:
             return
-        f = msg.fields()
+        positions, targets, state = axes
         try:
-            positions = (int(f["l"]), int(f["r"]))
-            targets = (int(f["lt"]), int(f["rt"]))
-            state = f["st"]
             status = parse_status(msg) if msg.type == "STA" else None
         except (KeyError, ValueError):
             return  # a malformed line is the telemetry reader's to report
