@@ -23,6 +23,7 @@ from pathlib import Path
 import httpx
 import pytest
 
+from backend.rig.angles import convergence_deg
 from hw.serial.pty_server import PtyServer
 from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
 from tests.backend.monitor.monitor_app import alarm_change, canister, poll
@@ -188,7 +189,13 @@ def _story(
     rig = client.get("/api/rig/state", headers=support).json()
     assert rig["calibration"]["version_ids"] == [version_id]
     assert rig["angles"]["estimate_source"] == f"exact (v{version_id})"
-    assert abs(rig["angles"]["estimated_convergence_deg"]) < 2.0  # near parallel at S=0
+    # The estimate is the yaw of the activated version's own R. Six half-size views fix the
+    # principal points only to about 15-20 px (cx std in the metrics), which moves that yaw by
+    # up to about 2.5 degrees between runs, so "near parallel" is a loose bound here.
+    parameters = client.get(f"/api/versions/{version_id}", headers=support).json()["parameters"]
+    estimate = rig["angles"]["estimated_convergence_deg"]
+    assert estimate == pytest.approx(convergence_deg(parameters["R"]), abs=1e-9)
+    assert abs(estimate) < 5.0  # near parallel at S=0 (true: within the 0.3 degree slop)
     steps.done("activate and switch")
 
     # -- heat the canister: the CPU warning, acknowledged, cleared ---------------------------
