@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import json
+from collections.abc import Sequence
 from typing import Any
 
 from sqlalchemy import exists, func, select
@@ -402,6 +403,16 @@ def list_versions(
     if rig is not None:
         query = query.where(Version.rig_id == _rig(session, rig).id)
     return list(session.scalars(query))
+
+
+def metrics_of(session: Session, ids: Sequence[int]) -> dict[int, dict[str, Any]]:
+    """The ``metrics`` of the versions ``ids``, one query per 500 ids (``list_versions`` defers
+    them); unknown ids are left out."""
+    found: dict[int, dict[str, Any]] = {}
+    for start in range(0, len(ids), 500):
+        query = select(Version.id, Version.metrics).where(Version.id.in_(ids[start : start + 500]))
+        found.update({row.id: row.metrics or {} for row in session.execute(query)})
+    return found
 
 
 def count_versions(session: Session) -> int:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import datetime
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,12 +38,15 @@ def list_rows(
     since: datetime.datetime | None = None,
     until: datetime.datetime | None = None,
     limit: int | None = None,
+    metrics: bool = False,
 ) -> list[dict[str, Any]]:
     """The versions that pass the filters, oldest first; ``limit`` keeps the newest N of them.
 
     Args:
         since: keep versions created at or after this time (aware; ``parse_time``).
         until: keep versions created before this time.
+        metrics: give each row ``metrics``, its top-level numeric metrics (``rms_px``,
+            ``epipolar_rms_px``, ...; ``metric_summary``), read in one query.
     """
     found = versions.list_versions(
         session, rig=rig, kind=kind, medium=medium, state=state, method=method
@@ -54,7 +58,20 @@ def list_rows(
         rows = [r for r in rows if low <= datetime.datetime.fromisoformat(r["created_at"]) < high]
     if limit is not None:
         rows = rows[-limit:]
+    if metrics and rows:
+        found_metrics = versions.metrics_of(session, [r["id"] for r in rows])
+        for row in rows:
+            row["metrics"] = metric_summary(found_metrics.get(row["id"], {}))
     return rows
+
+
+def metric_summary(metrics: dict[str, Any]) -> dict[str, float]:
+    """The top-level finite numbers of a version's metrics (no lists, objects or booleans)."""
+    return {
+        name: float(value)
+        for name, value in metrics.items()
+        if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    }
 
 
 def parse_time(text: str, *, end_of_day: bool = False) -> datetime.datetime:

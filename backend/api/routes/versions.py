@@ -84,6 +84,47 @@ class Slot(BaseModel):
     medium: Medium = "air"
 
 
+class VersionPublic(BaseModel):
+    """A version object (``vergecal store list --json``): no document, no metrics."""
+
+    id: int
+    rig: str
+    kind: Kind
+    medium: Medium
+    method: Method | None = Field(description="how a stereo version was made; null otherwise")
+    state: State
+    parent: int | None
+    created_at: str = Field(description="ISO date-time, UTC")
+    created_by: str
+    verge_steps: int | list[int] | None = Field(
+        description="the stepper position S it holds for (steps, negative converges); a verged "
+        "model: its positions; null: none recorded"
+    )
+    dataset: int | None
+    code_version: str
+    notes: str
+
+
+class VersionRow(VersionPublic):
+    """A row of the list: a version and the summary of its metrics."""
+
+    metrics: dict[str, float] = Field(
+        description="its top-level numeric metrics (rms_px, epipolar_rms_px, fit_residual_rms, "
+        "...); GET /api/versions/{id} has them all"
+    )
+
+
+class ActivationPublic(BaseModel):
+    """An activation record of a slot: who made which version active (or retired it), when,
+    and which one was active before."""
+
+    version: int
+    action: Literal["activate", "rollback", "retire"]
+    by: str
+    at: str = Field(description="ISO date-time, UTC")
+    previous: int | None
+
+
 def _in_transaction(
     store: Any, work: Callable[[Session], T], *, field: tuple[str, str] = ("body", "file")
 ) -> T:
@@ -130,11 +171,12 @@ def list_versions(
     since: TimeText = None,
     until: TimeText = None,
     limit: Annotated[int | None, Query(ge=1, le=100_000)] = None,
-) -> list[dict[str, Any]]:
+) -> list[VersionRow]:
     """Versions passing the filters, oldest first (``since``: created at or after it,
-    ``until``: before it, a bare date up to the end of that day; ``limit``: the newest N)."""
+    ``until``: before it, a bare date up to the end of that day; ``limit``: the newest N),
+    each with the summary of its metrics."""
     after, before = _time(since, "since"), _time(until, "until", end_of_day=True)
-    return _in_transaction(
+    rows = _in_transaction(
         store,
         lambda s: operations.list_rows(
             s,
@@ -146,8 +188,10 @@ def list_versions(
             since=after,
             until=before,
             limit=limit,
+            metrics=True,
         ),
     )
+    return [VersionRow.model_validate(row) for row in rows]
 
 
 def _time(text: str | None, name: str, *, end_of_day: bool = False) -> datetime.datetime | None:
@@ -167,9 +211,11 @@ def history(
     rig: RigName,
     kind: Kind = "stereo",
     medium: Medium = "air",
-) -> list[dict[str, Any]]:
-    """The activation records of a rig, kind and medium (activate, rollback, retire)."""
-    return _in_transaction(store, lambda s: operations.history_rows(s, rig, kind, medium))
+) -> list[ActivationPublic]:
+    """The activation records of a rig, kind and medium (activate, rollback, retire), oldest
+    first."""
+    rows = _in_transaction(store, lambda s: operations.history_rows(s, rig, kind, medium))
+    return [ActivationPublic.model_validate(row) for row in rows]
 
 
 @router.get(

@@ -119,6 +119,30 @@ def test_a_draft_is_deleted_and_nothing_else_is(served: Served) -> None:
     assert lines == [("lab", b), ("admin", a)]
 
 
+def test_the_list_carries_each_version_s_metric_summary(served: Served) -> None:
+    a = _import(served, "summary")
+    b = _import(served, "summary", parent=a, fx=1630.0)
+    listed = _call(served, "GET", "/api/versions?rig=summary", "support").json()
+    assert _ids(listed) == [a, b]
+    shown = _call(served, "GET", f"/api/versions/{b}", "support").json()
+    full = shown["metrics"]
+    summary = listed[1]["metrics"]
+    assert summary["rms_px"] == full["rms_px"] == 0.2 and summary["epipolar_rms_px"] == 0.1
+    # only the top-level numbers: no per-view table, no nested figures, no lists
+    assert all(isinstance(value, float) for value in summary.values())
+    assert set(summary) == {k for k, v in full.items() if isinstance(v, int | float)}
+    assert set(listed[1]) - {"metrics"} == set(shown) - {"metrics", "parameters", "lineage"}
+
+    assert _call(served, "POST", f"/api/versions/{a}/activate", "lab").status_code == 200
+    assert _call(served, "POST", f"/api/versions/{b}/activate", "lab").status_code == 200
+    history = _call(served, "GET", "/api/versions/history?rig=summary", "support").json()
+    assert [(h["action"], h["version"], h["previous"], h["by"]) for h in history] == [
+        ("activate", a, None, "lab"),
+        ("activate", b, a, "lab"),
+    ]
+    assert all(h["at"].endswith("+00:00") for h in history)
+
+
 def test_since_until_and_method_filter_the_list(served: Served) -> None:
     first = _import(served, "times")
     second = _import(served, "times", fx=1640.0)
