@@ -18,6 +18,7 @@ import {
   type Coverage,
 } from "../calibrate/logic";
 import "../calibrate/calibrate.css";
+import { withJobKinds } from "../calibrate/jobs/panel";
 import type { View, ViewContext } from "./view";
 
 type Session = components["schemas"]["SessionPublic"];
@@ -577,3 +578,6 @@ export const calibrateView: View = {
     };
   },
 };
+
+// the job kinds (verged model, underwater, distance curve) above the stereo wizard
+calibrateView.mount = withJobKinds(calibrateView.mount);
