@@ -26,6 +26,7 @@ from backend.api.routes import (
     health,
     jobs,
     live,
+    preview,
     rig,
     sim,
     telemetry,
@@ -144,6 +145,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(capture.router)
     app.include_router(live.ws_router)
     app.include_router(versions.router)
+    app.include_router(preview.router)
 
     @app.get("/", include_in_schema=False)
     def dashboard() -> Response:

@@ -82,12 +82,9 @@ def input_dataset(session: Session, dataset_id: int, *, field: str = "dataset") 
     return dataset
 
 
-def pair_names(dataset: Dataset, *, field: str = "dataset", at_least: int = 1) -> list[str]:
-    """The names of the image pairs in a dataset, from its file names alone (nothing read).
-
-    Raises:
-        JobInputError: fewer than ``at_least`` pairs.
-    """
+def dataset_pairs(dataset: Dataset) -> list[tuple[str, str, str]]:
+    """(pair name, left file, right file) of each image pair of a dataset, by the names of its
+    files alone (nothing read; the files are the dataset's names, ``blobs.manifest`` keys)."""
     with tempfile.TemporaryDirectory(prefix="vergecal-names-") as tmp:
         root = Path(tmp)
         for name in blobs.manifest(dataset):
@@ -95,7 +92,19 @@ def pair_names(dataset: Dataset, *, field: str = "dataset", at_least: int = 1) -
             if root.resolve() in path.resolve().parents:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 path.touch()
-        names = [name for name, _, _ in scan_pairs(root).pairs]
+        return [
+            (name, left.relative_to(root).as_posix(), right.relative_to(root).as_posix())
+            for name, left, right in scan_pairs(root).pairs
+        ]
+
+
+def pair_names(dataset: Dataset, *, field: str = "dataset", at_least: int = 1) -> list[str]:
+    """The names of the image pairs in a dataset, from its file names alone (nothing read).
+
+    Raises:
+        JobInputError: fewer than ``at_least`` pairs.
+    """
+    names = [name for name, _, _ in dataset_pairs(dataset)]
     if len(names) < at_least:
         raise JobInputError(
             field,

@@ -65,6 +65,7 @@ Id = Annotated[int, Field(ge=1, le=MAX_ID, strict=True)]
 Steps = Annotated[int, Field(ge=-10000, le=10000, strict=True)]
 RigName = Annotated[str, Field(min_length=1, max_length=120, pattern=r"^[^\x00]*$")]
 Square = Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)]
+PairName = Annotated[str, Field(min_length=1, max_length=200, pattern=r"^[^\x00]*$")]
 
 
 def _board(board: str | None, square_m: float | None) -> tuple[int | None, int | None]:
@@ -82,6 +83,8 @@ class StereoJobCreate(BaseModel):
 
     ``board`` counts inner corners ``COLSxROWS`` (``9x6``); ``square_m`` is in metres (every
     length of the result is in its unit); ``verge_steps`` is the stepper position of the pairs.
+    To calibrate again without some views: ``exclude_views`` (pair names of the dataset, left
+    out by hand) and ``parent`` (the stereo version re-calibrated: the new draft's parent).
     """
 
     kind: Literal["stereo"]
@@ -91,6 +94,15 @@ class StereoJobCreate(BaseModel):
     medium: Literal["air", "water"] = "air"
     verge_steps: Steps | None = None
     rig: RigName | None = None
+    exclude_views: list[PairName] = Field(
+        default_factory=list,
+        max_length=5000,
+        description="pair names of the dataset to leave out of the solve (422 naming the ones "
+        "that are not its pairs, or when fewer than 3 pairs would be left)",
+    )
+    parent: Id | None = Field(
+        default=None, description="the stereo version this job re-calibrates (the new parent)"
+    )
 
     def inputs(self, settings: Settings) -> StereoInputs:
         """The job's inputs."""
@@ -104,6 +116,8 @@ class StereoJobCreate(BaseModel):
             medium=self.medium,
             verge_steps=self.verge_steps,
             rig=self.rig or settings.rig,
+            exclude_views=tuple(dict.fromkeys(self.exclude_views)),
+            parent=self.parent,
         )
 
 
@@ -225,7 +239,6 @@ class UnderwaterJobCreate(BaseModel):
         )
 
 
-PairName = Annotated[str, Field(min_length=1, max_length=200, pattern=r"^[^\x00]*$")]
 Distance = Annotated[float, Field(gt=0.0, le=1000.0, allow_inf_nan=False)]
 
 
