@@ -4,19 +4,22 @@ Each test makes its own versions through the API, on a rig name of its own (the 
 every view's module): lab approves and activates a draft and sees it active, with the confirm step
 naming what changes; the diff of two versions shows the range change and the parameter that moved;
 a support user sees no control that changes anything and downloads an export, and a format that
-cannot hold the calibration shows the server's reason.
+cannot hold the calibration shows the server's reason. The list shows the RMS from its one request
+(no detail read per row), the detail the slot's activation history, a version has its own address
+(``#/calibrations/7``), and only the admin gets the backup download.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import secrets
 from typing import Any
 
 import httpx
 import pytest
 
-from tests.backend.auth.auth_helpers import login
+from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, login
 from tests.calib_store.store_docs import stereo_doc
 from tests.frontend.browser import PHONE, screenshot
 from tests.frontend.pages import log_in
@@ -63,10 +66,16 @@ def test_lab_approves_and_activates_a_draft_and_compares_two(page: Any, base: st
     rig = f"ui-{secrets.token_hex(3)}"
     a = _import(base, rig, stereo_doc(), notes="tank, 20 views")["id"]
     b = _import(base, rig, stereo_doc(baseline_m=0.2929), parent=str(a), notes="re-shot")["id"]
+    one_version = re.compile(r"/api/versions/\d+$")
+    reads: list[str] = []
+    page.on("request", lambda r: reads.append(r.url) if one_version.search(r.url) else None)
     _open_view(page, base, "lab", rig, 2)
     _row(page, b).wait_for()
     assert _row(page, a).get_by_test_id("version-state").text_content() == "draft"
     _row(page, b).get_by_test_id("version-metric").filter(has_text="0.200 px").wait_for()
+    _row(page, a).get_by_test_id("version-metric").filter(has_text="0.200 px").wait_for()
+    assert reads == []  # the RMS came with the list: no version read one by one
+    assert page.get_by_test_id("backup-panel").count() == 0  # the backup is the admin's
 
     _row(page, b).click()
     detail = page.get_by_test_id("version-detail")
@@ -74,6 +83,8 @@ def test_lab_approves_and_activates_a_draft_and_compares_two(page: Any, base: st
     assert "re-shot" in detail.get_by_test_id("detail-notes").inner_text()
     assert detail.get_by_test_id(f"lineage-{a}").is_visible()  # the tree from its parent
     assert "current" in (detail.get_by_test_id(f"lineage-{b}").get_attribute("class") or "")
+    assert page.url.endswith(f"#/calibrations/{b}")  # its own address
+    detail.get_by_test_id("history-none").wait_for()  # the slot was never activated
 
     # approve: the confirm step says what changes, then the new state shows
     page.locator("[data-control=version-approve]").click()
@@ -134,6 +145,19 @@ def test_lab_approves_and_activates_a_draft_and_compares_two(page: Any, base: st
     detail.locator(".form-message.done").filter(has_text=f"v{b} is now active").wait_for()
     _row(page, a).get_by_test_id("version-state").filter(has_text="retired").wait_for()
 
+    # the slot's history, newest first: who activated what, from which
+    history = detail.get_by_test_id("history-lines").locator("li")
+    history.first.filter(has_text="rolled back").wait_for()
+    lines = [re.sub(r"^\S+ \S+ UTC\s*", "", t) for t in history.all_inner_texts()]
+    assert lines == [
+        f"rolled back to v{b} by lab (v{a} retired)",
+        f"v{a} activated by lab (v{b} retired)",
+        f"v{b} activated by lab (none was active)",
+    ], lines
+    assert re.match(r"^\d{4}-\d\d-\d\d \d\d:\d\d UTC", history.first.inner_text())
+    detail.get_by_test_id("slot-history").scroll_into_view_if_needed()
+    screenshot(page, "dashboard-calibrations-history")
+
     # import through the form: a new draft of this rig, shown and selected
     form = page.get_by_test_id("import-form")
     document = json.dumps(stereo_doc(fx=1610.0)).encode()
@@ -191,6 +215,37 @@ def test_support_reads_only_and_downloads_an_export(browser: Any, base: str) -> 
         assert "error" in (refused.get_attribute("class") or "")
         assert page.locator("[data-control]").count() == 0
         screenshot(page, "dashboard-calibrations-support-phone-export")
+
+        # a version's address opens it, after a reload too; an unknown one says so
+        page.goto(f"{base}/#/calibrations/{plain}")
+        detail.get_by_test_id("detail-title").filter(has_text=f"v{plain}").wait_for()
+        page.reload()
+        detail.get_by_test_id("detail-title").filter(has_text=f"v{plain}").wait_for()
+        page.goto(f"{base}/#/calibrations/999999")
+        detail.filter(has_text="v999999: no calibration version 999999").wait_for()
+        assert page.get_by_test_id("backup-panel").count() == 0
     finally:
         context.close()
     assert not errors, f"the page raised: {errors}"
+
+
+def test_admin_downloads_a_backup(page: Any, base: str) -> None:
+    rig = f"ui-{secrets.token_hex(3)}"
+    version = _import(base, rig, stereo_doc())["id"]
+    log_in(page, base, "admin", ADMIN_PASSWORD)
+    page.get_by_test_id("connection-state").wait_for()
+    page.goto(f"{base}/#/calibrations/{version}")  # straight to the version
+    page.get_by_test_id("detail-title").filter(has_text=f"v{version}").wait_for()
+    panel = page.get_by_test_id("backup-panel")
+    with page.expect_download(timeout=120_000) as info:
+        panel.locator("[data-control=versions-backup]").click()
+    name = info.value.suggested_filename
+    assert re.fullmatch(r"vergecal-backup-\d{8}T\d{6}Z\.tar\.gz", name), name
+    line = panel.get_by_test_id("backup-message").filter(has_text="saved")
+    line.wait_for()
+    text = line.inner_text()
+    assert text.startswith(f"saved {name} (") and " kB: " in text and " blobs)" in text, text
+    versions = int(re.search(r"kB: (\d+) versions", text).group(1))  # type: ignore[union-attr]
+    assert versions >= 1
+    panel.scroll_into_view_if_needed()
+    screenshot(page, "dashboard-calibrations-backup")

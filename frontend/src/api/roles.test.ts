@@ -9,6 +9,8 @@ describe("may", () => {
     expect(may("lab", "rig.move")).toBe(false);
     expect(may("lab", "versions.manage")).toBe(true);
     expect(may("operator", "versions.manage")).toBe(false);
+    expect(may("lab", "versions.backup")).toBe(false);
+    expect(may("admin", "versions.backup")).toBe(true);
     expect(may("operator", "live.settings")).toBe(true);
     expect(may("admin", "users")).toBe(true);
     expect(may(null, "rig.stop")).toBe(false);

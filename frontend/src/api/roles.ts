@@ -12,6 +12,7 @@ export type Action =
   | "dives"
   | "alarms.acknowledge"
   | "versions.manage"
+  | "versions.backup" // the store's backup download (admin only)
   | "users";
 
 const ALLOWED: Record<Action, readonly Role[]> = {
@@ -23,6 +24,7 @@ const ALLOWED: Record<Action, readonly Role[]> = {
   dives: ["operator"],
   "alarms.acknowledge": ["operator"],
   "versions.manage": ["lab"],
+  "versions.backup": [],
   users: [],
 };
 

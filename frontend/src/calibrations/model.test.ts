@@ -1,5 +1,9 @@
 import { describe, expect, it } from "vitest";
 import {
+  historyLines,
+  rowMetricText,
+  versionHash,
+  versionOfHash,
   changedFirst,
   changesFor,
   confirmText,
@@ -153,5 +157,42 @@ describe("parameters and downloads", () => {
   it("reads the download's name from Content-Disposition", () => {
     expect(attachmentName('attachment; filename="version-7-opencv.yaml"', "x")).toBe("version-7-opencv.yaml");
     expect(attachmentName(null, "version-7-ros")).toBe("version-7-ros");
+  });
+});
+
+describe("deep links, history and the list's metrics", () => {
+  it("reads a version from the address and writes it back", () => {
+    expect(versionOfHash("#/calibrations/7")).toBe(7);
+    expect(versionOfHash("#calibrations/12/")).toBe(12);
+    expect(versionOfHash("#/calibrations")).toBeNull();
+    expect(versionOfHash("#/calibrations/0")).toBeNull();
+    expect(versionOfHash("#/calibrations/x7")).toBeNull();
+    expect(versionOfHash("#/rig/7")).toBeNull();
+    expect(versionHash(7)).toBe("#/calibrations/7");
+    expect(versionHash(null)).toBe("#/calibrations");
+  });
+
+  it("says who activated what, when and from which, newest first", () => {
+    const lines = historyLines([
+      { version: 2, action: "activate", by: "lab", at: "2026-12-15T01:00:00+00:00", previous: null },
+      { version: 3, action: "activate", by: "olga", at: "2026-12-15T02:00:00+00:00", previous: 2 },
+      { version: 2, action: "rollback", by: "lab", at: "2026-12-15T03:00:00+00:00", previous: 3 },
+      { version: 2, action: "retire", by: "admin", at: "2026-12-15T04:00:00+00:00", previous: 2 },
+    ]);
+    expect(lines.map((l) => l.text)).toEqual([
+      "v2 retired by admin: none active after it",
+      "rolled back to v2 by lab (v3 retired)",
+      "v3 activated by olga (v2 retired)",
+      "v2 activated by lab (none was active)",
+    ]);
+    expect(lines[0]?.at).toBe("2026-12-15T04:00:00+00:00");
+    expect(historyLines([])).toEqual([]);
+  });
+
+  it("shows the RMS of a row from the list's summary", () => {
+    expect(rowMetricText({ epipolar_rms_px: 0.1, rms_px: 0.2 })).toBe("0.200 px");
+    expect(rowMetricText({ rmse_percent: 1.5 })).toBe("1.50% (rmse_percent)");
+    expect(rowMetricText({})).toBe("–");
+    expect(rowMetricText(undefined)).toBe("–");
   });
 });

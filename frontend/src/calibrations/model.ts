@@ -377,3 +377,50 @@ export function parameterSummary(parameters: Record<string, unknown>): [string, 
   if (typeof underwater.method === "string") out.push(["underwater method", underwater.method]);
   return out;
 }
+
+/** A row of `GET /api/versions`: a version and the summary of its metrics (generated schema). */
+export type VersionRow = components["schemas"]["VersionRow"];
+/** An activation record of a slot (`GET /api/versions/history`, generated schema). */
+export type Activation = components["schemas"]["ActivationPublic"];
+
+/** The version a `#/calibrations/7` address names, or null (`#/calibrations`, anything else). */
+export function versionOfHash(hash: string): number | null {
+  const match = /^#\/?calibrations\/(\d{1,10})\/?$/.exec(hash.trim());
+  const id = match ? Number(match[1]) : NaN;
+  return Number.isSafeInteger(id) && id >= 1 ? id : null;
+}
+
+/** The address of a version (`#/calibrations/7`), or of the view without one. */
+export function versionHash(id: number | null): string {
+  return id === null ? "#/calibrations" : `#/calibrations/${id}`;
+}
+
+/** A line of a slot's activation history. */
+export interface HistoryLine {
+  at: string;
+  action: Activation["action"];
+  version: number;
+  text: string;
+}
+
+/**
+ * The slot's activation records as sentences, newest first: "v7 activated by lab (v5 retired)",
+ * "rolled back to v3 by lab (v4 retired)", "v7 retired by lab: none active after it".
+ */
+export function historyLines(rows: readonly Activation[]): HistoryLine[] {
+  return [...rows].reverse().map((r) => {
+    let text: string;
+    if (r.action === "retire") text = `v${r.version} retired by ${r.by}: none active after it`;
+    else {
+      const before = r.previous === null ? "none was active" : `v${r.previous} retired`;
+      text = r.action === "rollback" ? `rolled back to v${r.version} by ${r.by} (${before})` : `v${r.version} activated by ${r.by} (${before})`;
+    }
+    return { at: r.at, action: r.action, version: r.version, text };
+  });
+}
+
+/** The RMS cell of a row from the list's metric summary: `0.200 px`, `1.50 % (rmse_percent)`, `–`. */
+export function rowMetricText(summary: Record<string, number> | undefined): string {
+  const key = keyMetric(summary ?? {});
+  return key ? `${metricText(key[0], key[1])}${key[0] === "rms_px" ? "" : ` (${key[0]})`}` : "–";
+}

@@ -27,25 +27,43 @@ function authHeaders(api: ApiClient): Record<string, string> {
   return token ? { Authorization: `Bearer ${token}` } : {};
 }
 
-/** Download `version id` in `format`: the browser saves the file; returns its name. */
-export async function downloadExport(api: ApiClient, id: number, format: ExportFormat): Promise<string> {
+/** What a download saved: the file's name, its size and the answer's headers. */
+export interface Saved {
+  name: string;
+  bytes: number;
+  headers: Headers;
+}
+
+/** GET `url` with the token and let the browser save the answer as a file (named by the server). */
+async function saveDownload(api: ApiClient, url: string, fallback: string): Promise<Saved> {
   let response: Response;
   try {
-    response = await fetch(`/api/versions/${id}/export?format=${format}`, { headers: authHeaders(api) });
+    response = await fetch(url, { headers: authHeaders(api) });
   } catch {
     throw new ApiError(0, errorLine(0, "", null));
   }
   if (!response.ok) await fail(response);
-  const name = attachmentName(response.headers.get("Content-Disposition"), `version-${id}-${format}`);
-  const url = URL.createObjectURL(await response.blob());
+  const name = attachmentName(response.headers.get("Content-Disposition"), fallback);
+  const blob = await response.blob();
+  const objectUrl = URL.createObjectURL(blob);
   const link = document.createElement("a");
-  link.href = url;
+  link.href = objectUrl;
   link.download = name;
   document.body.append(link);
   link.click();
   link.remove();
-  setTimeout(() => URL.revokeObjectURL(url), 10_000);
-  return name;
+  setTimeout(() => URL.revokeObjectURL(objectUrl), 10_000);
+  return { name, bytes: blob.size, headers: response.headers };
+}
+
+/** Download `version id` in `format`: the browser saves the file; returns its name. */
+export async function downloadExport(api: ApiClient, id: number, format: ExportFormat): Promise<string> {
+  return (await saveDownload(api, `/api/versions/${id}/export?format=${format}`, `version-${id}-${format}`)).name;
+}
+
+/** Download the admin's backup of the store (`GET /api/versions/backup`, a `.tar.gz`). */
+export async function downloadBackup(api: ApiClient): Promise<Saved> {
+  return saveDownload(api, "/api/versions/backup", "vergecal-backup.tar.gz");
 }
 
 /** The import form's fields other than the file (empty ones are left out). */

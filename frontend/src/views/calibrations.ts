@@ -2,7 +2,8 @@
 // version's detail (parameters, metrics with units, notes, dataset, lineage tree), the diff of two
 // versions (units, range change at 1/2/3 m, warnings first), approve / activate / retire / roll
 // back with a confirm step naming what changes (lab and admin), export downloads in every format,
-// and the import of a calibration file (docs/versions_api.md).
+// and the import of a calibration file; the slot's activation history, a deep link to one version
+// (`#/calibrations/7`) and the admin's backup download (docs/versions_api.md).
 import "../calibrations/calibrations.css";
 import { ApiError } from "../api/errors";
 import {
@@ -14,8 +15,8 @@ import {
   EXPORT_FORMATS,
   filterQuery,
   flatMetrics,
+  historyLines,
   KINDS,
-  keyMetric,
   lineageTree,
   MEDIA,
   METHODS,
@@ -28,20 +29,25 @@ import {
   parseVersions,
   rangeText,
   rollbackTarget,
+  rowMetricText,
+  slotName,
   slotOf,
   STATES,
   stateClass,
   timeLabel,
   valueText,
   vergeLabel,
+  versionHash,
+  versionOfHash,
   type Change,
   type Diff,
   type Filters,
   type TreeNode,
   type Version,
   type VersionDetail,
+  type VersionRow,
 } from "../calibrations/model";
-import { downloadExport, importFile } from "../calibrations/transfer";
+import { downloadBackup, downloadExport, importFile } from "../calibrations/transfer";
 import { h, replace } from "../dom";
 import type { View } from "./view";
 
@@ -82,6 +88,7 @@ export const calibrationsView: View = {
     let selected: number | null = null;
     const compare: number[] = [];
     const details = new Map<number, VersionDetail>();
+    let summaries = new Map<number, Record<string, number>>();
 
     // ---- filters
     const filterForm = h(
@@ -138,6 +145,8 @@ export const calibrationsView: View = {
 
     // ---- import (lab, admin)
     const importPanel = manage ? buildImport() : null;
+    // ---- backup (admin)
+    const backupPanel = context.may("versions.backup") ? buildBackup() : null;
 
     root.append(
       h(
@@ -147,22 +156,12 @@ export const calibrationsView: View = {
         listPanel,
         h("div", { class: "calibrations-main" }, detailPanel, diffPanel),
         importPanel,
+        backupPanel,
       ),
     );
 
     function metricCell(v: Version): HTMLElement {
-      const cell = h("td", { class: "num", "data-testid": "version-metric" }, "…");
-      const show = (d: VersionDetail) => {
-        const key = keyMetric(d.metrics);
-        cell.textContent = key ? `${metricText(key[0], key[1])}${key[0] === "rms_px" ? "" : ` (${key[0]})`}` : "–";
-      };
-      const known = details.get(v.id);
-      if (known) show(known);
-      else
-        void detail(v.id)
-          .then(show)
-          .catch(() => (cell.textContent = "–"));
-      return cell;
+      return h("td", { class: "num", "data-testid": "version-metric" }, rowMetricText(summaries.get(v.id)));
     }
 
     function renderTable(): void {
@@ -208,9 +207,10 @@ export const calibrationsView: View = {
 
     async function load(): Promise<void> {
       try {
-        const answer = await context.api.get("/api/versions", { query: filterQuery(filters) });
+        const answer: VersionRow[] = await context.api.get("/api/versions", { query: filterQuery(filters) });
         if (!alive) return;
         versions = parseVersions(answer);
+        summaries = new Map(answer.map((r) => [r.id, r.metrics]));
         renderTable();
       } catch (error) {
         if (alive) listState.textContent = `Could not read the versions: ${errorText(error)}`;
@@ -246,6 +246,7 @@ export const calibrationsView: View = {
     // ---- detail panel
     async function pick(id: number, note?: string): Promise<void> {
       selected = id;
+      if (window.location.hash !== versionHash(id)) window.history.replaceState(null, "", versionHash(id));
       renderTable();
       replace(detailPanel, h("p", { class: "muted" }, `loading v${id}…`));
       try {
@@ -276,6 +277,7 @@ export const calibrationsView: View = {
       const tree = lineageTree(parseVersions(lineage.ancestors), parseVersions(lineage.descendants));
       const actionLine = message();
       const confirmBox = h("div", { class: "confirm", "data-testid": "confirm", hidden: true });
+      const historyBox = h("div", { class: "slot-history", "data-testid": "slot-history" }, h("p", { class: "muted" }, "reading the history…"));
       if (note) say(actionLine, note, "done");
       replace(
         detailPanel,
@@ -285,6 +287,7 @@ export const calibrationsView: View = {
           h("span", { class: "detail-title", "data-testid": "detail-title" }, `v${d.id}`),
           pill(d.state),
           d.state === "active" ? h("strong", { class: "in-use" }, "in use for " + d.medium) : null,
+          h("a", { class: "small deep-link", href: versionHash(d.id), "data-testid": "detail-link", title: "the address of this version" }, `link: ${versionHash(d.id)}`),
         ),
         manage ? actions(d, actionLine, confirmBox) : null,
         confirmBox,
@@ -296,11 +299,42 @@ export const calibrationsView: View = {
           : h("p", { class: "muted" }, "no metrics recorded"),
         h("h2", {}, "Notes"),
         h("p", { class: "notes", "data-testid": "detail-notes" }, d.notes || "none"),
+        h("h2", {}, "Activation history"),
+        historyBox,
         h("h2", {}, "Lineage"),
         tree ? h("ul", { class: "lineage", "data-testid": "lineage" }, treeItem(tree, d.id)) : h("p", { class: "muted" }, "none"),
         h("h2", {}, "Export"),
         exports(d),
       );
+      void showHistory(d, historyBox);
+    }
+
+    async function showHistory(d: Version, box: HTMLElement): Promise<void> {
+      try {
+        const rows = await context.api.get("/api/versions/history", { query: slotOf(d) });
+        if (!alive) return;
+        const lines = historyLines(rows);
+        replace(
+          box,
+          h("p", { class: "small muted" }, `${slotName(d)}, newest first`),
+          lines.length
+            ? h(
+                "ol",
+                { class: "history", "data-testid": "history-lines" },
+                ...lines.map((line) =>
+                  h(
+                    "li",
+                    { class: `history-${line.action} ${line.version === d.id ? "is-this" : ""}` },
+                    h("span", { class: "when small" }, timeLabel(line.at)),
+                    h("span", { class: "what" }, line.text),
+                  ),
+                ),
+              )
+            : h("p", { class: "muted", "data-testid": "history-none" }, "never activated: no version of this slot has been active"),
+        );
+      } catch (error) {
+        if (alive) replace(box, h("p", { class: "form-message error" }, `history: ${errorText(error)}`));
+      }
     }
 
     function treeItem(node: TreeNode, current: number): HTMLElement {
@@ -370,6 +404,7 @@ export const calibrationsView: View = {
           await context.api.request("delete", "/api/versions/{version_id}", params);
           box.hidden = true;
           selected = null;
+          window.history.replaceState(null, "", versionHash(null));
           details.delete(d.id);
           compare.splice(0, compare.length, ...compare.filter((id) => id !== d.id));
           await load();
@@ -532,7 +567,36 @@ export const calibrationsView: View = {
       return h("section", { class: "panel version-import" }, h("h2", {}, "Import a calibration (opencv / kalibr YAML, json, ros zip)"), form, line);
     }
 
+    function buildBackup(): HTMLElement {
+      const line = message();
+      line.setAttribute("data-testid", "backup-message");
+      const button = h("button", { type: "button", class: "quiet", "data-control": "versions-backup" }, "Download a backup of the store");
+      button.addEventListener("click", async () => {
+        button.disabled = true;
+        say(line, "making the backup (database and blobs)…", "pending");
+        try {
+          const saved = await downloadBackup(context.api);
+          const counts = `${saved.headers.get("X-Backup-Versions") ?? "?"} versions, ${saved.headers.get("X-Backup-Blobs") ?? "?"} blobs`;
+          say(line, `saved ${saved.name} (${(saved.bytes / 1024).toFixed(1)} kB: ${counts})`, "done");
+        } catch (error) {
+          say(line, `backup: ${errorText(error)}`, "error");
+        } finally {
+          button.disabled = false;
+        }
+      });
+      return h(
+        "section",
+        { class: "panel version-backup", "data-testid": "backup-panel" },
+        h("h2", {}, "Backup (admin)"),
+        h("p", { class: "small muted" }, "The whole store as .tar.gz: every version, dataset, user and the audit log. Restore with vergecal store restore."),
+        button,
+        line,
+      );
+    }
+
     void load();
+    const linked = versionOfHash(window.location.hash);
+    if (linked !== null) void pick(linked);
     return () => {
       alive = false;
       clearTimeout(filterTimer);
