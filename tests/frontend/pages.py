@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
+
+from tests.frontend.browser import screenshot
 
 PATIENCE_MS = 60_000
 """How long to wait for the page to get somewhere (a hang guard, not a limit)."""
@@ -26,3 +29,64 @@ def wait_for_live(page: Any) -> None:
         "() => document.querySelector('[data-testid=connection-state]')?.textContent"
         " === 'connected'"
     )
+
+
+def open_view(page: Any, view: str) -> None:
+    """Click the view's link in the navigation and wait for the view (``live``, ``rig``, ...)."""
+    page.locator(f"nav a[data-view={view}]").click()
+    page.get_by_test_id(f"view-{view}").wait_for()
+
+
+def frames_move(page: Any, more: int = 2) -> None:
+    """Until the Live view has shown ``more`` frames after its first one (the counter moves)."""
+    shown = "Number(document.querySelector('[data-testid=view-live]')?.dataset.shown ?? 0)"
+    page.wait_for_function(f"() => {shown} >= 1")
+    page.wait_for_function(f"(n) => {shown} >= n", arg=page.evaluate(f"() => {shown}") + more)
+
+
+def alarm_line(page: Any, text: str) -> None:
+    """Until the top bar's alarm pill reads exactly ``text`` ("1 alarm (1 new)", "no alarms")."""
+    pill = page.get_by_test_id("alarm-count")
+    pill.filter(has_text=re.compile(f"^{re.escape(text)}$")).wait_for()
+
+
+def calibrate_step(page: Any, name: str, timeout_ms: float = PATIENCE_MS) -> None:
+    """Until the Calibrate wizard is at step ``name`` (``setup``, ``capture``, ``run``, ...)."""
+    page.wait_for_function(
+        "(name) => document.querySelector('[data-testid=view-calibrate]')?.dataset.step === name",
+        arg=name,
+        timeout=timeout_ms,
+    )
+
+
+def calibrate_chessboard(page: Any, *, keep: int, shot: str) -> int:
+    """Drive the open Calibrate wizard through a 9x6 / 34 mm chessboard session in air: grab until
+    ``keep`` pairs are kept, finish, wait for the stereo job's results; the draft version's id.
+    Screenshots ``SHOT-capture`` and ``SHOT-results``."""
+    calibrate_step(page, "setup")
+    page.get_by_test_id("cal-verge").filter(has_text="S = 0 steps").wait_for()
+    page.locator("[data-control=cal-board]").fill("9x6")
+    page.locator("[data-control=cal-square]").fill("34")
+    page.locator("[data-control=cal-medium]").select_option("air")
+    page.locator("[data-control=cal-start]").click()
+    calibrate_step(page, "capture")
+    idle = (
+        "() => !document.querySelector('[data-control=cal-grab]').disabled && !/grabbing/"
+        ".test(document.querySelector('[data-testid=cal-grab-line]').textContent)"
+    )
+    for _ in range(5 * keep):
+        if int(page.get_by_test_id("cal-pairs").inner_text()) >= keep:
+            break
+        page.locator("[data-control=cal-grab]").click()
+        page.wait_for_function(idle)
+    assert int(page.get_by_test_id("cal-pairs").inner_text()) >= keep
+    screenshot(page, f"{shot}-capture")
+    page.locator("[data-control=cal-finish]").click()
+    calibrate_step(page, "results", timeout_ms=5 * PATIENCE_MS)
+    page.get_by_test_id("cal-rms").filter(has_text="px").wait_for()
+    line = page.get_by_test_id("cal-version").inner_text()
+    found = re.search(r"draft version (\d+)", line)
+    assert found, line
+    page.evaluate("window.scrollTo(0, 0)")
+    screenshot(page, f"{shot}-results")
+    return int(found.group(1))
