@@ -2,11 +2,14 @@
 
 The charts get new points from the telemetry stream; the thresholds of the rules are drawn; a
 humidity alarm made for this test (the built-in simulator's ``rh_pct`` knob) appears in the list
-and an operator acknowledges it; a support user sees the alarms but no Acknowledge.
+and an operator acknowledges it; a support user sees the alarms but no Acknowledge. Stored history
+draws each bucket's min-max as a band; the alarm history (``state=all``) keeps the cleared alarm
+with who acknowledged it, and the SHUTDOWNs the service sent are listed.
 """
 
 from __future__ import annotations
 
+import datetime
 import re
 from collections.abc import Iterator
 from typing import Any
@@ -23,6 +26,11 @@ pytestmark = pytest.mark.slow
 
 def points(page: Any, chart: str) -> int:
     return int(page.get_by_test_id(chart).get_attribute("data-points"))
+
+
+def bands(page: Any, chart: str) -> int:
+    """How many buckets of the chart have a min-max band (0 for live readings)."""
+    return int(page.get_by_test_id(chart).get_attribute("data-bands") or 0)
 
 
 def open_telemetry(page: Any, base: str, user: str) -> None:
@@ -79,10 +87,36 @@ def test_the_charts_update_live_and_support_sees_no_acknowledge(page: Any, base:
     page.locator("[data-range='1h']").click()
     page.get_by_test_id("range-status").filter(has_text="history").wait_for()
     assert "buckets" in page.get_by_test_id("range-status").inner_text()
+    assert "light bands" in page.get_by_test_id("range-status").inner_text()
     assert points(page, "chart-temperatures") > 0
+    assert bands(page, "chart-temperatures") > 0  # each bucket's min-max under its mean
     page.locator("[data-range='custom']").click()
     page.get_by_test_id("range-load").click()
     page.get_by_test_id("range-status").filter(has_text="history").wait_for()
+    # the last 3 minutes, in 0.3 s buckets: the bands of a few readings each
+    now = datetime.datetime.now()
+    local = "%Y-%m-%dT%H:%M"
+    page.get_by_test_id("range-from").fill((now - datetime.timedelta(minutes=3)).strftime(local))
+    page.get_by_test_id("range-to").fill((now + datetime.timedelta(minutes=1)).strftime(local))
+    page.get_by_test_id("range-load").click()
+    page.get_by_test_id("range-status").filter(has_text="with readings").wait_for()
+    page.wait_for_function(
+        "() => Number(document.querySelector('[data-testid=chart-humidity]').dataset.bands) > 0"
+    )
+    screenshot(page, "dashboard-telemetry-history")
+    assert page.get_by_test_id("range-status").filter(has_text="light bands").count() == 1
+
+    # the alarm history: the shared app's cpu_warning, open since the start; the shutdowns
+    history = page.get_by_test_id("alarm-history")
+    cpu = history.locator("[data-testid=history-alarm][data-rule=cpu_warning]").first
+    cpu.filter(has_text="still active").wait_for()
+    assert re.match(r"\d\d:\d\d:\d\d", cpu.locator("td").first.inner_text())
+    with httpx.Client(base_url=base, timeout=60) as client:
+        headers = login(client, "support", "support-password")
+        sent = client.get("/api/alarms/shutdowns", headers=headers)
+    page.get_by_test_id("shutdowns-status").filter(has_text=re.compile("none|SHUTDOWN")).wait_for()
+    assert page.get_by_test_id("shutdown").count() == len(sent.json())
+    assert page.locator("[data-control]").count() == 0
 
     page.set_viewport_size(PHONE)
     page.locator("[data-range='live']").click()
@@ -114,3 +148,15 @@ def test_an_alarm_appears_and_an_operator_acknowledges_it(
     client.put("/api/sim/controller", headers=headers, json={"rh_pct": 35})
     gone = page.locator("[data-testid=alarm][data-rule=rh_warning]")
     gone.wait_for(state="detached", timeout=30_000)
+    # ... and stays in the history: when it was raised, how long it lasted, who saw it
+    past = page.locator("[data-testid=history-alarm][data-rule=rh_warning]").first
+    past.filter(has_text="cleared after").wait_for()
+    text = past.inner_text()
+    assert "✓ operator at" in text and "humidity" in text.lower(), text
+    past.scroll_into_view_if_needed()
+    screenshot(page, "dashboard-telemetry-alarm-history")
+    # the last hour's 6 s buckets: the humid spell's rise and fall as bands around the means
+    page.locator("[data-range='1h']").click()
+    page.get_by_test_id("range-status").filter(has_text="light bands").wait_for()
+    page.get_by_test_id("chart-humidity").scroll_into_view_if_needed()
+    screenshot(page, "dashboard-telemetry-bands")

@@ -1,9 +1,10 @@
-// One uPlot chart of some channels with the alarm thresholds drawn as dashed, labelled lines.
-// The time axis is in local time (uPlot's default); a null reading leaves a gap.
+// One uPlot chart of some channels with the alarm thresholds drawn as dashed, labelled lines, and
+// for stored history each bucket's min-max as a light band under its mean line. The time axis is
+// in local time (uPlot's default); a null reading leaves a gap.
 import uPlot from "uplot";
 import "uplot/dist/uPlot.min.css";
 import { h } from "../dom";
-import { yRange, type Channel, type Columns, type Threshold } from "./data";
+import { bandRuns, yRange, type Bands, type Channel, type Columns, type Threshold } from "./data";
 
 const LEVEL_COLOUR = { warning: "#e3a21a", critical: "#f0483e" } as const;
 
@@ -17,7 +18,8 @@ export function clock(t: number, incrS: number): string {
 
 export interface Chart {
   element: HTMLElement;
-  setData: (columns: Columns) => void;
+  /** The lines (means, or live readings) and, for history, each bucket's min-max band. */
+  setData: (columns: Columns, bands?: Bands | null) => void;
   setThresholds: (lines: Threshold[]) => void;
   resize: () => void;
   destroy: () => void;
@@ -28,6 +30,42 @@ export function chart(testId: string, title: string, unit: string, channels: rea
   const element = h("figure", { class: "tel-chart panel", "data-testid": testId, "data-points": 0 }, h("h2", {}, title), holder);
   let lines: Threshold[] = [];
   let data: Columns = [[], ...channels.map(() => [])];
+  let bands: Bands | null = null;
+
+  /** Each channel's band, filled in its colour, light, under the lines (the `drawAxes` hook
+   * runs after the axes and before the series). */
+  const drawBands = (u: uPlot) => {
+    if (!bands) return;
+    const { ctx } = u;
+    const { left, top, width, height } = u.bbox;
+    ctx.save();
+    ctx.beginPath();
+    ctx.rect(left, top, width, height);
+    ctx.clip();
+    const barPx = 2 * devicePixelRatio;
+    channels.forEach((c, i) => {
+      const runs = bandRuns(data[0], bands?.min[i] ?? [], bands?.max[i] ?? []);
+      ctx.fillStyle = `${c.colour}40`;
+      for (const run of runs) {
+        const x = (t: number) => u.valToPos(t, "x", true);
+        const y = (v: number) => u.valToPos(v, "y", true);
+        ctx.beginPath();
+        if (run.length === 1) {
+          const [t, lo, hi] = run[0] as [number, number, number];
+          ctx.rect(x(t) - barPx, y(hi), 2 * barPx, Math.max(1, y(lo) - y(hi)));
+        } else {
+          run.forEach(([t, , hi], k) => (k ? ctx.lineTo(x(t), y(hi)) : ctx.moveTo(x(t), y(hi))));
+          for (let k = run.length - 1; k >= 0; k--) {
+            const [t, lo] = run[k] as [number, number, number];
+            ctx.lineTo(x(t), y(lo));
+          }
+          ctx.closePath();
+        }
+        ctx.fill();
+      }
+    });
+    ctx.restore();
+  };
 
   const drawThresholds = (u: uPlot) => {
     const { ctx } = u;
@@ -69,7 +107,7 @@ export function chart(testId: string, title: string, unit: string, channels: rea
       ...size(),
       scales: {
         x: { time: true },
-        y: { range: (u) => yRange(u.data.slice(1) as (number | null)[][], lines) },
+        y: { range: (u) => yRange([...(u.data.slice(1) as (number | null)[][]), ...(bands ? [...bands.min, ...bands.max] : [])], lines) },
       },
       axes: [{ ...axis, space: 90, values: (_u: uPlot, splits: number[], _i: number, _space: number, incr: number) => splits.map((s) => clock(s, incr)) }, { ...axis, label: unit, labelFont: "bold 14px system-ui, sans-serif", size: 60 }],
       series: [
@@ -83,7 +121,7 @@ export function chart(testId: string, title: string, unit: string, channels: rea
         })),
       ],
       legend: { live: true },
-      hooks: { draw: [drawThresholds] },
+      hooks: { drawAxes: [drawBands], draw: [drawThresholds] },
     },
     data as uPlot.AlignedData,
     holder,
@@ -91,9 +129,11 @@ export function chart(testId: string, title: string, unit: string, channels: rea
 
   return {
     element,
-    setData: (columns) => {
+    setData: (columns, next = null) => {
       data = columns;
+      bands = next;
       element.dataset.points = String(columns[0].length);
+      element.dataset.bands = String(next ? next.min.reduce((n, column) => n + column.filter((v) => v !== null).length, 0) : 0);
       plot.setData(columns as uPlot.AlignedData);
     },
     setThresholds: (next) => {

@@ -1,8 +1,8 @@
 import { describe, expect, it } from "vitest";
 import type { AlarmPublic } from "../api/types";
 import {
-  alarmRows, customRange, historyColumns, HUMIDITY, LiveWindow, rangeOf, TEMPERATURES, thresholds, yRange,
-  type Rule, type SeriesPublic,
+  alarmEnd, alarmRows, bandRuns, customRange, historyBands, historyColumns, HUMIDITY, LiveWindow, rangeOf, shutdownText,
+  spanText, TEMPERATURES, thresholds, yRange, type Rule, type SeriesPublic,
 } from "./data";
 
 function rule(extra: Partial<Rule>): Rule {
@@ -83,5 +83,38 @@ describe("time ranges and the alarm list", () => {
     const open = [alarm(1, "2026-12-15T01:00:00Z"), alarm(3, "2026-12-15T01:10:00Z", { acknowledged_by: "op" })];
     const unacknowledged = [alarm(2, "2026-12-15T01:05:00Z", { cleared_at: "2026-12-15T01:06:00Z" }), alarm(1, "2026-12-15T01:00:00Z")];
     expect(alarmRows(open, unacknowledged).map((a) => a.id)).toEqual([3, 2, 1]);
+  });
+});
+
+describe("min/max bands, the alarm history and shutdowns", () => {
+  it("gives each bucket's lowest and highest reading on the means' time axis", () => {
+    const s = (channel: string, time: number[], min: number[], max: number[]): SeriesPublic =>
+      ({ channel, unit: "C", bucket_s: 6, time, min, max, mean: min.map((m, k) => (m + (max[k] as number)) / 2), count: min.map(() => 3) });
+    const history = [s("cpu_c", [0, 6, 18], [39, 40, 42], [41, 43, 44]), s("air_c", [6, 12], [19, 20], [21, 22])];
+    const bands = historyBands(history, TEMPERATURES);
+    expect(historyColumns(history, TEMPERATURES)[0]).toEqual([0, 6, 12, 18]);
+    expect(bands.min[0]).toEqual([39, 40, null, 42]);
+    expect(bands.max[0]).toEqual([41, 43, null, 44]);
+    expect(bands.max[3]).toEqual([null, 21, 22, null]);
+    expect(bands.min[1]).toEqual([null, null, null, null]);
+  });
+
+  it("cuts a band at a bucket without readings", () => {
+    expect(bandRuns([0, 6, 12, 18, 24], [39, 40, null, 42, 41], [41, 43, null, 44, 40])).toEqual([
+      [[0, 39, 41], [6, 40, 43]],
+      [[18, 42, 44], [24, 40, 41]],
+    ]);
+    expect(bandRuns([0, 6], [null, null], [null, null])).toEqual([]);
+  });
+
+  it("says how long an alarm lasted and what a shutdown did", () => {
+    expect(spanText("2026-12-15T01:00:00Z", "2026-12-15T01:00:12Z")).toBe("12 s");
+    expect(spanText("2026-12-15T01:00:00Z", "2026-12-15T01:03:05Z")).toBe("3 min 05 s");
+    expect(spanText("2026-12-15T01:00:00Z", "2026-12-15T03:04:00Z")).toBe("2 h 04 min");
+    expect(alarmEnd(alarm(1, "2026-12-15T01:00:00Z"))).toBe("still active");
+    expect(alarmEnd(alarm(1, "2026-12-15T01:00:00Z", { cleared_at: "2026-12-15T01:00:40Z" }))).toBe("cleared after 40 s");
+    expect(shutdownText({ at: "2026-12-15T01:00:00Z", rule: "cpu_critical", sent: true, detail: "" })).toBe("SHUTDOWN sent (cpu_critical)");
+    expect(shutdownText({ at: "2026-12-15T01:00:00Z", rule: "cpu_critical", sent: false, detail: "the controller was in SHUTDOWN already" }))
+      .toBe("SHUTDOWN not sent (cpu_critical): the controller was in SHUTDOWN already");
   });
 });

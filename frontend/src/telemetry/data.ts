@@ -7,6 +7,7 @@ type Schemas = components["schemas"];
 export type Rule = Schemas["Rule"];
 export type HistoryPublic = Schemas["HistoryPublic"];
 export type SeriesPublic = Schemas["SeriesPublic"];
+export type ShutdownPublic = Schemas["ShutdownPublic"];
 
 export interface Channel {
   id: "cpu_c" | "ssd_c" | "bat_c" | "air_c" | "rh_pct";
@@ -79,21 +80,60 @@ export class LiveWindow {
   }
 }
 
-/** The stored buckets of `channels` on one time axis (the union of the buckets' starts): means. */
-export function historyColumns(history: readonly SeriesPublic[], channels: readonly Channel[]): Columns {
+type Bucketed = "mean" | "min" | "max";
+
+/** The bucket starts of `channels` (the union over their series), and each channel's `field`
+ * on that axis (null where the channel has no bucket). */
+function aligned(history: readonly SeriesPublic[], channels: readonly Channel[], fields: readonly Bucketed[]): [number[], (number | null)[][][]] {
   const byChannel = new Map(history.map((s) => [s.channel, s]));
   const times = [...new Set(history.filter((s) => channels.some((c) => c.id === s.channel)).flatMap((s) => s.time))]
     .sort((a, b) => a - b);
   const index = new Map(times.map((t, k) => [t, k]));
-  const series = channels.map((c) => {
-    const column: (number | null)[] = times.map(() => null);
-    const s = byChannel.get(c.id);
-    s?.time.forEach((t, k) => {
-      column[index.get(t) as number] = s.mean[k] ?? null;
-    });
-    return column;
+  const columns = fields.map((field) =>
+    channels.map((c) => {
+      const column: (number | null)[] = times.map(() => null);
+      const s = byChannel.get(c.id);
+      s?.time.forEach((t, k) => {
+        column[index.get(t) as number] = s[field][k] ?? null;
+      });
+      return column;
+    }),
+  );
+  return [times, columns];
+}
+
+/** The stored buckets of `channels` on one time axis (the union of the buckets' starts): means. */
+export function historyColumns(history: readonly SeriesPublic[], channels: readonly Channel[]): Columns {
+  const [times, [means]] = aligned(history, channels, ["mean"]);
+  return [times, ...(means as (number | null)[][])];
+}
+
+/** The lowest and highest reading of each bucket, per channel, on `historyColumns`' time axis. */
+export interface Bands {
+  min: (number | null)[][];
+  max: (number | null)[][];
+}
+
+export function historyBands(history: readonly SeriesPublic[], channels: readonly Channel[]): Bands {
+  const [, [min, max]] = aligned(history, channels, ["min", "max"]);
+  return { min: min as (number | null)[][], max: max as (number | null)[][] };
+}
+
+/** The runs of a band without a gap, as `[t, low, high]` points (a bucket without a reading
+ * ends a run, so a gap stays a gap; a run of one bucket is drawn as a bar). */
+export function bandRuns(time: readonly number[], low: readonly (number | null)[], high: readonly (number | null)[]): [number, number, number][][] {
+  const runs: [number, number, number][][] = [];
+  let run: [number, number, number][] = [];
+  time.forEach((t, k) => {
+    const lo = low[k];
+    const hi = high[k];
+    if (lo === null || lo === undefined || hi === null || hi === undefined) {
+      if (run.length) runs.push(run);
+      run = [];
+    } else run.push([t, Math.min(lo, hi), Math.max(lo, hi)]);
   });
-  return [times, ...series];
+  if (run.length) runs.push(run);
+  return runs;
 }
 
 export interface Threshold {
@@ -160,4 +200,24 @@ export function localTime(iso: string | null | undefined, now: Date = new Date()
   if (Number.isNaN(d.getTime())) return "–";
   const time = d.toLocaleTimeString([], { hour: "2-digit", minute: "2-digit", second: "2-digit", hour12: false });
   return d.toDateString() === now.toDateString() ? time : `${d.toLocaleDateString()} ${time}`;
+}
+
+/** "12 s", "3 min 05 s", "2 h 04 min": how long from `fromIso` to `toIso`. */
+export function spanText(fromIso: string, toIso: string): string {
+  const s = Math.max(0, Math.round((Date.parse(toIso) - Date.parse(fromIso)) / 1000));
+  if (!Number.isFinite(s)) return "–";
+  if (s < 60) return `${s} s`;
+  if (s < 3600) return `${Math.floor(s / 60)} min ${String(s % 60).padStart(2, "0")} s`;
+  return `${Math.floor(s / 3600)} h ${String(Math.floor((s % 3600) / 60)).padStart(2, "0")} min`;
+}
+
+/** A line of the alarm history: how it ended ("cleared after 3 min 05 s", "still active"). */
+export function alarmEnd(a: AlarmPublic): string {
+  return a.cleared_at === null ? "still active" : `cleared after ${spanText(a.raised_at, a.cleared_at)}`;
+}
+
+/** A shutdown record in words: "SHUTDOWN sent (cpu_critical)" or "SHUTDOWN not sent (…): why". */
+export function shutdownText(s: ShutdownPublic): string {
+  const head = `SHUTDOWN ${s.sent ? "sent" : "not sent"} (${s.rule})`;
+  return s.detail ? `${head}: ${s.detail}` : head;
 }

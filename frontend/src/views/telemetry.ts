@@ -1,7 +1,8 @@
 // The Telemetry view: the canister's temperatures (one chart, °C) and humidity (another, %RH),
 // live from `WS /api/ws/telemetry` over the last 10 minutes or stored history by time range
 // (`GET /api/telemetry` buckets), the alarm thresholds drawn on them, the current readings in
-// large type, and the alarms with Acknowledge for operator and admin (docs/frontend.md).
+// large type, the alarms with Acknowledge for operator and admin, the alarm history and the
+// SHUTDOWNs sent (docs/frontend.md).
 import { ApiError } from "../api/errors";
 import { stateLabel } from "../api/link";
 import { LiveSocket } from "../api/socket";
@@ -9,8 +10,9 @@ import type { TelemetryMessage } from "../api/types";
 import { fmt, h, replace } from "../dom";
 import { alarmsPanel } from "../telemetry/alarms-panel";
 import { chart } from "../telemetry/chart";
+import { historyPanel } from "../telemetry/history-panel";
 import {
-  customRange, historyColumns, HUMIDITY, LiveWindow, localTime, rangeOf, TEMPERATURES, thresholds,
+  customRange, historyBands, historyColumns, HUMIDITY, LiveWindow, localTime, rangeOf, TEMPERATURES, thresholds,
   type Channel, type RangePreset, type Rule, type SeriesPublic,
 } from "../telemetry/data";
 import "../telemetry/telemetry.css";
@@ -26,6 +28,7 @@ export const telemetryView: View = {
     const temperatures = chart("chart-temperatures", "Temperatures (°C)", "°C", TEMPERATURES);
     const humidity = chart("chart-humidity", "Humidity (%RH)", "%RH", HUMIDITY);
     const alarms = alarmsPanel(context);
+    const past = historyPanel(context);
     const link = h("span", { class: "pill big offline", "data-testid": "telemetry-link" }, "offline");
     const readings = h("div", { class: "tel-readings", "data-testid": "readings" },
       ...ALL.map((c) => h("div", { class: "stat" }, h("span", { class: "stat-label" }, c.label), h("span", { class: "big tel-value", "data-channel": c.id }, "–"))));
@@ -51,6 +54,7 @@ export const telemetryView: View = {
       h("div", { class: "panel tel-range" }, picker, custom, rangeStatus),
       h("div", { class: "tel-charts" }, temperatures.element, humidity.element),
       alarms.element,
+      past.element,
     ));
 
     // thresholds from the rules in force
@@ -62,6 +66,7 @@ export const telemetryView: View = {
       })
       .catch((e: unknown) => replace(rangeStatus, h("span", { class: "bad" }, `alarm rules not read: ${e instanceof ApiError ? e.message : String(e)}`)));
     alarms.refresh();
+    past.refresh();
 
     // live: seeded with the stored last 10 minutes, then every sample of the stream
     let live = { t: new LiveWindow(TEMPERATURES, LIVE_WINDOW_S), rh: new LiveWindow(HUMIDITY, LIVE_WINDOW_S) };
@@ -102,12 +107,12 @@ export const telemetryView: View = {
       history(start, end, 600)
         .then((series) => {
           if (mine !== generation) return;
-          temperatures.setData(historyColumns(series, TEMPERATURES));
-          humidity.setData(historyColumns(series, HUMIDITY));
+          temperatures.setData(historyColumns(series, TEMPERATURES), historyBands(series, TEMPERATURES));
+          humidity.setData(historyColumns(series, HUMIDITY), historyBands(series, HUMIDITY));
           const bucket = series[0]?.bucket_s ?? (end - start) / 600;
           const stored = series.reduce((n, s) => Math.max(n, s.time.length), 0);
           replace(rangeStatus, `history ${localTime(new Date(start * 1000).toISOString())} – ${localTime(new Date(end * 1000).toISOString())} (local time): ` +
-            (stored ? `means of ${fmt(bucket, bucket < 10 ? 1 : 0, "s")} buckets, ${stored} with readings; gaps: no readings stored` : "no readings stored in this range"));
+            (stored ? `means of ${fmt(bucket, bucket < 10 ? 1 : 0, "s")} buckets (lines), their lowest to highest reading (light bands), ${stored} with readings; gaps: no readings stored` : "no readings stored in this range"));
         })
         .catch((e: unknown) => replace(rangeStatus, h("span", { class: "bad" }, `history not read: ${e instanceof ApiError ? e.message : String(e)}`)));
     };
@@ -160,7 +165,10 @@ export const telemetryView: View = {
           live.t.push(message.sample);
           live.rh.push(message.sample);
           dirty = true;
-        } else if (message.type === "alarm" || message.type === "hello") alarms.refresh();
+        } else if (message.type === "alarm" || message.type === "hello") {
+          alarms.refresh();
+          past.refresh();
+        } else if (message.type === "shutdown") past.refresh();
       },
       onRefused: () => void context.api.me().catch(() => undefined),
     });
