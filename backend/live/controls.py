@@ -3,9 +3,9 @@
 - ``change_settings``: a partial change (``{"matcher": {"algorithm": "bm"}}``) merged into the
   current ``LiveSettings`` and validated as a whole (types strictly, as JSON has them, then each
   section's own checks), so a bad value changes nothing and is reported with its field.
-- ``measure_latest``: the range at a pixel of the raw left image of the newest camera pair, with
-  the calibration the pipeline uses, by ``backend.stereo.measure.measure_pixel`` (the code of
-  ``vergecal measure``).
+- ``measure_latest``: the range at a pixel of the left image of the newest camera pair (raw, or
+  rectified: the frame of the live view's images and disparity), with the calibration the
+  pipeline uses, by ``backend.stereo.measure.measure_pixel`` (the code of ``vergecal measure``).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from backend.live.pipeline import LivePipeline
 from backend.live.rectify_stage import scaled_model
 from backend.live.settings import SECTIONS, LiveSettings
 from backend.rig.schemas import CalibrationPublic
-from backend.stereo.measure import DEFAULT_WINDOW, Measurement, measure_pixel
+from backend.stereo.measure import DEFAULT_WINDOW, Frame, Measurement, measure_pixel
 
 _SETTINGS = TypeAdapter(LiveSettings)
 
@@ -126,13 +126,16 @@ class NoCalibrationError(RuntimeError):
 
 
 class MeasurementPublic(BaseModel):
-    """The range at a pixel of the raw left image (``vergecal measure --json`` plus provenance).
+    """The range at a pixel of the left image (``vergecal measure --json`` plus provenance).
 
-    Lengths in metres, in the left camera frame; ``*_sigma_*`` are 1-sigma uncertainties (the
-    window's disparity spread and a 0.25 px matching floor); ``low_support``: fewer than half the
-    window's pixels have a disparity (an edge, occlusion, no texture): doubt the range.
+    ``pixel`` is the raw left image's, ``rectified_pixel`` the rectified one's (``frame`` says
+    which one was asked for; the other is where it maps). Lengths in metres, in the left camera
+    frame; ``*_sigma_*`` are 1-sigma uncertainties (the window's disparity spread and a 0.25 px
+    matching floor); ``low_support``: fewer than half the window's pixels have a disparity (an
+    edge, occlusion, no texture): doubt the range.
     """
 
+    frame: Frame
     pixel: list[float]
     rectified_pixel: list[float]
     disparity_px: float
@@ -162,16 +165,19 @@ def measure_latest(
     y: float,
     *,
     window: int = DEFAULT_WINDOW,
+    frame: Frame = "raw",
 ) -> MeasurementPublic:
-    """Measure pixel (x, y) of the raw left image of ``pair`` with the pipeline's calibration.
+    """Measure pixel (x, y) of the left image of ``pair`` with the pipeline's calibration.
 
     Args:
         pipeline: the running pipeline (its newest result says which calibration is in use;
             its matcher settings give the working range and the SGBM settings).
         pair: the newest ``FramePair`` of the cameras (raw images), or None.
-        x: column of the raw left image, pixels.
-        y: row of the raw left image, pixels.
+        x: column of the left image, pixels.
+        y: row of the left image, pixels.
         window: side of the window of disparities, odd.
+        frame: ``"raw"``: (x, y) of the raw left image; ``"rectified"``: of the rectified left
+            image the pipeline shows (the model scaled to the frames, as the pipeline scales it).
 
     Raises:
         NotReadyError: no pair, or no processed result yet.
@@ -206,9 +212,11 @@ def measure_latest(
         window=window,
         range_m=matcher.range_m,
         settings=matcher.sgbm(),
+        frame=frame,
     )
     return MeasurementPublic.model_validate(
         {
+            "frame": frame,
             **measurement.to_dict(),
             "seq": int(pair.seq),
             "t_left": float(pair.t_left),

@@ -1,6 +1,7 @@
 """Range to one pixel of a raw stereo pair, with its 1-sigma uncertainty.
 
-The pixel of the raw left image is mapped into the rectified left image, the median of the valid
+The pixel of the raw left image is mapped into the rectified left image (a pixel of the rectified
+image, ``frame="rectified"``, is taken as it is), the median of the valid
 SGBM disparities in a small window around it gives ``d``, and the matched pair of rectified pixels
 is triangulated (``backend.stereo.triangulate``: ``Z = f B / d`` for a pinhole model, the exact
 refracted rays for a model with flat ports). The uncertainty combines the window's disparity
@@ -12,12 +13,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal, get_args
 
+import cv2
 import numpy as np
 
 from backend.stereo.disparity import DisparitySearch, SgbmSettings, rectified_disparity
 from backend.stereo.model import StereoModel
-from backend.stereo.rectify import rectification
+from backend.stereo.rectify import Rectification, rectification
 from backend.stereo.triangulate import triangulate_rectified
 
 MATCHING_FLOOR_PX = 0.25
@@ -31,6 +34,10 @@ LOW_SUPPORT_FRACTION = 0.5
 
 DEFAULT_WINDOW = 5
 DEFAULT_RANGE_M = (0.5, 10.0)
+
+Frame = Literal["raw", "rectified"]
+"""Which left image a measured pixel belongs to: the camera's raw one, or the rectified one."""
+FRAMES: tuple[str, ...] = get_args(Frame)
 
 
 class MeasurementError(ValueError):
@@ -116,18 +123,21 @@ def measure_pixel(
     window: int = DEFAULT_WINDOW,
     range_m: tuple[float, float] = DEFAULT_RANGE_M,
     settings: SgbmSettings | None = None,
+    frame: Frame = "raw",
 ) -> Measurement:
-    """Measure the range to pixel (x, y) of the raw left image.
+    """Measure the range to pixel (x, y) of the raw (or the rectified) left image.
 
     Args:
         model: the stereo calibration.
         left: (h, w) or (h, w, 3) uint8 raw left image of the model's image size.
         right: the raw right image, same shape.
-        x: column of the raw left image, pixels (origin at the centre of the top-left pixel).
-        y: row of the raw left image, pixels.
+        x: column of the left image, pixels (origin at the centre of the top-left pixel).
+        y: row of the left image, pixels.
         window: side of the square window of disparities around the pixel, odd, >= 1.
         range_m: (Z_min, Z_max) working depths, metres; sets the disparity search range.
         settings: SGBM settings (default ``SgbmSettings()``).
+        frame: ``"raw"``: (x, y) is a pixel of the raw left image; ``"rectified"``: of the
+            rectified left image (the frame of the disparity map and the live view's images).
 
     Returns:
         The measurement, in the left camera frame.
@@ -141,7 +151,7 @@ def measure_pixel(
     except ValueError as exc:
         raise MeasurementError(str(exc)) from None
     return measure_in_disparity(
-        model, matched.disparity, x, y, window=window, search=matched.search
+        model, matched.disparity, x, y, window=window, search=matched.search, frame=frame
     )
 
 
@@ -153,27 +163,72 @@ def measure_in_disparity(
     *,
     window: int,
     search: DisparitySearch,
+    frame: Frame = "raw",
 ) -> Measurement:
-    """Measure pixel (x, y) of the raw left image in an already computed rectified disparity map.
+    """Measure pixel (x, y) of the raw (or rectified) left image in a rectified disparity map.
+
+    A raw pixel is rectified first (``Rectification.rectify_left_points``); a rectified pixel
+    is used as it is, and its raw pixel read from the left remap table. Both then enter the
+    same window median and triangulation at the rectified pixel.
 
     Args:
         model: the stereo calibration.
         disparity: (h, w) float32 rectified disparity, pixels, NaN invalid (``compute_disparity``).
-        x: column of the raw left image, pixels.
-        y: row of the raw left image, pixels.
+        x: column of the left image, pixels.
+        y: row of the left image, pixels.
         window: side of the square window, odd, >= 1.
         search: the disparity interval the map was searched with.
+        frame: ``"raw"`` or ``"rectified"``: which left image (x, y) is a pixel of.
 
     Returns:
         The measurement, in the left camera frame.
     """
     width, height = model.image_size
+    if frame not in FRAMES:
+        raise MeasurementError(f"frame must be one of {', '.join(FRAMES)}, got {frame!r}")
     if not (-0.5 <= x < width - 0.5 and -0.5 <= y < height - 0.5):
-        raise MeasurementError(f"pixel ({x:g}, {y:g}) is outside the {width}x{height} image")
+        raise MeasurementError(
+            f"pixel ({x:g}, {y:g}) is outside the {width}x{height} {frame} image"
+        )
     if window < 1 or window % 2 == 0:
         raise MeasurementError(f"the window must be an odd number of pixels >= 1, got {window}")
     rect = rectification(model)
-    xr, yr = rect.rectify_left_points(np.array([[x, y]]), model)[0]
+    if frame == "raw":
+        raw = (float(x), float(y))
+        xr, yr = (float(v) for v in rect.rectify_left_points(np.array([[x, y]]), model)[0])
+    else:
+        xr, yr = float(x), float(y)
+        raw = _raw_of_rectified(rect, xr, yr)
+        if not (-0.5 <= raw[0] < width - 0.5 and -0.5 <= raw[1] < height - 0.5):
+            raise MeasurementError(
+                f"rectified pixel ({x:g}, {y:g}) is in the black border: no raw left pixel "
+                "maps there"
+            )
+    return _measure_rectified(model, disparity, raw, (xr, yr), window=window, search=search)
+
+
+def _raw_of_rectified(rect: Rectification, xr: float, yr: float) -> tuple[float, float]:
+    """The raw left pixel that rectified pixel (xr, yr) samples (the remap table, bilinear)."""
+    at_x, at_y = np.array([[xr]], np.float32), np.array([[yr]], np.float32)
+    raw = [
+        float(cv2.remap(table, at_x, at_y, cv2.INTER_LINEAR, borderValue=-1.0)[0, 0])
+        for table in rect.map_left
+    ]
+    return raw[0], raw[1]
+
+
+def _measure_rectified(
+    model: StereoModel,
+    disparity: np.ndarray,
+    raw: tuple[float, float],
+    rectified: tuple[float, float],
+    *,
+    window: int,
+    search: DisparitySearch,
+) -> Measurement:
+    """The window median of the disparities around the rectified pixel, triangulated."""
+    x, y = raw
+    xr, yr = rectified
     col, row = round(xr), round(yr)
     half = window // 2
     rows = slice(max(row - half, 0), max(row + half + 1, 0))

@@ -29,7 +29,7 @@ from backend.live.pipeline import LivePipeline
 from backend.live.schemas import LiveStatusPublic
 from backend.live.settings import LiveSettings
 from backend.live.stream import DEFAULT_QUALITY, LiveStream, StreamOptions, stream_to
-from backend.stereo.measure import DEFAULT_WINDOW, MeasurementError
+from backend.stereo.measure import DEFAULT_WINDOW, Frame, MeasurementError
 
 router = APIRouter(prefix="/api/live", tags=["live"])
 ws_router = APIRouter(prefix="/api/ws", tags=["live"])
@@ -104,18 +104,25 @@ def live_measure(
     pipeline: PipelineDep,
     runtime: RuntimeDep,
     x: Annotated[
-        float, Query(description="column of the raw left image, pixels", allow_inf_nan=False)
+        float, Query(description="column of the left image (of frame), pixels", allow_inf_nan=False)
     ],
     y: Annotated[
-        float, Query(description="row of the raw left image, pixels", allow_inf_nan=False)
+        float, Query(description="row of the left image (of frame), pixels", allow_inf_nan=False)
     ],
     window: Annotated[int, Query(ge=1, le=51, description="window side, odd, pixels")] = (
         DEFAULT_WINDOW
     ),
+    frame: Annotated[
+        Frame,
+        Query(
+            description="raw: (x, y) of the raw left image; rectified: of the rectified left "
+            "image (the live stream's left image and disparity when a calibration is in use)"
+        ),
+    ] = "raw",
 ) -> MeasurementPublic:
-    """Range at a pixel of the newest raw left image, as ``vergecal measure`` computes it."""
+    """Range at a pixel of the newest left image (raw or rectified), as ``vergecal measure``."""
     try:
-        return measure_latest(pipeline, runtime.latest_pair(), x, y, window=window)
+        return measure_latest(pipeline, runtime.latest_pair(), x, y, window=window, frame=frame)
     except NotReadyError as exc:
         raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, str(exc)) from None
     except NoCalibrationError as exc:

@@ -34,6 +34,8 @@ PATIENCE_S = 120.0
 """How long to wait for the app to get somewhere (a hang guard, not a limit)."""
 
 RIG = {"medium": "water", "target": "scene", "image_scale": 0.25}
+RIG_SIZE = (323, 241)
+"""The simulated frames of ``RIG`` (1292x964 at quarter size), pixels."""
 
 
 @pytest.fixture(scope="module")
@@ -227,6 +229,55 @@ def test_measure_at_the_objects_gives_their_true_ranges(served: dict[str, Any]) 
         assert body["calibration"]["how"] == "exact"
     outside = client.get("/api/live/measure", params={"x": -50, "y": 10}, headers=headers)
     assert outside.status_code == 422 and "outside" in outside.json()["detail"]
+
+
+def test_measure_a_rectified_pixel(served: dict[str, Any]) -> None:
+    """``frame=rectified``: the pixel of the shown (rectified) left image or disparity, measured
+    there directly: each object within 3 % of the truth, as its raw pixel measures."""
+    client: httpx.Client = served["client"]
+    headers = served["roles"]["support"]
+    rig = SimRig(**RIG)
+    T_left_mount = invert(rig.T_cam_mount("left"))
+    deadline = time.monotonic() + PATIENCE_S
+    while client.get("/api/live/status", headers=headers).json()["last"] is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    for obj in rig.truth()["objects"]:
+        point = apply(T_left_mount, np.array(obj["position_m"])[None])
+        ((x, y),) = rig.project("left", point)
+        raw = client.get("/api/live/measure", params={"x": x, "y": y}, headers=headers).json()
+        xr, yr = raw["rectified_pixel"]
+        response = client.get(
+            "/api/live/measure", params={"x": xr, "y": yr, "frame": "rectified"}, headers=headers
+        )
+        assert response.status_code == 200, response.text
+        body = response.json()
+        assert body["frame"] == "rectified" and raw["frame"] == "raw"
+        assert body["rectified_pixel"] == [xr, yr]
+        assert body["pixel"] == pytest.approx([x, y], abs=0.05)
+        expected = near_surface_range(obj, point[0])
+        assert abs(body["range_m"] - expected) / expected < 0.03, (obj["name"], body)
+        # the newest pair may be another frame of the (static) scene: the same range within 1 %
+        assert body["range_m"] == pytest.approx(raw["range_m"], rel=0.01), obj["name"]
+    width, height = RIG_SIZE
+    for x, y in ((-1, 10), (width, 10), (10, height)):
+        outside = client.get(
+            "/api/live/measure", params={"x": x, "y": y, "frame": "rectified"}, headers=headers
+        )
+        assert outside.status_code == 422, outside.text
+        assert f"outside the {width}x{height} rectified image" in outside.json()["detail"]
+    # the left strip: the back wall there lies left of the right camera's view
+    unseen = client.get(
+        "/api/live/measure",
+        params={"x": 2, "y": height // 2, "frame": "rectified"},
+        headers=headers,
+    )
+    assert unseen.status_code == 422, unseen.text
+    assert "no valid disparity" in unseen.json()["detail"]
+    bad = client.get(
+        "/api/live/measure", params={"x": 9, "y": 9, "frame": "warped"}, headers=headers
+    )
+    assert bad.status_code == 422 and "raw" in bad.text
 
 
 def test_measure_without_a_calibration_or_a_pipeline(tmp_path: Path) -> None:

@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from backend.stereo import MeasurementError, measure_pixel, rectification
+from backend.stereo.disparity import rectified_disparity
+from backend.stereo.measure import DEFAULT_RANGE_M, measure_in_disparity
 from tests.backend.stereo.conftest import Scene
 
 pytestmark = pytest.mark.slow  # the session's scene takes ~8 s to render on 2 cores
@@ -78,6 +80,44 @@ def test_objects_at_their_true_ranges(scene: Scene) -> None:
         check(scene, obj, np.array(obj["position_m"]))
         depths.append(obj["z_m"])
     assert min(depths) < 1.2 and max(depths) > 3.0  # 1.125 .. 3.125 m
+
+
+def test_a_rectified_pixel_measures_as_the_raw_pixel_it_maps_from(scene: Scene) -> None:
+    """``frame="rectified"`` enters at the rectified pixel: the same range as its raw pixel."""
+    matched = rectified_disparity(scene.model, scene.left, scene.right, range_m=DEFAULT_RANGE_M)
+    for obj in scene.objects:
+        ((x, y),) = project(scene, "left", np.array(obj["position_m"])[None])
+        raw = measure_in_disparity(
+            scene.model, matched.disparity, x, y, window=5, search=matched.search
+        )
+        xr, yr = raw.rectified_pixel
+        rect = measure_in_disparity(
+            scene.model,
+            matched.disparity,
+            xr,
+            yr,
+            window=5,
+            search=matched.search,
+            frame="rectified",
+        )
+        assert rect.rectified_pixel == (xr, yr)
+        assert rect.pixel == pytest.approx((x, y), abs=0.05)  # read back from the remap table
+        assert (rect.range_m, rect.z_m, rect.disparity_px) == (
+            raw.range_m,
+            raw.z_m,
+            raw.disparity_px,
+        )
+        expected = near_surface_range(obj, np.array(obj["position_m"]))
+        assert abs(rect.range_m - expected) / expected < TOLERANCE, obj["name"]
+    height = scene.model.image_size[1]
+    for x, y in ((-1.0, 10.0), (10.0, height - 0.5)):
+        with pytest.raises(MeasurementError, match="outside the 646x482 rectified image"):
+            measure_pixel(scene.model, scene.left, scene.right, x, y, frame="rectified")
+    with pytest.raises(MeasurementError, match="no valid disparity"):
+        flat = np.full_like(scene.left, 128)
+        measure_pixel(scene.model, flat, flat, 300.0, 200.0, frame="rectified")
+    with pytest.raises(MeasurementError, match="frame must be one of raw, rectified"):
+        measure_pixel(scene.model, scene.left, scene.right, 9.0, 9.0, frame="warped")  # type: ignore[arg-type]
 
 
 BORDER_PX = 3
