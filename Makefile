@@ -78,7 +78,8 @@ pytest: setup frontend
 test: lint typecheck frontend-test firmware-test pytest
 
 screenshots: setup frontend
-	VERGECAL_SCREENSHOTS=docs/img $(BIN)/pytest -q tests/frontend/test_dashboard.py
+	VERGECAL_SCREENSHOTS=docs/img $(BIN)/pytest -q tests/frontend/test_dashboard.py \
+	  tests/frontend/test_view_*.py tests/frontend/test_story_browser.py
 
 bench: setup
 	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
