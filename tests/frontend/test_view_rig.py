@@ -1,6 +1,8 @@
 """The Rig view in headless Chromium against the session's app (conftest.py): an operator verges
 with the slider (sent on release only, the target shown before), steps each camera, stops a move
-and homes; auto-verge answers plainly; support sees readouts and no control; lab only STOP.
+and homes; auto-verge answers plainly; an operator sets each axis's soft limits (the slider's range
+follows; the server's refusal of limits that leave the target outside shows in one line); support
+sees readouts and no control; lab only STOP.
 """
 
 from __future__ import annotations
@@ -161,6 +163,72 @@ def test_an_operator_verges_with_the_slider_steps_stops_and_homes(
     screenshot(page, "dashboard-rig-operator-phone")
 
 
+def test_an_operator_sets_the_soft_limits_and_the_slider_follows(
+    page: Any, base: str, operator_api: tuple[httpx.Client, dict[str, str]]
+) -> None:
+    client, headers = operator_api
+    before = client.get("/api/rig/state", headers=headers).json()["limits"]
+    try:
+        open_rig(page, base, "operator", "operator-password")
+        slider = page.get_by_test_id("rig-slider")
+        low, high = before["L"]
+        assert page.get_by_test_id("rig-limit-L-min").input_value() == str(low)
+        assert page.get_by_test_id("rig-limit-L-max").input_value() == str(high)
+
+        # L to -4 .. 4, then R to -3 .. 5: the slider takes the overlap, -3 .. 4
+        page.get_by_test_id("rig-limit-L-min").fill("-4")
+        page.get_by_test_id("rig-limit-L-max").fill("4")
+        page.get_by_test_id("rig-limits-set-L").click()
+        page.get_by_test_id("rig-message").filter(
+            has_text="soft limits of L to −4 … +4 steps: accepted"
+        ).wait_for()
+        text_of(page, "rig-limits-L", "soft limits −4 … +4 steps")
+        page.get_by_test_id("rig-limit-R-min").fill("-3")
+        page.get_by_test_id("rig-limit-R-max").fill("5")
+        page.get_by_test_id("rig-limits-set-R").click()
+        text_of(page, "rig-limits-R", "soft limits −3 … +5 steps")
+        page.wait_for_function(
+            "() => { const s = document.querySelector('[data-testid=rig-slider]');"
+            " return s.min === '-3' && s.max === '4'; }"
+        )
+        state = client.get("/api/rig/state", headers=headers).json()
+        assert state["limits"] == {"L": [-4, 4], "R": [-3, 5]}
+
+        # checked in the page: a lower limit above 0 is never sent
+        page.get_by_test_id("rig-limit-L-min").fill("2")
+        page.get_by_test_id("rig-limits-set-L").click()
+        page.get_by_test_id("rig-message").filter(
+            has_text="soft limits of L: the lower limit must be 0 or below"
+        ).wait_for()
+        # refused by the server: L stands at +3, limits of -2 .. 2 would leave it outside
+        moved = client.post(
+            "/api/rig/goto", json={"axis": "L", "position": 3, "wait_s": 20}, headers=headers
+        )
+        assert moved.status_code == 200, moved.text
+        text_of(page, "rig-position-L", "+3")
+        page.get_by_test_id("rig-limit-L-min").fill("-2")
+        page.get_by_test_id("rig-limit-L-max").fill("2")
+        page.get_by_test_id("rig-limits-set-L").click()
+        refused = page.get_by_test_id("rig-message").filter(has_text="outside the new limits")
+        refused.wait_for()
+        line = refused.inner_text()
+        assert line.startswith("soft limits of L to −2 … +2 steps: the L target 3"), line
+        assert "error" in (refused.get_attribute("class") or "") and "\n" not in line
+        text_of(page, "rig-limits-L", "soft limits −4 … +4 steps")  # unchanged
+        assert slider.get_attribute("min") == "-3" and slider.get_attribute("max") == "4"
+        screenshot(page, "dashboard-rig-limits")
+    finally:
+        client.post("/api/rig/home", json={"wait_s": 20}, headers=headers)
+        for axis in ("L", "R"):
+            lo, hi = before[axis]
+            restored = client.post(
+                "/api/rig/limits",
+                json={"axis": axis, "min_steps": lo, "max_steps": hi},
+                headers=headers,
+            )
+            assert restored.status_code == 200, restored.text
+
+
 def test_support_sees_the_readouts_and_no_control(browser: Any, base: str) -> None:
     context = browser.new_context(viewport=PHONE)
     page = context.new_page()
@@ -184,3 +252,4 @@ def test_lab_staff_see_stop_but_cannot_move(page: Any, base: str) -> None:
     assert page.get_by_test_id("rig-slider").count() == 0
     assert page.get_by_test_id("rig-home").count() == 0
     assert page.get_by_test_id("rig-distance").count() == 0
+    assert page.get_by_test_id("rig-limit-L-min").count() == 0  # limits: operator and admin

@@ -4,7 +4,9 @@ import {
   autoVergeSummary,
   calibrationLine,
   convergenceDeg,
+  limitsText,
   parseDistance,
+  parseLimits,
   parseTable,
   pollDelay,
   signed,
@@ -128,5 +130,25 @@ describe("measured table", () => {
     expect(parseTable("0 1 2\n0 2")).toMatch(/^table line 2: give three numbers/);
     expect(parseTable("0.5 1 2")).toMatch(/line 1: .*whole number/);
     expect(parseTable("0 0 2")).toMatch(/line 1: .*more than 0 m/);
+  });
+});
+
+describe("soft limits", () => {
+  it("reads the typed limits as the route takes them, or says why not", () => {
+    expect(parseLimits("-4", "4")).toEqual({ min: -4, max: 4 });
+    expect(parseLimits("−3", "+5")).toEqual({ min: -3, max: 5 });
+    expect(parseLimits(" 0 ", "0")).toEqual({ min: 0, max: 0 });
+    expect(parseLimits("-64", "64")).toEqual({ min: -64, max: 64 });
+    expect(parseLimits("", "4")).toBe("give whole steps, e.g. −4 and +4");
+    expect(parseLimits("-2.5", "4")).toBe("give whole steps, e.g. −4 and +4");
+    expect(parseLimits("2", "4")).toBe("the lower limit must be 0 or below (− converges)");
+    expect(parseLimits("-4", "-1")).toBe("the upper limit must be 0 or above");
+    expect(parseLimits("-65", "4")).toBe("soft limits lie within ±64 steps");
+    expect(limitsText([-8, 8])).toBe("−8 … +8 steps");
+  });
+
+  it("lets the slider range follow the limits of both axes", () => {
+    expect(sliderRange({ L: [-4, 4], R: [-3, 5] })).toEqual([-3, 4]);
+    expect(sliderRange({ L: [0, 0], R: [-8, 8] })).toEqual([0, 0]);
   });
 });

@@ -179,3 +179,27 @@ export function parseTable(text: string): TableRow[] | null | string {
   }
   return rows.length ? rows : null;
 }
+
+/** The largest soft limit either way the controller takes (`LimitsRequest`: within ±64 steps). */
+export const MAX_LIMIT_STEPS = 64;
+
+/** "−8 … +8 steps": an axis's soft limits. */
+export function limitsText(limits: readonly [number, number]): string {
+  return `${signed(limits[0])} … ${signed(limits[1])} steps`;
+}
+
+/**
+ * The soft limits typed for an axis, checked as `POST /api/rig/limits` takes them (whole steps,
+ * lower ≤ 0 ≤ upper, within ±64), or the reason they are refused in the page. Whether they
+ * leave the axis's target outside is the server's to say (it reads a fresh STATUS first).
+ */
+export function parseLimits(lowText: string, highText: string): { min: number; max: number } | string {
+  const read = (text: string) => (/^\s*[-−+]?\d+\s*$/.test(text) ? Number(text.trim().replace("−", "-")) : NaN);
+  const min = read(lowText);
+  const max = read(highText);
+  if (!Number.isSafeInteger(min) || !Number.isSafeInteger(max)) return "give whole steps, e.g. −4 and +4";
+  if (min > 0) return "the lower limit must be 0 or below (− converges)";
+  if (max < 0) return "the upper limit must be 0 or above";
+  if (min < -MAX_LIMIT_STEPS || max > MAX_LIMIT_STEPS) return `soft limits lie within ±${MAX_LIMIT_STEPS} steps`;
+  return { min, max };
+}

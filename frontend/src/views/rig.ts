@@ -2,7 +2,8 @@
 // in steps, the commanded and estimated angles in degrees, the convergence, idle/moving, the soft
 // limits and the calibration in use; operator and admin also get the verge slider (sent on
 // release, its target shown while dragged), -/+ step buttons per camera, home and auto-verge to
-// a distance; the big STOP follows the top bar's (operator, lab, admin).
+// a distance, and the soft limits of each axis (the slider's range follows them); the big STOP
+// follows the top bar's (operator, lab, admin).
 import { ApiError } from "../api/errors";
 import type { CommandPublic, RigState } from "../api/types";
 import { fmt, h, replace } from "../dom";
@@ -12,7 +13,10 @@ import {
   AXIS_NAME,
   calibrationLine,
   DEFAULT_DEG_PER_STEP,
+  limitsText,
+  MAX_LIMIT_STEPS,
   parseDistance,
+  parseLimits,
   parseTable,
   pollDelay,
   signed,
@@ -45,13 +49,14 @@ export const rigView: View = {
     // --- readouts (every role)
     const statePill = h("span", { class: "pill big", "data-testid": "rig-state" }, "…");
     const controller = h("span", { class: "muted", "data-testid": "rig-controller" }, "");
-    const axisCards: Record<Axis, { element: HTMLElement; position: HTMLElement; target: HTMLElement; angle: HTMLElement; limits: HTMLElement; buttons: HTMLElement }> = {} as never;
+    const axisCards: Record<Axis, { element: HTMLElement; position: HTMLElement; target: HTMLElement; angle: HTMLElement; limits: HTMLElement; buttons: HTMLElement; tools: HTMLElement }> = {} as never;
     for (const axis of AXES) {
       const position = readout("position", `rig-position-${axis}`, "steps");
       const target = readout("target", `rig-target-${axis}`, "steps");
       const angle = readout("angle", `rig-angle-${axis}`, "°");
       const limits = h("p", { class: "muted rig-limits", "data-testid": `rig-limits-${axis}` }, "soft limits –");
       const buttons = h("div", { class: "rig-steps" });
+      const tools = h("div", { class: "rig-axis-tools" });
       axisCards[axis] = {
         element: h(
           "section",
@@ -60,12 +65,14 @@ export const rigView: View = {
           h("div", { class: "rig-readouts" }, position.element, target.element, angle.element),
           limits,
           buttons,
+          tools,
         ),
         position: position.value,
         target: target.value,
         angle: angle.value,
         limits,
         buttons,
+        tools,
       };
     }
     const commanded = readout("commanded", "rig-convergence", "°");
@@ -117,6 +124,8 @@ export const rigView: View = {
     };
 
     // --- controls (operator, admin)
+    const limitInputs: Partial<Record<Axis, [HTMLInputElement, HTMLInputElement]>> = {};
+    const limitEdits = new Set<Axis>(); // axes whose limit fields hold what the user typed
     const controlElements: (HTMLButtonElement | HTMLInputElement | HTMLTextAreaElement)[] = [];
     const slider = h("input", {
       type: "range", min: -8, max: 8, step: 1, value: 0, class: "rig-slider",
@@ -169,6 +178,36 @@ export const rigView: View = {
           controlElements.push(button);
           axisCards[axis].buttons.append(button);
         }
+      }
+      // soft limits of each axis: the current ones typed in, Set sends them (the server refuses
+      // limits that leave the axis's target outside, in one line)
+      for (const axis of AXES) {
+        const field = (bound: "min" | "max") =>
+          h("input", {
+            type: "number", step: 1, min: bound === "min" ? -MAX_LIMIT_STEPS : 0, max: bound === "min" ? 0 : MAX_LIMIT_STEPS,
+            class: "rig-limit-input", "data-testid": `rig-limit-${axis}-${bound}`, "aria-label": `${AXIS_NAME[axis]} ${bound === "min" ? "lower" : "upper"} soft limit, steps`,
+          });
+        const low = field("min");
+        const high = field("max");
+        const set = h("button", { type: "submit", class: "quiet", "data-control": "rig-limits", "data-testid": `rig-limits-set-${axis}` }, `Set ${axis} limits`);
+        const form = h("form", { class: "rig-limits-form", novalidate: true }, h("label", {}, "from ", low), h("label", {}, "to ", high), h("span", { class: "muted" }, "steps"), set);
+        for (const input of [low, high]) input.addEventListener("input", () => limitEdits.add(axis));
+        form.addEventListener("submit", (e) => {
+          e.preventDefault();
+          const limits = parseLimits(low.value, high.value);
+          if (typeof limits === "string") {
+            say(`soft limits of ${axis}: ${limits}`, "error");
+            return;
+          }
+          const label = `soft limits of ${axis} to ${limitsText([limits.min, limits.max])}`;
+          void send(label, () => context.api.post("/api/rig/limits", { axis, min_steps: limits.min, max_steps: limits.max })).then((answer) => {
+            if (answer) limitEdits.delete(axis);
+            if (latest) render(latest);
+          });
+        });
+        controlElements.push(low, high, set);
+        limitInputs[axis] = [low, high];
+        axisCards[axis].tools.append(h("p", { class: "rig-label" }, "soft limits (− converges)"), form);
       }
       const home = h("button", { type: "button", class: "primary", "data-control": "rig-home", "data-testid": "rig-home" }, "Home (0 / 0)");
       home.addEventListener("click", () => void send("home", () => context.api.post("/api/rig/home", { wait_s: 0 })));
@@ -303,7 +342,12 @@ export const rigView: View = {
         card.position.textContent = signed(s.positions[axis]);
         card.target.textContent = signed(s.targets[axis]);
         card.angle.textContent = signed(s.angles.commanded_deg[axis], 2);
-        card.limits.textContent = s.limits ? `soft limits ${signed(s.limits[axis][0])} … ${signed(s.limits[axis][1])} steps` : "soft limits not read yet";
+        card.limits.textContent = s.limits ? `soft limits ${limitsText(s.limits[axis])}` : "soft limits not read yet";
+        const inputs = limitInputs[axis];
+        if (inputs && s.limits && !limitEdits.has(axis) && !inputs.includes(document.activeElement as HTMLInputElement)) {
+          inputs[0].value = String(s.limits[axis][0]);
+          inputs[1].value = String(s.limits[axis][1]);
+        }
         card.element.classList.toggle("moving", s.positions[axis] !== s.targets[axis]);
       }
       commanded.value.textContent = fmt(s.angles.commanded_convergence_deg, 2);
