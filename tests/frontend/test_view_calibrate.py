@@ -1,5 +1,7 @@
 """The Calibrate wizard in headless Chromium: an operator goes from the board's setup through a
-chessboard capture and the stereo job to a draft version; support sees the session read-only.
+chessboard capture and the stereo job to a draft version, sees its rectified preview, marks a
+view and calibrates again without it (the second version's RMS beside the first's, its parent the
+first); support sees the session read-only.
 
 The shared app's camera shows the water tank (no chessboard), so this module starts its own app
 on the simulated rig's chessboard in air (a new board pose every pair, so each grab is a new view).
@@ -27,7 +29,7 @@ from tests.frontend.pages import log_in
 pytestmark = pytest.mark.slow
 
 CAMERAS = "sim://?target=chessboard&medium=air&scale=0.5&fps=5&view_every=1"
-KEEP = 4
+KEEP = 5
 
 
 def _snapshot(folder: Path) -> Path:
@@ -167,4 +169,57 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     assert page.get_by_role("link", name="see it in Calibrations").get_attribute("href") == (
         "#/calibrations"
     )
+    _preview_loads(page)
+
+    # mark a view the solve kept (the rejected ones are marked already) and calibrate again
+    again = page.locator("[data-control=cal-again-without]")
+    marked = page.locator("[data-testid=cal-views] .cal-view[aria-checked=true]").count()
+    name = page.locator(
+        "[data-testid=cal-views] .cal-view[aria-checked=false]"
+    ).first.get_attribute("data-view")
+    view = page.locator(f"[data-testid=cal-views] .cal-view[data-view='{name}']")
+    view.click()
+    assert view.get_attribute("aria-checked") == "true"
+    assert again.inner_text() == f"Calibrate again without {marked + 1} view" + (
+        "s" if marked else ""
+    )
+    again.click()
+    page.get_by_test_id("cal-rms-before").filter(has_text=f"{rms_px:.3f} px").wait_for(
+        timeout=120_000
+    )
+    second = re.search(r"draft version (\d+)", page.get_by_test_id("cal-version").inner_text())
+    assert second and second.group(1) != found.group(1)
+    rms2_px = float(page.get_by_test_id("cal-rms").inner_text().split()[0])
+    assert 0 < rms2_px < 2
+    again_version = client.get(f"/api/versions/{second.group(1)}", headers=roles["lab"]).json()
+    assert again_version["parent"] == int(found.group(1))
+    assert name in again_version["metrics"]["views_excluded"]
+    assert again_version["metrics"]["rms_px"] == pytest.approx(rms2_px, abs=0.001)
+    left_out = page.locator(f"[data-testid=cal-views] .cal-view[data-view='{name}']")
+    assert left_out.get_attribute("aria-checked") == "true" and "by hand" in left_out.inner_text()
+    _preview_loads(page)
+    page.locator("[data-control=cal-preview-next]").click()
+    _preview_loads(page)
+    page.evaluate("window.scrollTo(0, 0)")
+    screenshot(page, "dashboard-calibrate-again")
+    page.get_by_test_id("cal-preview").scroll_into_view_if_needed()
+    screenshot(page, "dashboard-calibrate-preview")
+    page.set_viewport_size(PHONE)
+    page.get_by_test_id("cal-compare").scroll_into_view_if_needed()
+    screenshot(page, "dashboard-calibrate-again-phone")
     page.set_viewport_size(DESKTOP)
+
+
+def _preview_loads(page: Any) -> None:
+    """The rectified preview's image decodes and its line says how well the rows agree."""
+    rows = page.get_by_test_id("cal-preview-rows")
+    rows.filter(has_text=re.compile(r"rows agree to|not seen whole|preview:")).wait_for(
+        timeout=60_000
+    )
+    text = rows.inner_text()
+    found = re.search(r"rows agree to (\d+\.\d+) px", text)
+    assert found, text
+    assert float(found.group(1)) < 1.0, text
+    page.wait_for_function(
+        "() => document.querySelector('[data-testid=cal-preview-image]')?.naturalWidth > 600"
+    )

@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { barWidth, coverageAdvice, parseBoard, percent, rangeAt, readResults, timeLeft } from "./logic";
+import { againBody, againLabel, barWidth, coverageAdvice, initialMarks, parseBoard, percent, rangeAt, readResults, rowsLine, timeLeft } from "./logic";
 
 describe("calibrate logic", () => {
   it("parses boards", () => {
@@ -51,7 +51,43 @@ describe("calibrate logic", () => {
     expect(r.rejectedOnly).toEqual([]);
   });
   it("reads empty metrics", () => {
-    expect(readResults(null)).toEqual({ rms_px: null, views: [], rejectedOnly: [], range: [] });
+    expect(readResults(null)).toEqual({ rms_px: null, views: [], rejectedOnly: [], excluded: [], range: [] });
     expect(readResults({ per_view_rms_px: { a: "x" } }).views).toEqual([]);
+  });
+  it("marks the rejected and hand-excluded views, and builds the job that leaves them out", () => {
+    const r = readResults(
+      { rms_px: 0.3, per_view_rms_px: { "0000": 0.3, "0002": 0.2 }, views_rejected: ["0001", "0009"], views_excluded: ["0004"] },
+      { rejections: [{ name: "0001", rms_px: 2.5, threshold_px: 1.0 }] },
+    );
+    expect(r.excluded).toEqual(["0004"]);
+    const marks = initialMarks(r);
+    expect([...marks].sort()).toEqual(["0001", "0004", "0009"]);
+    expect(againLabel(1)).toBe("Calibrate again without 1 view");
+    expect(againLabel(3)).toBe("Calibrate again without 3 views");
+    marks.add("0000");
+    const inputs = { dataset: 7, cols: 9, rows: 6, square_m: 0.034, medium: "air", verge_steps: 0, rig: "tank", subpix_window: 5 };
+    expect(againBody(inputs, { id: 12, dataset: 15, rig: "tank" }, marks)).toEqual({
+      kind: "stereo",
+      dataset: 15,
+      board: "9x6",
+      square_m: 0.034,
+      medium: "air",
+      verge_steps: 0,
+      rig: "tank",
+      exclude_views: ["0000", "0001", "0004", "0009"],
+      parent: 12,
+    });
+    expect(againBody({ ...inputs, verge_steps: null }, { id: 12 }, [])?.dataset).toBe(7);
+    expect(againBody({ intrinsics: 3 }, { id: 12 }, [])).toBeNull();
+  });
+  it("says how well the rectified rows agree", () => {
+    const headers = (values: Record<string, string>) => ({ get: (name: string) => values[name] ?? null });
+    expect(rowsLine(headers({ "X-Rows-Rms-Px": "0.2134", "X-Rows-Max-Px": "0.61", "X-Rows-Corners": "54" }))).toEqual({
+      text: "rows agree to 0.21 px (RMS over 54 corners, largest 0.61 px)",
+      tone: "ok",
+    });
+    expect(rowsLine(headers({ "X-Rows-Rms-Px": "0.8" })).tone).toBe("warn");
+    expect(rowsLine(headers({ "X-Rows-Rms-Px": "2.5" })).tone).toBe("bad");
+    expect(rowsLine(headers({})).text).toMatch(/not seen whole/);
   });
 });

@@ -59,6 +59,8 @@ export interface Results {
   views: ViewError[];
   /** Views left out as outliers that have no error of their own in `views`. */
   rejectedOnly: string[];
+  /** Views left out by hand (`views_excluded`: "Calibrate again without N views"). */
+  excluded: string[];
   range: RangeError[];
 }
 
@@ -93,7 +95,8 @@ export function readResults(metrics: unknown, parameters?: unknown): Results {
   const range = rows
     .map((r) => ({ distance_m: num(r.distance_m), sigma_m: num(r.sigma_m), percent: num(r.percent) }))
     .filter((r): r is RangeError => r.distance_m !== null && r.sigma_m !== null && r.percent !== null);
-  return { rms_px: num(m.rms_px), views, rejectedOnly, range };
+  const excluded = Array.isArray(m.views_excluded) ? m.views_excluded.map(String) : [];
+  return { rms_px: num(m.rms_px), views, rejectedOnly, excluded, range };
 }
 
 /** The range errors at the given distances (1, 2, 3 m), those the metrics carry. */
@@ -107,4 +110,62 @@ export function rangeAt(range: RangeError[], distances: number[] = [1, 2, 3]): R
 export function barWidth(value: number, views: ViewError[]): number {
   const top = Math.max(1e-9, ...views.map((v) => v.rms_px));
   return Math.round((value / top) * 100);
+}
+
+/** The views marked to be left out of the next solve at first: the rejected outliers and those
+ * this version left out by hand already. */
+export function initialMarks(r: Results): Set<string> {
+  return new Set([...r.views.filter((v) => v.rejected).map((v) => v.name), ...r.rejectedOnly, ...r.excluded]);
+}
+
+/** The label of the button that calibrates again without the marked views. */
+export function againLabel(count: number): string {
+  return `Calibrate again without ${count} view${count === 1 ? "" : "s"}`;
+}
+
+export type StereoJobCreate = components["schemas"]["StereoJobCreate"];
+
+/** The stereo job that calibrates `version` again without the `marked` views: the same board,
+ * medium, verge position and rig as the job that made it (`inputs`, a stereo job's stored
+ * inputs), on the version's own dataset (its pairs and corner cache), the version its parent.
+ * Null when the inputs are not a stereo job's. */
+export function againBody(
+  inputs: Record<string, unknown>,
+  version: { id: number; dataset?: number | null; rig?: string | null },
+  marked: Iterable<string>,
+): StereoJobCreate | null {
+  const cols = num(inputs.cols);
+  const rows = num(inputs.rows);
+  const square = num(inputs.square_m);
+  const dataset = version.dataset ?? num(inputs.dataset);
+  if (cols === null || rows === null || square === null || dataset === null) return null;
+  const steps = num(inputs.verge_steps);
+  return {
+    kind: "stereo",
+    dataset,
+    board: `${cols}x${rows}`,
+    square_m: square,
+    medium: inputs.medium === "water" ? "water" : "air",
+    verge_steps: steps,
+    rig: version.rig ?? (typeof inputs.rig === "string" ? inputs.rig : null),
+    exclude_views: [...new Set(marked)].sort(),
+    parent: version.id,
+  };
+}
+
+export interface RowsLine {
+  text: string;
+  tone: "ok" | "warn" | "bad";
+}
+
+/** The preview's accuracy line from its headers (`X-Rows-Rms-Px`, `X-Rows-Max-Px`,
+ * `X-Rows-Corners`): under 0.5 px good, under 1 px fair, else bad. */
+export function rowsLine(headers: { get(name: string): string | null }): RowsLine {
+  const rms = Number(headers.get("X-Rows-Rms-Px") ?? NaN);
+  const max = Number(headers.get("X-Rows-Max-Px") ?? NaN);
+  const corners = Number(headers.get("X-Rows-Corners") ?? NaN);
+  if (!Number.isFinite(rms)) return { text: "the board is not seen whole in both rectified images: no row check for this pair", tone: "warn" };
+  const tone = rms < 0.5 ? "ok" : rms < 1 ? "warn" : "bad";
+  const largest = Number.isFinite(max) ? `, largest ${max.toFixed(2)} px` : "";
+  return { text: `rows agree to ${rms.toFixed(2)} px (RMS over ${Number.isFinite(corners) ? corners : "the"} corners${largest})`, tone };
 }

@@ -2,21 +2,15 @@
 // 1 setup (board, square, medium, the verge position), 2 capture (live raw images with the
 // detected corners, Grab / Auto, coverage bars and the poses still missing), 3 run (finish the
 // session into a dataset, the stereo job with its progress, cancel), 4 results (RMS, per-view
-// errors with the rejected views, range uncertainty, the draft's id). docs/capture.md, docs/jobs.md.
+// errors with the outliers marked and more marked by hand, "Calibrate again without N views" with
+// the old RMS beside the new, the rectified preview, range uncertainty: calibrate/results.ts).
+// docs/capture.md, docs/jobs.md.
 // Operator and admin drive it; other roles see the open session's and the running job's progress.
 import { ApiError } from "../api/errors";
 import type { components } from "../api/schema";
 import { fmt, h, replace } from "../dom";
-import {
-  barWidth,
-  coverageAdvice,
-  parseBoard,
-  percent,
-  rangeAt,
-  readResults,
-  timeLeft,
-  type Coverage,
-} from "../calibrate/logic";
+import { coverageAdvice, parseBoard, percent, timeLeft, type Coverage } from "../calibrate/logic";
+import { showResults } from "../calibrate/results";
 import "../calibrate/calibrate.css";
 import { withJobKinds } from "../calibrate/jobs/panel";
 import type { View, ViewContext } from "./view";
@@ -518,57 +512,9 @@ export const calibrateView: View = {
         });
     };
 
-    // --- 4 results ---
-    const results = () => {
-      const j = job as Job;
-      const id = j.result_version_id as number;
-      const content = h("div", {}, "reading the version…");
-      body.append(
-        h("h2", {}, "4 · Results"),
-        h("p", { class: "big", "data-testid": "cal-version" }, `draft version ${id} saved (job ${j.id}) · `, h("a", { href: "#/calibrations" }, "see it in Calibrations")),
-        content,
-        h("div", { class: "cal-actions" }, h("button", { "data-control": "cal-new", onclick: () => go(0, setup) }, "New calibration")),
-      );
-      api
-        .get("/api/versions/{version_id}", { params: { version_id: id } })
-        .then((version) => {
-          const r = readResults((version as Record<string, unknown>).metrics, (version as Record<string, unknown>).parameters);
-          const range = rangeAt(r.range);
-          replace(
-            content,
-            h("p", {}, "RMS reprojection error ", h("span", { class: "cal-rms", "data-testid": "cal-rms" }, fmt(r.rms_px, 3, "px"))),
-            h("h3", {}, `Per-view error (${r.views.length} views; red: rejected as an outlier)`),
-            h(
-              "div",
-              { class: "cal-views", "data-testid": "cal-views" },
-              ...r.views.map((v) =>
-                h(
-                  "div",
-                  { class: `cal-bar${v.rejected ? " rejected" : ""}` },
-                  h("span", {}, v.name),
-                  h("div", { class: "cal-track" }, h("div", { class: `cal-fill ${v.rejected ? "bad" : "full"}`, style: `width: ${barWidth(v.rms_px, r.views)}%` })),
-                  h("span", { class: "num" }, `${fmt(v.rms_px, 3)} px${v.rejected ? " ✗" : ""}`),
-                ),
-              ),
-              ...r.rejectedOnly.map((name) => h("p", { class: "rejected" }, `${name}: rejected as an outlier`)),
-            ),
-            range.length
-              ? h(
-                  "div",
-                  {},
-                  h("h3", {}, "Expected range error (1 σ)"),
-                  h(
-                    "table",
-                    { class: "cal-range", "data-testid": "cal-range" },
-                    h("tr", {}, h("th", {}, "distance"), h("th", {}, "error"), h("th", {}, "of range")),
-                    ...range.map((e) => h("tr", {}, h("td", {}, fmt(e.distance_m, 0, "m")), h("td", {}, fmt(e.sigma_m * 1000, 1, "mm")), h("td", {}, fmt(e.percent, 2, "%")))),
-                  ),
-                )
-              : h("p", { class: "muted" }, "the version's metrics carry no range uncertainty"),
-          );
-        })
-        .catch((error) => replace(content, h("p", { class: "cal-line bad" }, message(error))));
-    };
+    // --- 4 results (calibrate/results.ts: the outliers removable, the rectified preview) ---
+    const results = () =>
+      showResults(body, { api, every: (fn, ms) => timers.push(setInterval(fn, ms)), stopped: () => stopped, restart: () => go(0, setup) }, job as Job);
 
     go(0, setup);
     return () => {

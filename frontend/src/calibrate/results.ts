@@ -1,0 +1,246 @@
+// Step 4 of the Calibrate wizard: the draft stereo version a job saved. RMS (and, after a
+// "Calibrate again", the previous version's beside it), the per-view errors as bars that the
+// operator marks to leave out (the rejected outliers and the views left out before are marked
+// already), "Calibrate again without N views" (a new stereo job on the version's dataset with
+// `exclude_views`, the version its parent), the rectified preview of one pair with the corners'
+// row agreement, and the expected range error. docs/frontend.md "The Calibrate wizard".
+import type { ApiClient } from "../api/client";
+import { ApiError } from "../api/errors";
+import type { components } from "../api/schema";
+import { fmt, h, replace } from "../dom";
+import { againBody, againLabel, barWidth, initialMarks, rangeAt, readResults, rowsLine, timeLeft, type Results } from "./logic";
+
+type Job = components["schemas"]["JobPublic"];
+type Version = Record<string, unknown> & { id: number; dataset?: number | null; rig?: string | null };
+
+/** The MIN_VIEWS of the stereo solve (backend/calibration/stereo.py): the server refuses fewer. */
+const MIN_VIEWS = 3;
+
+export interface ResultsContext {
+  api: ApiClient;
+  /** Run `fn` every `ms` until the step is left (the view's timers). */
+  every: (fn: () => void, ms: number) => void;
+  stopped: () => boolean;
+  /** Back to the setup step. */
+  restart: () => void;
+}
+
+interface Earlier {
+  id: number;
+  rms_px: number | null;
+  used: number;
+}
+
+function message(error: unknown): string {
+  return error instanceof ApiError ? error.message : String(error);
+}
+
+function say(element: HTMLElement, text: string, tone: "" | "ok" | "bad" | "warn" = ""): void {
+  element.textContent = text;
+  element.className = `cal-line ${tone}`;
+}
+
+function usedCount(r: Results): number {
+  return r.views.filter((v) => !v.rejected).length;
+}
+
+/** Fill `body` with the results of `job` (finished, with its version); `earlier`: the version it
+ * calibrated again, shown beside it. */
+export function showResults(body: HTMLElement, context: ResultsContext, job: Job, earlier: Earlier | null = null): void {
+  const { api } = context;
+  const id = job.result_version_id as number;
+  const content = h("div", { class: "cal-results" }, "reading the version…");
+  replace(
+    body,
+    h("h2", {}, "4 · Results"),
+    h("p", { class: "big", "data-testid": "cal-version" }, `draft version ${id} saved (job ${job.id}) · `, h("a", { href: "#/calibrations" }, "see it in Calibrations")),
+    content,
+    h("div", { class: "cal-actions" }, h("button", { "data-control": "cal-new", onclick: () => context.restart() }, "New calibration")),
+  );
+  api
+    .get("/api/versions/{version_id}", { params: { version_id: id } })
+    .then((data) => {
+      const version = data as Version;
+      const r = readResults(version.metrics, version.parameters);
+      replace(content, ...resultParts(body, context, job, version, r, earlier));
+    })
+    .catch((error) => replace(content, h("p", { class: "cal-line bad" }, message(error))));
+}
+
+function resultParts(body: HTMLElement, context: ResultsContext, job: Job, version: Version, r: Results, earlier: Earlier | null): Node[] {
+  const rms = h("div", { class: "cal-rms-box" }, h("span", { class: "muted" }, `version ${version.id}${r.excluded.length ? `, ${r.excluded.length} left out by hand` : ""}`), h("span", { class: "cal-rms", "data-testid": "cal-rms" }, fmt(r.rms_px, 3, "px")), h("span", { class: "muted" }, `${usedCount(r)} views used`));
+  const head: Node[] = [h("p", { class: "cal-rms-label" }, "RMS reprojection error")];
+  if (earlier) {
+    const better = r.rms_px !== null && earlier.rms_px !== null && r.rms_px < earlier.rms_px;
+    head.push(
+      h(
+        "div",
+        { class: "cal-compare", "data-testid": "cal-compare" },
+        rms,
+        h("span", { class: `cal-arrow ${better ? "ok" : "warn"}` }, better ? "▼ lower than" : "▲ not lower than"),
+        h("div", { class: "cal-rms-box before" }, h("span", { class: "muted" }, `before: version ${earlier.id}`), h("span", { class: "cal-rms", "data-testid": "cal-rms-before" }, fmt(earlier.rms_px, 3, "px")), h("span", { class: "muted" }, `${earlier.used} views used`)),
+      ),
+    );
+  } else head.push(h("div", { class: "cal-compare" }, rms));
+  return [...head, ...outliers(body, context, job, version, r), preview(context.api, version, r), rangeTable(r)];
+}
+
+/** The per-view bars, each a toggle that marks the view to be left out, and the button. */
+function outliers(body: HTMLElement, context: ResultsContext, job: Job, version: Version, r: Results): Node[] {
+  const marks = initialMarks(r);
+  const names = [...r.views.map((v) => v.name), ...r.rejectedOnly, ...r.excluded.filter((n) => !r.views.some((v) => v.name === n))];
+  const again = h("button", { class: "big primary", "data-control": "cal-again-without" }, "");
+  const status = h("p", { class: "cal-line", "data-testid": "cal-again-line", role: "status" }, "");
+  const bar = h("div", { class: "cal-progress", role: "progressbar", "data-testid": "cal-again-progress" }, h("div", { style: "width: 0%" }));
+  bar.hidden = true;
+  const update = () => {
+    again.textContent = againLabel(marks.size);
+    const left = names.length - marks.size;
+    again.disabled = marks.size === 0 || left < MIN_VIEWS;
+    again.title = marks.size === 0 ? "click the views to leave out" : left < MIN_VIEWS ? `a calibration needs ${MIN_VIEWS} views; ${left} would be left` : "";
+  };
+  const row = (name: string) => {
+    const view = r.views.find((v) => v.name === name);
+    const byHand = r.excluded.includes(name);
+    const note = view ? `${fmt(view.rms_px, 3)} px` : byHand ? "left out" : "rejected";
+    const toggle = h(
+      "button",
+      { class: "cal-bar cal-view", type: "button", role: "checkbox", "data-view": name, title: "click to leave this view out of the next solve, or to keep it" },
+      h("span", {}, name),
+      h("div", { class: "cal-track" }, view ? h("div", { class: `cal-fill ${view.rejected ? "bad" : "full"}`, style: `width: ${barWidth(view.rms_px, r.views)}%` }) : h("div", { class: "cal-fill gone" })),
+      h("span", { class: "num" }, note),
+      h("span", { class: "cal-mark" }, ""),
+    );
+    const paint = () => {
+      const on = marks.has(name);
+      toggle.setAttribute("aria-checked", String(on));
+      toggle.classList.toggle("marked", on);
+      const why = view?.rejected ? "outlier, out" : byHand ? "by hand, out" : "out";
+      (toggle.lastChild as HTMLElement).textContent = on ? `✗ ${why}` : "";
+    };
+    toggle.addEventListener("click", () => {
+      if (marks.has(name)) marks.delete(name);
+      else marks.add(name);
+      paint();
+      update();
+    });
+    paint();
+    return toggle;
+  };
+  again.addEventListener("click", () => {
+    const request = againBody(job.inputs, version, marks);
+    if (!request) return say(status, `job ${job.id} is not a stereo job: start a new calibration`, "bad");
+    again.disabled = true;
+    say(status, `starting a stereo job without ${request.exclude_views?.join(", ")}…`);
+    context.api
+      .post("/api/jobs", request)
+      .then((started) => follow(body, context, started, bar, status, { id: version.id, rms_px: r.rms_px, used: usedCount(r) }, update))
+      .catch((error) => {
+        say(status, message(error), "bad");
+        update();
+      });
+  });
+  update();
+  return [
+    h("h3", {}, `Per-view error (${names.length} views) `, h("span", { class: "muted" }, "red: rejected as an outlier · click a view to leave it out, again to keep it")),
+    h("div", { class: "cal-views", "data-testid": "cal-views" }, ...names.map(row)),
+    h("div", { class: "cal-actions" }, again),
+    bar,
+    status,
+  ];
+}
+
+function follow(body: HTMLElement, context: ResultsContext, started: Job, bar: HTMLElement, status: HTMLElement, earlier: Earlier, reset: () => void): void {
+  bar.hidden = false;
+  const fill = bar.firstChild as HTMLElement;
+  let busy = false;
+  let done = false;
+  say(status, `job ${started.id}: ${started.state}`);
+  context.every(() => {
+    if (busy || done || context.stopped()) return;
+    busy = true;
+    context.api
+      .get("/api/jobs/{job_id}", { params: { job_id: started.id } })
+      .then((j) => {
+        fill.style.width = `${Math.max(0, Math.min(100, j.percent))}%`;
+        bar.setAttribute("aria-valuenow", String(Math.round(j.percent)));
+        const left = j.state === "running" ? ` · ${timeLeft(j.eta_s)}` : "";
+        say(status, `job ${j.id}: ${j.state}${j.stage && j.stage !== j.state ? ` · ${j.stage}` : ""} · ${fmt(j.percent, 0, "%")}${left}`);
+        if (j.state === "finished" && j.result_version_id !== null) {
+          done = true;
+          showResults(body, context, j, earlier);
+        } else if (j.state === "failed" || j.state === "cancelled") {
+          done = true;
+          bar.hidden = true;
+          say(status, j.state === "failed" ? `job ${j.id} failed: ${j.error}` : `job ${j.id} was cancelled`, "bad");
+          reset();
+        }
+      })
+      .catch((error) => say(status, message(error), "bad"))
+      .finally(() => (busy = false));
+  }, 500);
+}
+
+/** The rectified preview of one pair of the version's dataset, with a pair selector. */
+function preview(api: ApiClient, version: Version, r: Results): Node {
+  const pairs = [...r.views.filter((v) => !v.rejected).map((v) => v.name), ...r.views.filter((v) => v.rejected).map((v) => v.name), ...r.rejectedOnly, ...r.excluded];
+  const select = h("select", { "data-control": "cal-preview-pair", "aria-label": "pair" }, ...[...new Set(pairs)].map((name) => h("option", { value: name }, name)));
+  const img = h("img", { alt: "rectified pair, left and right", "data-testid": "cal-preview-image" });
+  const rows = h("p", { class: "cal-line", "data-testid": "cal-preview-rows", role: "status" }, "");
+  const figure = h("figure", { class: "cal-figure cal-preview" }, h("div", { class: "cal-frame" }, img), h("figcaption", {}, "left | right, rectified: a point sits on the same row in both; yellow lines every 1/16 of the height, green the corners found"));
+  let loading = 0;
+  const load = async () => {
+    const ticket = ++loading;
+    say(rows, `rectifying pair ${select.value}…`);
+    try {
+      const query = select.value ? `?pair=${encodeURIComponent(select.value)}` : "";
+      const response = await fetch(`/api/versions/${version.id}/rectified${query}`, { headers: { Authorization: `Bearer ${api.session.token ?? ""}` } });
+      if (ticket !== loading) return;
+      if (!response.ok) {
+        const detail = await response.json().then((d: { detail?: unknown }) => String(d.detail ?? response.status)).catch(() => String(response.status));
+        return say(rows, `preview: ${detail}`, "bad");
+      }
+      const url = URL.createObjectURL(await response.blob());
+      const old = img.src;
+      img.src = url;
+      await img.decode().catch(() => undefined);
+      if (old.startsWith("blob:")) URL.revokeObjectURL(old);
+      const line = rowsLine(response.headers);
+      say(rows, `pair ${response.headers.get("X-Pair") ?? select.value}: ${line.text}`, line.tone);
+    } catch (error) {
+      say(rows, `preview: ${message(error)}`, "bad");
+    }
+  };
+  select.addEventListener("change", () => void load());
+  const step = (d: number) => {
+    const n = select.options.length;
+    if (!n) return;
+    select.selectedIndex = (select.selectedIndex + d + n) % n;
+    void load();
+  };
+  void load();
+  return h(
+    "div",
+    { "data-testid": "cal-preview" },
+    h("h3", {}, `Rectified preview of version ${version.id} `, h("span", { class: "muted" }, "(before anyone activates it)")),
+    h("div", { class: "cal-actions" }, h("label", { class: "big" }, "pair ", select), h("button", { type: "button", "data-control": "cal-preview-prev", onclick: () => step(-1) }, "◀"), h("button", { type: "button", "data-control": "cal-preview-next", onclick: () => step(1) }, "▶")),
+    rows,
+    figure,
+  );
+}
+
+function rangeTable(r: Results): Node {
+  const range = rangeAt(r.range);
+  if (!range.length) return h("p", { class: "muted" }, "the version's metrics carry no range uncertainty");
+  return h(
+    "div",
+    {},
+    h("h3", {}, "Expected range error (1 σ)"),
+    h(
+      "table",
+      { class: "cal-range", "data-testid": "cal-range" },
+      h("tr", {}, h("th", {}, "distance"), h("th", {}, "error"), h("th", {}, "of range")),
+      ...range.map((e) => h("tr", {}, h("td", {}, fmt(e.distance_m, 0, "m")), h("td", {}, fmt(e.sigma_m * 1000, 1, "mm")), h("td", {}, fmt(e.percent, 2, "%")))),
+    ),
+  );
+}
