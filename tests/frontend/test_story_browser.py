@@ -17,9 +17,7 @@ Screenshots ``story-NN-...`` at each step; each step's time is logged (``--log-c
 
 from __future__ import annotations
 
-import logging
 import re
-import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -29,6 +27,7 @@ import pytest
 from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
 from tests.backend.service_helpers import app_settings, running_app
 from tests.backend.story_steps import CHESSBOARD_CAMERAS, wait_for_cameras
+from tests.backend.test_story import Steps
 from tests.frontend.browser import DESKTOP, PHONE, require_browser, screenshot
 from tests.frontend.pages import (
     PATIENCE_MS,
@@ -43,8 +42,6 @@ from tests.frontend.test_view_rig import drag_slider_to, text_of
 
 pytestmark = pytest.mark.slow
 
-log = logging.getLogger(__name__)
-
 HEAT = {"load": 0.72, "ambient_c": 15.0, "time_scale": 200.0}
 """The canister's computer loaded in 15 C air: its heat sink toward 15 + 0.99 x (10 + 55 x 0.72)
 = 64.1 C, over the 60 C warning and under the 70 C critical alarm, while the canister's air stays
@@ -53,18 +50,6 @@ near 15 + 0.5 x (12 + 60 x 0.72) = 42.6 C, under its 45 C warning (``hw.serial.s
 
 VIEWS = ("rig", "calibrate", "calibrations", "telemetry", "dives", "live")
 """Support's round, from the Live view it starts on and back to it."""
-
-
-class Steps:
-    """Times each step of the story and logs it."""
-
-    def __init__(self) -> None:
-        self.t0 = self.last = time.monotonic()
-
-    def done(self, name: str) -> None:
-        now = time.monotonic()
-        log.info("story step %-30s %6.1f s (%.1f s in)", name, now - self.last, now - self.t0)
-        self.last = now
 
 
 @pytest.fixture(scope="module")
