@@ -5,9 +5,9 @@
 // `exclude_views`, the version its parent), the rectified preview of one pair with the corners'
 // row agreement, and the expected range error. docs/frontend.md "The Calibrate wizard".
 import type { ApiClient } from "../api/client";
-import { ApiError } from "../api/errors";
 import type { components } from "../api/schema";
 import { fmt, h, replace } from "../dom";
+import { loadImage, message, say } from "./ui";
 import { againBody, againLabel, barWidth, initialMarks, rangeAt, readResults, rowsLine, timeLeft, type Results } from "./logic";
 
 type Job = components["schemas"]["JobPublic"];
@@ -29,15 +29,6 @@ interface Earlier {
   id: number;
   rms_px: number | null;
   used: number;
-}
-
-function message(error: unknown): string {
-  return error instanceof ApiError ? error.message : String(error);
-}
-
-function say(element: HTMLElement, text: string, tone: "" | "ok" | "bad" | "warn" = ""): void {
-  element.textContent = text;
-  element.className = `cal-line ${tone}`;
 }
 
 function usedCount(r: Results): number {
@@ -194,17 +185,12 @@ function preview(api: ApiClient, version: Version, r: Results): Node {
     say(rows, `rectifying pair ${select.value}…`);
     try {
       const query = select.value ? `?pair=${encodeURIComponent(select.value)}` : "";
-      const response = await fetch(`/api/versions/${version.id}/rectified${query}`, { headers: { Authorization: `Bearer ${api.session.token ?? ""}` } });
+      const response = await loadImage(api, `/api/versions/${version.id}/rectified${query}`, img);
       if (ticket !== loading) return;
       if (!response.ok) {
         const detail = await response.json().then((d: { detail?: unknown }) => String(d.detail ?? response.status)).catch(() => String(response.status));
         return say(rows, `preview: ${detail}`, "bad");
       }
-      const url = URL.createObjectURL(await response.blob());
-      const old = img.src;
-      img.src = url;
-      await img.decode().catch(() => undefined);
-      if (old.startsWith("blob:")) URL.revokeObjectURL(old);
       const line = rowsLine(response.headers);
       say(rows, `pair ${response.headers.get("X-Pair") ?? select.value}: ${line.text}`, line.tone);
     } catch (error) {

@@ -6,11 +6,11 @@
 // the old RMS beside the new, the rectified preview, range uncertainty: calibrate/results.ts).
 // docs/capture.md, docs/jobs.md.
 // Operator and admin drive it; other roles see the open session's and the running job's progress.
-import { ApiError } from "../api/errors";
 import type { components } from "../api/schema";
 import { fmt, h, replace } from "../dom";
 import { coverageAdvice, parseBoard, percent, timeLeft, type Coverage } from "../calibrate/logic";
 import { showResults } from "../calibrate/results";
+import { loadImage, message, say } from "../calibrate/ui";
 import "../calibrate/calibrate.css";
 import { withJobKinds } from "../calibrate/jobs/panel";
 import type { View, ViewContext } from "./view";
@@ -28,17 +28,8 @@ const PARAMS: [keyof Coverage & string, string][] = [
   ["skew", "skew"],
 ];
 
-function message(error: unknown): string {
-  return error instanceof ApiError ? error.message : String(error);
-}
-
 function line(testid: string): HTMLElement {
   return h("p", { class: "cal-line", "data-testid": testid, role: "status" }, "");
-}
-
-function say(element: HTMLElement, text: string, tone: "" | "ok" | "bad" | "warn" = ""): void {
-  element.textContent = text;
-  element.className = `cal-line ${tone}`;
 }
 
 /** Coverage bars of one camera, 0-100 %. */
@@ -397,17 +388,12 @@ export const calibrateView: View = {
         loading = true;
         try {
           for (const side of ["left", "right"] as Side[]) {
-            const response = await fetch(`/api/rig/frames/${side}.jpg`, { headers: { Authorization: `Bearer ${api.session.token ?? ""}` } });
+            const img = frames[side].img;
+            const response = await loadImage(api, `/api/rig/frames/${side}.jpg`, img);
             if (!response.ok) {
               imageLine.textContent = response.status === 503 ? "no frame from the cameras yet" : `camera image: ${response.status}`;
               continue;
             }
-            const url = URL.createObjectURL(await response.blob());
-            const img = frames[side].img;
-            const old = img.src;
-            img.src = url;
-            await img.decode().catch(() => undefined);
-            if (old.startsWith("blob:")) URL.revokeObjectURL(old);
             frames[side].svg.setAttribute("viewBox", `0 0 ${img.naturalWidth} ${img.naturalHeight}`);
             imageLine.textContent = `live camera images, ${img.naturalWidth}×${img.naturalHeight} px; corners of the last grab drawn over them`;
           }
