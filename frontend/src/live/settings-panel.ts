@@ -22,8 +22,16 @@ export function settingsSummary(s: LiveSettings): string {
     e?.clahe ? "CLAHE" : "",
     e?.attenuation_per_m ? `attenuation ${e.attenuation_per_m} /m` : "",
   ].filter(Boolean);
+  const c = s.cloud;
+  const cloud = c?.enabled === false ? "off" : `voxel ${((c?.voxel_m ?? 0.01) * 100).toFixed(1)} cm`;
   return `${(m?.algorithm ?? "sgbm").toUpperCase()} block ${m?.block_size ?? 5}, range ${range}; ` +
-    `enhancement: ${on.length ? on.join(", ") : "off"}`;
+    `enhancement: ${on.length ? on.join(", ") : "off"}; cloud: ${cloud}`;
+}
+
+/** A number field's value for the server: an empty field is NaN (sent as null: the server's
+ * 422 says the field wants a number), never a silent 0. */
+export function fieldNumber(value: string): number {
+  return value.trim() === "" ? Number.NaN : Number(value);
 }
 
 export function settingsPanel(context: ViewContext): { element: HTMLElement; load: () => void } {
@@ -43,6 +51,11 @@ export function settingsPanel(context: ViewContext): { element: HTMLElement; loa
   });
   const rangeMin = h("input", { name: "range_min", type: "number", min: 0.01, step: "any", "data-control": "live-settings" });
   const rangeMax = h("input", { name: "range_max", type: "number", min: 0.01, step: "any", "data-control": "live-settings" });
+  const uniqueness = h("input", { name: "uniqueness_ratio", type: "number", step: 1, "data-control": "live-settings" });
+  const speckleWindow = h("input", { name: "speckle_window_px", type: "number", step: 1, "data-control": "live-settings" });
+  const speckleRange = h("input", { name: "speckle_range_px", type: "number", step: 1, "data-control": "live-settings" });
+  const cloudOn = h("input", { name: "cloud_enabled", type: "checkbox", "data-control": "live-settings" });
+  const voxel = h("input", { name: "voxel_m", type: "number", step: "any", "data-control": "live-settings" });
   const contrast = h("input", { name: "contrast_mask", type: "checkbox", "data-control": "live-settings" });
   const clahe = h("input", { name: "clahe", type: "checkbox", "data-control": "live-settings" });
   const attenuation = h("select", { name: "attenuation", "data-control": "live-settings" });
@@ -56,6 +69,11 @@ export function settingsPanel(context: ViewContext): { element: HTMLElement; loa
     block.value = String(s.matcher?.block_size ?? 5);
     rangeMin.value = String(s.matcher?.range_m?.[0] ?? "");
     rangeMax.value = String(s.matcher?.range_m?.[1] ?? "");
+    uniqueness.value = String(s.matcher?.uniqueness_ratio ?? 10);
+    speckleWindow.value = String(s.matcher?.speckle_window_px ?? 100);
+    speckleRange.value = String(s.matcher?.speckle_range_px ?? 2);
+    cloudOn.checked = s.cloud?.enabled ?? true;
+    voxel.value = String(s.cloud?.voxel_m ?? 0.01);
     contrast.checked = Boolean(s.enhance?.contrast_mask);
     clahe.checked = Boolean(s.enhance?.clahe);
     attenuation.value = String(s.enhance?.attenuation_per_m ?? 0);
@@ -70,12 +88,17 @@ export function settingsPanel(context: ViewContext): { element: HTMLElement; loa
 
   if (canChange) {
     const apply = h("button", { type: "submit", class: "primary", "data-control": "live-settings" }, "Apply");
+    // novalidate: the server checks every value and its 422 names the field in its own words
     form = h(
       "form",
-      { class: "settings-form", "data-testid": "live-settings-form", hidden: true },
+      { class: "settings-form", "data-testid": "live-settings-form", hidden: true, novalidate: true },
       h("label", {}, "Matcher", algorithm),
       h("label", {}, "Block size (odd)", block),
       h("label", {}, "Working range, m", h("span", { class: "pair" }, rangeMin, "–", rangeMax)),
+      h("label", {}, "Uniqueness, % (0–100)", uniqueness),
+      h("label", {}, "Speckle filter: window, px (0 off) · range, px", h("span", { class: "pair" }, speckleWindow, "·", speckleRange)),
+      h("label", { class: "check" }, cloudOn, "Point cloud (3D view)"),
+      h("label", {}, "Cloud voxel, m (0: every point)", voxel),
       h("label", { class: "check" }, contrast, "Contrast mask"),
       h("label", { class: "check" }, clahe, "CLAHE"),
       h("label", {}, "Attenuation restoration", attenuation),
@@ -90,9 +113,13 @@ export function settingsPanel(context: ViewContext): { element: HTMLElement; loa
       const change = {
         matcher: {
           algorithm: algorithm.value,
-          block_size: Number(block.value),
-          range_m: [Number(rangeMin.value), Number(rangeMax.value)],
+          block_size: fieldNumber(block.value),
+          range_m: [fieldNumber(rangeMin.value), fieldNumber(rangeMax.value)],
+          uniqueness_ratio: fieldNumber(uniqueness.value),
+          speckle_window_px: fieldNumber(speckleWindow.value),
+          speckle_range_px: fieldNumber(speckleRange.value),
         },
+        cloud: { enabled: cloudOn.checked, voxel_m: fieldNumber(voxel.value) },
         enhance: {
           contrast_mask: contrast.checked,
           clahe: clahe.checked,

@@ -1,22 +1,36 @@
 // Live: the left and right images (rectified when a calibration is in use, with optional
-// epipolar lines), the colourised disparity with its depth scale, and the figures of the pipeline
-// (fps, stage times, dropped pairs, skew) from `WS /api/ws/live` (docs/live.md).
+// epipolar lines), the colourised disparity with its depth scale, the figures of the pipeline
+// (fps, stage times, dropped pairs, skew) from `WS /api/ws/live` (docs/live.md); a click on the
+// left image or the disparity for the range there; the 3D point cloud (viser, docs/viewer.md).
 import { stateLabel, type LinkState } from "../api/link";
 import { LiveSocket } from "../api/socket";
 import type { LiveFrameHeader, LiveImageName } from "../api/types";
 import { fmt, h, replace } from "../dom";
 import { FrameAssembler, parseImage, parseLiveText, RateMeter, type LiveFrame } from "../live/frames";
+import { measurePanel } from "../live/measure-panel";
 import { renderScale } from "../live/scale";
 import { settingsPanel } from "../live/settings-panel";
+import { viewerPanel } from "../live/viewer-panel";
+import "../live/live.css";
 import type { View } from "./view";
 
 const STAGES = ["calibration", "rectify", "enhance", "disparity", "colour", "range", "cloud"];
 const EPIPOLAR_LINES = 12;
 
-function figure(name: LiveImageName, caption: string): { element: HTMLElement; img: HTMLImageElement; caption: HTMLElement } {
+interface Figure {
+  element: HTMLElement;
+  img: HTMLImageElement;
+  /** Over the image, the same box: the measurement markers. */
+  layer: HTMLElement;
+  caption: HTMLElement;
+}
+
+function figure(name: LiveImageName, caption: string): Figure {
   const img = h("img", { alt: `${name} image`, "data-testid": `live-${name}` });
+  const layer = h("div", { class: "live-markers", "data-testid": `live-${name}-markers` });
   const captionElement = h("figcaption", {}, caption);
-  return { element: h("figure", { class: `live-image live-${name}` }, img, captionElement), img, caption: captionElement };
+  const frame = h("div", { class: "live-frame" }, img, layer);
+  return { element: h("figure", { class: `live-image live-${name}` }, frame, captionElement), img, layer, caption: captionElement };
 }
 
 function stat(label: string, testid: string): { element: HTMLElement; value: HTMLElement } {
@@ -52,6 +66,8 @@ export const liveView: View = {
     const viewOptions = h("label", { class: "check" }, lines, `epipolar lines (${EPIPOLAR_LINES} rows)`);
 
     const settings = settingsPanel(context);
+    const measure = measurePanel(context, { left, disparity });
+    const viewer = viewerPanel(context);
     const side = h(
       "div",
       { class: "live-panels" },
@@ -76,6 +92,7 @@ export const liveView: View = {
         warnings,
         h("div", { class: "live-images" }, left.element, right.element, disparity.element),
       ),
+      h("div", { class: "live-tools" }, measure.element, viewer.element),
       side,
     );
     root.append(view);
@@ -101,6 +118,7 @@ export const liveView: View = {
       last = frame.header;
       renderHeader(frame.header);
       void Promise.all(decoded).then(() => {
+        measure.redraw(); // the first image sets the size the markers are placed by
         meter.tick(performance.now());
         // for the e2e benchmark: frames shown here against the pipeline's result index
         view.dataset.shown = String(meter.count);
@@ -114,6 +132,7 @@ export const liveView: View = {
       const rect = header.rectified ? "rectified" : "raw";
       left.caption.textContent = `left camera (${rect})`;
       right.caption.textContent = `right camera (${rect})`;
+      measure.setFrame(header.rectified);
       replace(
         calibration,
         cal.version_ids.length
@@ -177,10 +196,13 @@ export const liveView: View = {
     }, 500);
     socket.start();
     settings.load();
+    viewer.start();
 
     return () => {
       clearInterval(ticker);
       socket.stop();
+      measure.stop();
+      viewer.stop();
       for (const url of Object.values(urls)) if (url) URL.revokeObjectURL(url);
     };
   },

@@ -31,6 +31,8 @@ describe("live helpers", () => {
       matcher: { algorithm: "bm", block_size: 15, range_m: [0.5, 10] },
       enhance: { contrast_mask: false, clahe: true, attenuation_per_m: 0.2 },
     } as unknown as LiveSettings;
-    expect(settingsSummary(settings)).toBe("BM block 15, range 0.5–10 m; enhancement: CLAHE, attenuation 0.2 /m");
+    expect(settingsSummary(settings)).toBe(
+      "BM block 15, range 0.5–10 m; enhancement: CLAHE, attenuation 0.2 /m; cloud: voxel 1.0 cm",
+    );
   });
 });
