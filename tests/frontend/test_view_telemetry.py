@@ -122,6 +122,8 @@ def test_the_charts_update_live_and_support_sees_no_acknowledge(page: Any, base:
     page.locator("[data-range='live']").click()
     page.get_by_test_id("range-status").filter(has_text="new readings").wait_for()
     screenshot(page, "dashboard-telemetry-phone")
+    page.get_by_test_id("alarm-history").scroll_into_view_if_needed()
+    screenshot(page, "dashboard-telemetry-history-phone")
 
 
 def test_an_alarm_appears_and_an_operator_acknowledges_it(
