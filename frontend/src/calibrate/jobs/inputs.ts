@@ -8,7 +8,7 @@ import { parseVersions, type Version } from "../../calibrations/model";
 import { h, replace } from "../../dom";
 
 type Upload = components["schemas"]["UploadPublic"];
-type Query = { kind?: "stereo"; medium?: "air" | "water"; method?: "chessboard"; limit: number };
+type Query = { kind?: "stereo" | "verged_model" | "distance_curve"; medium?: "air" | "water"; method?: "chessboard"; limit: number };
 
 /** A dataset the page knows of: its id, where it comes from, its pair names when known. */
 export interface DatasetChoice {

@@ -57,10 +57,16 @@ class JobRun {
   private timer: ReturnType<typeof setInterval> | null = null;
   private job: Job | null = null;
 
-  constructor(private readonly context: ViewContext) {
+  private readonly heading = h("h2", {}, "Job");
+
+  /** `onEnd` is called when a followed job ends (the results list reads again). */
+  constructor(
+    private readonly context: ViewContext,
+    private readonly onEnd: () => void = () => undefined,
+  ) {
     this.cancel = context.may("jobs") ? h("button", { class: "big", "data-control": "jobs-cancel", disabled: true }, "Cancel the job") : null;
     this.cancel?.addEventListener("click", () => this.stopJob());
-    this.element = h("section", { class: "panel jobs-run", hidden: true }, h("h2", {}, "Job"), this.text, this.bar, this.status, this.cancel ? h("div", { class: "cal-actions" }, this.cancel) : null, this.result);
+    this.element = h("section", { class: "panel jobs-run", hidden: true }, this.heading, this.text, this.bar, this.status, this.cancel ? h("div", { class: "cal-actions" }, this.cancel) : null, this.result);
   }
 
   /** Follow a job (polled every 0.5 s, the object the telemetry stream publishes) to its end. */
@@ -82,15 +88,25 @@ class JobRun {
     }, 500);
   }
 
-  /** Show a finished job's version (no polling). */
-  showVersion(job: Job): void {
+  /** Show a saved version's plots (no job to follow). */
+  showVersion(id: number): void {
     this.close();
+    this.job = null;
     this.element.hidden = false;
-    this.show(job);
+    this.heading.textContent = "Result";
+    this.text.textContent = `version ${id}`;
+    this.bar.hidden = true;
+    if (this.cancel) this.cancel.hidden = true;
+    say(this.status, "");
+    this.load(id, null);
   }
 
   private show(job: Job): void {
+    const wasRunning = this.job !== null && this.job.id === job.id && !FINAL.includes(this.job.state);
     this.job = job;
+    this.heading.textContent = "Job";
+    this.bar.hidden = false;
+    if (this.cancel) this.cancel.hidden = false;
     this.text.textContent = jobText(job);
     const p = Math.max(0, Math.min(100, job.percent));
     this.fill.style.width = `${p}%`;
@@ -98,12 +114,13 @@ class JobRun {
     if (this.cancel) this.cancel.disabled = FINAL.includes(job.state);
     if (!FINAL.includes(job.state)) return;
     this.close();
+    if (wasRunning) this.onEnd();
     if (job.state === "failed") say(this.status, `the job failed: ${job.error}`, "bad");
     else if (job.state === "cancelled") say(this.status, "the job was cancelled", "bad");
     else if (job.result_version_id !== null) this.load(job.result_version_id, job.id);
   }
 
-  private load(id: number, jobId: number): void {
+  private load(id: number, jobId: number | null): void {
     replace(this.result, h("p", { class: "muted" }, `reading version ${id}…`));
     this.context.api
       .get("/api/versions/{version_id}", { params: { version_id: id } })
@@ -111,7 +128,7 @@ class JobRun {
         const v = version as Record<string, unknown>;
         replace(
           this.result,
-          h("p", { class: "big", "data-testid": "jobs-version" }, `${String(v.state)} version ${id} (${String(v.kind)}, ${String(v.medium)}) saved by job ${jobId} · `, h("a", { href: "#/calibrations" }, "see it in Calibrations")),
+          h("p", { class: "big", "data-testid": "jobs-version" }, `${String(v.state)} version ${id} (${String(v.kind)}, ${String(v.medium)})${jobId === null ? `, ${String(v.created_by)}` : ` saved by job ${jobId}`} · `, h("a", { href: "#/calibrations" }, "see it in Calibrations")),
           resultPlots(v),
         );
       })
@@ -265,11 +282,16 @@ function curveForm(context: ViewContext): Form {
 }
 
 const FORMS: Record<Kind, (context: ViewContext) => Form> = { verged: vergedForm, underwater: underwaterForm, curve: curveForm };
-const JOB_KIND: Record<Kind, string> = { verged: "verged", underwater: "underwater", curve: "curve" };
+/** The versions each kind saves: what "Results of this kind" lists. */
+const VERSIONS: Record<Kind, { query: Parameters<typeof versions>[1]; keep: (v: Version) => boolean }> = {
+  verged: { query: { kind: "verged_model", limit: 50 }, keep: () => true },
+  underwater: { query: { kind: "stereo", medium: "water", limit: 50 }, keep: (v) => ["scale", "maris", "refractive"].includes(v.method) },
+  curve: { query: { kind: "distance_curve", limit: 50 }, keep: () => true },
+};
 
 /** One kind: its form (if the role may run jobs), the job run, the earlier results. */
 function mountKind(root: HTMLElement, context: ViewContext, kind: Kind): () => void {
-  const run = new JobRun(context);
+  const run = new JobRun(context, () => void list());
   const recent = h("div", { "data-testid": "jobs-recent" }, "reading the jobs…");
   const parts: HTMLElement[] = [];
   if (context.may("jobs")) {
@@ -295,26 +317,28 @@ function mountKind(root: HTMLElement, context: ViewContext, kind: Kind): () => v
     });
     parts.push(element);
   } else parts.push(h("p", { class: "muted panel" }, "Read only: an operator runs the jobs. Pick a result below to see its plots."));
-  parts.push(run.element, h("section", { class: "panel" }, h("h2", {}, "Earlier results of this kind"), recent));
+  parts.push(run.element, h("section", { class: "panel" }, h("h2", {}, "Results of this kind (newest first)"), recent));
   root.append(...parts);
 
   const list = async () => {
     try {
-      const jobs = (await context.api.get("/api/jobs", { query: { limit: 100 } })).filter((j) => j.kind === JOB_KIND[kind]);
+      const [jobs, found] = await Promise.all([context.api.get("/api/jobs", { query: { limit: 100 } }), versions(context.api, VERSIONS[kind].query)]);
+      const running = jobs.filter((j) => j.kind === kind && !FINAL.includes(j.state));
+      const results = found.filter(VERSIONS[kind].keep).slice(0, 12);
+      const byVersion = new Map(jobs.filter((j) => j.result_version_id !== null).map((j) => [j.result_version_id as number, j]));
       replace(
         recent,
-        ...(jobs.length
-          ? jobs.slice(0, 12).map((j) =>
-              h(
-                "div",
-                { class: "jobs-row" },
-                h("span", {}, `${jobText(j)}${j.result_version_id !== null ? ` → version ${j.result_version_id}` : ""}${j.error ? ` (${j.error})` : ""}`),
-                FINAL.includes(j.state) && j.result_version_id === null
-                  ? null
-                  : h("button", { "data-testid": `jobs-show-${j.id}`, onclick: () => (FINAL.includes(j.state) ? run.showVersion(j) : run.follow(j)) }, FINAL.includes(j.state) ? "Show the plots" : "Follow it"),
-              ),
-            )
-          : [h("p", { class: "muted" }, "no job of this kind yet")]),
+        ...running.map((j) => h("div", { class: "jobs-row" }, h("span", {}, jobText(j)), h("button", { "data-testid": `jobs-follow-${j.id}`, onclick: () => run.follow(j) }, "Follow it"))),
+        ...results.map((v) => {
+          const job = byVersion.get(v.id);
+          return h(
+            "div",
+            { class: "jobs-row" },
+            h("span", {}, `${versionLabel(v)}${job ? ` · job ${job.id}` : ""}`),
+            h("button", { "data-testid": `jobs-show-${v.id}`, onclick: () => run.showVersion(v.id) }, "Show the plots"),
+          );
+        }),
+        running.length || results.length ? null : h("p", { class: "muted" }, "no result of this kind yet"),
       );
     } catch (error) {
       replace(recent, h("p", { class: "cal-line bad" }, message(error)));

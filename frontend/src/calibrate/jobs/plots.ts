@@ -1,7 +1,7 @@
 // A finished job's result as plots: the version's document (`GET /api/versions/{id}`) read by
 // shape.ts and drawn by svg.ts, with the figures that matter in large type and their units.
 import { fmt, h } from "../../dom";
-import { curveFit, marisHeatMap, vergedSeries, signed } from "./shape";
+import { curveFit, marisHeatMap, refinementText, signed, vergedSeries } from "./shape";
 import { heatMapChart, xyChart } from "./svg";
 
 type Obj = Record<string, unknown>;
@@ -67,7 +67,7 @@ function maris(parameters: unknown): HTMLElement {
       { class: "jobs-minimum", "data-testid": "jobs-maris-min" },
       h("p", { class: "jobs-big" }, `minimum: dK1 ${map.best.dk1.toFixed(4)}, dK2 ${map.best.dk2.toFixed(4)}`),
       h("p", { class: "big" }, `J ${fmt(map.best.j_mm, 2, "mm")} (J at 0, 0: ${fmt(map.zero_mm, 2, "mm")})`),
-      h("p", {}, `best grid cell (outlined): dK1 ${map.cell.dk1.toFixed(3)}, dK2 ${map.cell.dk2.toFixed(3)}, J ${fmt(map.cell.j_mm, 2, "mm")}; refined by ${map.best.refinement || "–"} (crossed)`),
+      h("p", {}, `best grid cell (outlined): dK1 ${map.cell.dk1.toFixed(3)}, dK2 ${map.cell.dk2.toFixed(3)}, J ${fmt(map.cell.j_mm, 2, "mm")}; ${refinementText(map.best.refinement)}`),
       h("p", { class: "muted" }, `J = bend of the pipes' point clouds (sum of point-to-plane distances), ${map.search} search: ${map.evaluated} of ${total} cells evaluated (dark: not evaluated), step ${map.step.toFixed(3)}; colour ${fmt(map.min_mm, 2)}–${fmt(map.max_mm, 2, "mm")}`),
       map.onBoundary.length ? h("p", { class: "cal-line warn" }, `the minimum lies on the search range's edge (${map.onBoundary.join(", ")}): widen the range there`) : null,
     ),
@@ -94,7 +94,7 @@ function curve(parameters: unknown): HTMLElement {
         xyChart({
           xLabel: "disparity d = xL − xR (px)",
           yLabel: "distance z (m)",
-          points: fit.points.map((p) => ({ x: p.disparity_px, y: p.distance_m, cls: p.used ? "used" : "out", title: `${p.label}: ${p.disparity_px.toFixed(1)} px, ${p.distance_m.toFixed(3)} m` })),
+          points: fit.points.map((p) => ({ x: p.disparity_px, y: p.distance_m, cls: p.used ? "used" : "out", title: `${p.pair}: ${p.disparity_px.toFixed(1)} px, ${p.distance_m.toFixed(3)} m` })),
           line: fit.curve,
           testid: "jobs-chart-curve",
         }),
@@ -104,7 +104,7 @@ function curve(parameters: unknown): HTMLElement {
         "jobs-curve-points",
         ["pair", "d (px)", "measured (m)", "curve (m)", "residual (mm)", "error (%)"],
         fit.points.map((p) => [
-          p.label + (p.used ? "" : " ✗"),
+          p.pair + (p.used ? "" : " ✗"),
           p.disparity_px.toFixed(2),
           p.distance_m.toFixed(4),
           fmt(p.predicted_m, 4),

@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { colourAt, curveFit, extent, marisHeatMap, parseDistances, polynomial, signed, ticks, vergedPositions, vergedSeries } from "./shape";
+import { colourAt, curveFit, refinementText, extent, marisHeatMap, parseDistances, polynomial, signed, ticks, vergedPositions, vergedSeries } from "./shape";
 
 const DEG = Math.PI / 180;
 
@@ -76,6 +76,11 @@ describe("MARIS heat map", () => {
     expect(map.step).toBeCloseTo(0.006);
   });
 
+  it("the refinement in words", () => {
+    expect(refinementText("paraboloid")).toContain("paraboloid fit");
+    expect(refinementText("worse_than_cell")).toContain("best cell kept");
+  });
+
   it("null for a version of another method", () => {
     expect(marisHeatMap({ underwater: { method: "scale" } })).toBeNull();
     expect(marisHeatMap({})).toBeNull();
@@ -98,7 +103,7 @@ describe("distance curve", () => {
       rmse_percent: 0.71,
       max_error_percent: 1.2,
       points: [
-        { label: "0002", disparity_px: 416, distance_m: 1.01, predicted_m: 1.0, residual_m: -0.01, error_percent: -0.99, used: true, outside_reasons: [] },
+        { label: "row 1 (left/0002.png)", disparity_px: 416, distance_m: 1.01, predicted_m: 1.0, residual_m: -0.01, error_percent: -0.99, used: true, outside_reasons: [] },
         { label: "0003", disparity_px: 208, distance_m: 2.0, predicted_m: 2.0, residual_m: 0, error_percent: 0, used: true, outside_reasons: [] },
         { label: "0004", disparity_px: 104, distance_m: 4.2, predicted_m: 4.0, residual_m: -0.2, error_percent: -4.8, used: false, outside_reasons: ["touches_border"] },
       ],
@@ -107,6 +112,7 @@ describe("distance curve", () => {
     expect(fit.used).toBe(2);
     expect(fit.rmse_mm).toBeCloseTo(7.1);
     expect(fit.points[2]!.outside).toEqual(["touches_border"]);
+    expect(fit.points.map((p) => p.pair)).toEqual(["0002", "0003", "0004"]);
     expect(fit.curve[0]!.x).toBeCloseTo(104 * 0.9);
     expect(fit.curve.at(-1)!.x).toBeCloseTo(416 * 1.1);
     expect(fit.curve[0]!.y).toBeCloseTo(416 / (104 * 0.9));

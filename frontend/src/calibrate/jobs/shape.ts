@@ -153,6 +153,14 @@ export interface HeatMap {
   onBoundary: string[];
 }
 
+/** What the refinement did, in words. */
+export function refinementText(refinement: string): string {
+  if (refinement === "paraboloid") return "refined below the grid step by a paraboloid fit (the cross)";
+  if (refinement === "worse_than_cell") return "the paraboloid fit was no better: the best cell kept (the cross)";
+  if (refinement === "not_convex") return "no convex paraboloid around it: the best cell kept (the cross)";
+  return refinement;
+}
+
 /** The MARIS grid of a water version made by a maris job (`parameters.underwater`), or null. */
 export function marisHeatMap(parameters: unknown): HeatMap | null {
   const details = obj(obj(parameters).underwater);
@@ -206,6 +214,8 @@ export function colourAt(t: number, stops: readonly string[]): string {
 
 export interface CurvePoint {
   label: string;
+  /** The pair's name when the label names its left image ("row 1 (left/0002.png)" -> "0002"). */
+  pair: string;
   disparity_px: number;
   distance_m: number;
   predicted_m: number | null;
@@ -239,8 +249,10 @@ export function curveFit(parameters: unknown, samples = 60): CurveFit | null {
     const z = num(q.distance_m);
     if (d === null || z === null) return [];
     const residual = num(q.residual_m);
+    const label = String(q.label ?? "");
     return [{
-      label: String(q.label ?? ""),
+      label,
+      pair: /(?:^|[(/\s])left\/?([^/\s()]+?)\.\w+\)?$/.exec(label)?.[1] ?? label,
       disparity_px: d,
       distance_m: z,
       predicted_m: num(q.predicted_m),

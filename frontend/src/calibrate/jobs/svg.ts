@@ -5,6 +5,8 @@ import { TURBO_STOPS } from "../../live/scale";
 import { type HeatMap, type XY, colourAt, extent, ticks } from "./shape";
 
 const NS = "http://www.w3.org/2000/svg";
+/** Turbo without its darkest stop, so the smallest J stays apart from the cells not evaluated. */
+const HEAT_STOPS = TURBO_STOPS.slice(1);
 type Attrs = Record<string, string | number>;
 
 function el<K extends keyof SVGElementTagNameMap>(tag: K, attrs: Attrs = {}, text?: string): SVGElementTagNameMap[K] {
@@ -14,13 +16,16 @@ function el<K extends keyof SVGElementTagNameMap>(tag: K, attrs: Attrs = {}, tex
   return e;
 }
 
+/** A tick's value, short, with a real minus sign. */
 function label(value: number): string {
   const a = Math.abs(value);
   if (a === 0) return "0";
-  if (a >= 100) return value.toFixed(0);
-  if (a >= 10) return value.toFixed(1).replace(/\.0$/, "");
-  if (a >= 0.1) return value.toFixed(2).replace(/0$/, "");
-  return value.toPrecision(2);
+  let text: string;
+  if (a >= 100) text = a.toFixed(0);
+  else if (a >= 10) text = a.toFixed(1).replace(/\.0$/, "");
+  else if (a >= 0.1) text = a.toFixed(2).replace(/0$/, "");
+  else text = a.toPrecision(2);
+  return value < 0 ? `−${text}` : text;
 }
 
 export interface XYChart {
@@ -67,7 +72,7 @@ export function xyChart(chart: XYChart): SVGSVGElement {
 
 const HW = 560;
 const HH = 440;
-const HM = { left: 74, right: 110, top: 14, bottom: 58 };
+const HM = { left: 74, right: 110, top: 40, bottom: 58 };
 
 /** The heat map of J over dK1 (x) x dK2 (y, up), turbo from the smallest J (blue) to the
  * largest (red), cells not evaluated dark; the grid's best cell outlined, the job's refined
@@ -91,7 +96,7 @@ export function heatMapChart(map: HeatMap): SVGSVGElement {
   svg.append(el("rect", { x: HM.left, y: HM.top, width: pw, height: ph, class: "unevaluated" }));
   for (const c of map.cells) {
     if (c.j_mm === null) continue;
-    const r = el("rect", { x: (HM.left + c.i * cw).toFixed(2), y: (HH - HM.bottom - (c.j + 1) * ch).toFixed(2), width: (cw + 0.4).toFixed(2), height: (ch + 0.4).toFixed(2), fill: colourAt(t(c.j_mm), TURBO_STOPS) });
+    const r = el("rect", { x: (HM.left + c.i * cw).toFixed(2), y: (HH - HM.bottom - (c.j + 1) * ch).toFixed(2), width: (cw + 0.4).toFixed(2), height: (ch + 0.4).toFixed(2), fill: colourAt(t(c.j_mm), HEAT_STOPS) });
     r.append(el("title", {}, `dK1 ${c.dk1.toFixed(3)}, dK2 ${c.dk2.toFixed(3)}: J ${c.j_mm.toFixed(2)} mm`));
     svg.append(r);
   }
@@ -110,11 +115,11 @@ export function heatMapChart(map: HeatMap): SVGSVGElement {
   const gx = HW - HM.right + 16;
   const defs = el("defs");
   const gradient = el("linearGradient", { id: "jobs-turbo", x1: 0, y1: 1, x2: 0, y2: 0 });
-  TURBO_STOPS.forEach((c, i) => gradient.append(el("stop", { offset: `${(i * 100) / (TURBO_STOPS.length - 1)}%`, "stop-color": c })));
+  HEAT_STOPS.forEach((c, i) => gradient.append(el("stop", { offset: `${(i * 100) / (HEAT_STOPS.length - 1)}%`, "stop-color": c })));
   defs.append(gradient);
   svg.append(defs, el("rect", { x: gx, y: HM.top, width: 18, height: ph, fill: "url(#jobs-turbo)", class: "scale" }));
   const sj = (j: number) => HH - HM.bottom - t(j) * ph;
   for (const v of ticks(map.min_mm, map.max_mm, 5)) svg.append(el("text", { x: gx + 24, y: sj(v) + 5 }, label(v)));
-  svg.append(el("text", { x: gx + 9, y: HH - HM.bottom + 20, "text-anchor": "middle", class: "axis" }, "J mm"));
+  svg.append(el("text", { x: gx + 9, y: HM.top - 14, "text-anchor": "middle", class: "axis" }, "J (mm)"));
   return svg;
 }
