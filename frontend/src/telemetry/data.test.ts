@@ -40,7 +40,18 @@ describe("history and thresholds", () => {
     const s = (channel: string, time: number[], mean: number[]): SeriesPublic =>
       ({ channel, unit: "C", bucket_s: 6, time, min: mean, max: mean, mean, count: mean.map(() => 1) });
     const columns = historyColumns([s("cpu_c", [0, 6, 18], [40, 41, 43]), s("air_c", [6, 12], [20, 21]), s("rh_pct", [0], [35])], TEMPERATURES);
-    expect(columns).toEqual([[0, 6, 12, 18], [40, 41, null, 43], [null, null, null, null], [null, null, null, null], [null, 20, 21, null]]);
+    // air_c is held (stored on change or every 10 s): 21 carries on to 18 s
+    expect(columns).toEqual([[0, 6, 12, 18], [40, 41, null, 43], [null, null, null, null], [null, null, null, null], [null, 20, 21, 21]]);
+  });
+
+  it("carries a held channel over buckets without a row, but not over a gap longer than the hold", () => {
+    const s = (channel: string, time: number[], mean: number[]): SeriesPublic =>
+      ({ channel, unit: "C", bucket_s: 6, time, min: mean, max: mean, mean, count: mean.map(() => 1) });
+    const cpu = s("cpu_c", [0, 6, 12, 18, 24, 30, 36, 42], [40, 40, 40, 40, 40, 40, 40, 40]);
+    const columns = historyColumns([cpu, s("air_c", [0, 42], [20, 22])], TEMPERATURES);
+    // 6 and 12 are within 10 s + one 6 s bucket of the row at 0; 18..36 are a gap (no keep-alive)
+    expect(columns[4]).toEqual([20, 20, 20, null, null, null, null, 22]);
+    expect(historyBands([cpu, s("air_c", [0, 42], [20, 22])], TEMPERATURES).max[3]).toEqual([20, 20, 20, null, null, null, null, 22]);
   });
 
   it("draws the enabled level rules of the chart's channels, with their units", () => {
@@ -95,7 +106,7 @@ describe("min/max bands, the alarm history and shutdowns", () => {
     expect(historyColumns(history, TEMPERATURES)[0]).toEqual([0, 6, 12, 18]);
     expect(bands.min[0]).toEqual([39, 40, null, 42]);
     expect(bands.max[0]).toEqual([41, 43, null, 44]);
-    expect(bands.max[3]).toEqual([null, 21, 22, null]);
+    expect(bands.max[3]).toEqual([null, 21, 22, 22] // air_c held over the 6 s bucket);
     expect(bands.min[1]).toEqual([null, null, null, null]);
   });
 

@@ -14,16 +14,22 @@ export interface Channel {
   label: string;
   unit: string;
   colour: string;
+  /** Stored only when it changes or every `HOLD_S` (docs/monitor.md `HeldChannels`): between its
+   * rows the reading held, so a bucket without one carries the last value forward. */
+  held?: boolean;
 }
+
+/** The longest a held channel goes without a stored row, seconds (the recorder's keep-alive). */
+export const HOLD_S = 10;
 
 /** The temperatures (one chart, °C) and the humidity (another, %RH). */
 export const TEMPERATURES: readonly Channel[] = [
   { id: "cpu_c", label: "CPU heat sink", unit: "°C", colour: "#ff7a45" },
   { id: "ssd_c", label: "SSD", unit: "°C", colour: "#ffd84a" },
   { id: "bat_c", label: "battery", unit: "°C", colour: "#c792ff" },
-  { id: "air_c", label: "air", unit: "°C", colour: "#4fd1c5" },
+  { id: "air_c", label: "air", unit: "°C", colour: "#4fd1c5", held: true },
 ];
-export const HUMIDITY: readonly Channel[] = [{ id: "rh_pct", label: "humidity", unit: "%RH", colour: "#4aa3ff" }];
+export const HUMIDITY: readonly Channel[] = [{ id: "rh_pct", label: "humidity", unit: "%RH", colour: "#4aa3ff", held: true }];
 
 /** uPlot's columns: times (UTC seconds), then one series per channel (null: no reading). */
 export type Columns = [number[], ...(number | null)[][]];
@@ -82,8 +88,25 @@ export class LiveWindow {
 
 type Bucketed = "mean" | "min" | "max";
 
+/** Fill the nulls of a held channel's `column` on axis `times` with the last value before them,
+ * up to `HOLD_S` plus one bucket after it (a longer absence is a real gap: the link was down). */
+function holdForward(times: readonly number[], column: (number | null)[]): void {
+  let step = Infinity;
+  for (let k = 1; k < times.length; k += 1) step = Math.min(step, (times[k] as number) - (times[k - 1] as number));
+  let last: number | null = null;
+  let lastT = -Infinity;
+  times.forEach((t, k) => {
+    const v = column[k];
+    if (v !== null && v !== undefined) {
+      last = v;
+      lastT = t;
+    } else if (last !== null && t - lastT <= HOLD_S + step) column[k] = last;
+  });
+}
+
 /** The bucket starts of `channels` (the union over their series), and each channel's `field`
- * on that axis (null where the channel has no bucket). */
+ * on that axis (null where the channel has no bucket; a held channel's last value carried
+ * forward, `holdForward`). */
 function aligned(history: readonly SeriesPublic[], channels: readonly Channel[], fields: readonly Bucketed[]): [number[], (number | null)[][][]] {
   const byChannel = new Map(history.map((s) => [s.channel, s]));
   const times = [...new Set(history.filter((s) => channels.some((c) => c.id === s.channel)).flatMap((s) => s.time))]
@@ -96,6 +119,7 @@ function aligned(history: readonly SeriesPublic[], channels: readonly Channel[],
       s?.time.forEach((t, k) => {
         column[index.get(t) as number] = s[field][k] ?? null;
       });
+      if (c.held) holdForward(times, column);
       return column;
     }),
   );
