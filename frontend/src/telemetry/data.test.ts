@@ -106,7 +106,7 @@ describe("min/max bands, the alarm history and shutdowns", () => {
     expect(historyColumns(history, TEMPERATURES)[0]).toEqual([0, 6, 12, 18]);
     expect(bands.min[0]).toEqual([39, 40, null, 42]);
     expect(bands.max[0]).toEqual([41, 43, null, 44]);
-    expect(bands.max[3]).toEqual([null, 21, 22, 22] // air_c held over the 6 s bucket);
+    expect(bands.max[3]).toEqual([null, 21, 22, 22]); // air_c held over the 6 s bucket
     expect(bands.min[1]).toEqual([null, null, null, null]);
   });
 
