@@ -35,7 +35,7 @@ function where(r: Reading): string {
 }
 
 export function measurePanel(context: ViewContext, targets: MeasureTargets): MeasurePanel {
-  const hint = h("p", { class: "muted measure-hint" }, "Click the left image or the disparity for the range there.");
+  const hint = h("p", { class: "muted measure-hint" }, "Waiting for frames: then click the left image or the disparity for the range there.");
   const range = h("p", { class: "measure-range", "data-testid": "live-measure-range", "aria-live": "polite" }, "–");
   const detail = h("p", { class: "measure-detail", "data-testid": "live-measure-detail" });
   const log = h("ol", { class: "measure-log", "data-testid": "live-measure-log" });
@@ -51,7 +51,7 @@ export function measurePanel(context: ViewContext, targets: MeasureTargets): Mea
   );
 
   const readings = new ReadingLog(KEEP);
-  let rectified = true;
+  let rectified: boolean | null = null; // not known before the first frame
   let stopped = false;
 
   const render = () => {
@@ -133,7 +133,7 @@ export function measurePanel(context: ViewContext, targets: MeasureTargets): Mea
     );
     if (!pixel) return; // the letterbox, or no image yet
     const rounded = { x: Math.round(pixel.x * 10) / 10, y: Math.round(pixel.y * 10) / 10 };
-    const frame = rectified ? "rectified" : "raw";
+    const frame = rectified === false ? "raw" : "rectified";
     const reading = readings.add(target, rounded, frame, Date.now());
     render();
     context.api
