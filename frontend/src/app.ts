@@ -65,6 +65,7 @@ export class App {
     });
     this.nav = h("nav", { class: "views" });
     for (const view of VIEWS) {
+      if (view.action && !may(role, view.action)) continue;
       this.nav.append(h("a", { href: `#/${view.id}`, "data-view": view.id }, view.title));
     }
     this.main = h("main", { class: "view" });

@@ -13,6 +13,8 @@ describe("may", () => {
     expect(may("admin", "versions.backup")).toBe(true);
     expect(may("operator", "live.settings")).toBe(true);
     expect(may("admin", "users")).toBe(true);
+    expect(may("lab", "users")).toBe(false);
+    for (const role of ["operator", "lab", "support", "admin"] as const) expect(may(role, "password")).toBe(true);
     expect(may(null, "rig.stop")).toBe(false);
   });
 });

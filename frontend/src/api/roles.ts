@@ -13,7 +13,8 @@ export type Action =
   | "alarms.acknowledge"
   | "versions.manage"
   | "versions.backup" // the store's backup download (admin only)
-  | "users";
+  | "users" // the Users view: accounts, roles, resets, disable (admin only)
+  | "password"; // one's own password (every role: the self-service route)
 
 const ALLOWED: Record<Action, readonly Role[]> = {
   "rig.move": ["operator"],
@@ -26,6 +27,7 @@ const ALLOWED: Record<Action, readonly Role[]> = {
   "versions.manage": ["lab"],
   "versions.backup": [],
   users: [],
+  password: ["operator", "lab", "support"],
 };
 
 /** True when `role` may do `action` (admin may do everything, as on the server). */

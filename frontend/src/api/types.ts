@@ -8,6 +8,7 @@ type Schemas = components["schemas"];
 export type LoginRequest = Schemas["LoginRequest"];
 export type LoginPublic = Schemas["LoginPublic"];
 export type UserBrief = Schemas["UserBrief"];
+export type UserPublic = Schemas["UserPublic"];
 export type HealthPublic = Schemas["HealthPublic"];
 export type AlarmPublic = Schemas["AlarmPublic"];
 export type CommandPublic = Schemas["CommandPublic"];

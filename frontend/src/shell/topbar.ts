@@ -6,6 +6,7 @@ import { stateLabel, type LinkState } from "../api/link";
 import { LiveSocket } from "../api/socket";
 import type { TelemetryMessage } from "../api/types";
 import { h, replace } from "../dom";
+import { userMenu } from "../users/menu";
 import type { ViewContext } from "../views/view";
 
 export interface TopBar {
@@ -17,12 +18,12 @@ export function topBar(context: ViewContext, userName: string, onLogOut: () => v
   const link = h("span", { class: "pill big offline", "data-testid": "connection-state", title: "telemetry stream from the canister controller" }, "offline");
   const alarms = h("a", { class: "pill big", href: "#/telemetry", "data-testid": "alarm-count" }, "alarms –");
   const health = h("span", { class: "health muted", "data-testid": "rig-health" }, "");
-  const who = h("span", { class: "who", "data-testid": "who" }, `${userName} · ${context.role}`);
+  const who = userMenu(context, userName);
   const logout = h("button", { type: "button", class: "quiet", "data-testid": "logout" }, "Log out");
   const message = h("span", { class: "bar-message", role: "status" });
   logout.addEventListener("click", onLogOut);
 
-  const right = h("div", { class: "bar-right" }, health, who, logout);
+  const right = h("div", { class: "bar-right" }, health, who.element, logout);
   if (context.may("rig.stop")) {
     const stop = h("button", { type: "button", class: "stop", "data-control": "rig-stop", "data-testid": "stop" }, "STOP");
     stop.addEventListener("click", () => {
@@ -107,6 +108,7 @@ export function topBar(context: ViewContext, userName: string, onLogOut: () => v
   return {
     element,
     stop: () => {
+      who.stop();
       clearInterval(ticker);
       clearInterval(healthTicker);
       socket.stop();

@@ -14,6 +14,8 @@ export interface View {
   /** Its address: `#/live`. */
   id: string;
   title: string;
+  /** Shown in the navigation only to roles that may do this (the view says who it is for). */
+  action?: Action;
   /** Fill `root`; returns what stops the view (sockets, timers) when another is chosen. */
   mount: (root: HTMLElement, context: ViewContext) => () => void;
 }

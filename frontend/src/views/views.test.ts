@@ -5,8 +5,9 @@ import type { LiveSettings } from "../api/types";
 import { VIEWS, viewOf } from "./index";
 
 describe("views", () => {
-  it("has the six views of the issue, in order, each with its own address", () => {
-    expect(VIEWS.map((v) => v.title)).toEqual(["Live", "Rig", "Calibrate", "Calibrations", "Telemetry", "Dives"]);
+  it("has the six views of the issue and Users, in order, each with its own address", () => {
+    expect(VIEWS.map((v) => v.title)).toEqual(["Live", "Rig", "Calibrate", "Calibrations", "Telemetry", "Dives", "Users"]);
+    expect(VIEWS.filter((v) => v.action).map((v) => [v.id, v.action])).toEqual([["users", "users"]]);
     expect(new Set(VIEWS.map((v) => v.id)).size).toBe(VIEWS.length);
   });
 
