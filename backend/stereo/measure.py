@@ -187,9 +187,8 @@ def measure_in_disparity(
     if frame not in FRAMES:
         raise MeasurementError(f"frame must be one of {', '.join(FRAMES)}, got {frame!r}")
     if not (-0.5 <= x < width - 0.5 and -0.5 <= y < height - 0.5):
-        raise MeasurementError(
-            f"pixel ({x:g}, {y:g}) is outside the {width}x{height} {frame} image"
-        )
+        image = "rectified image" if frame == "rectified" else "image"  # raw: as vergecal measure
+        raise MeasurementError(f"pixel ({x:g}, {y:g}) is outside the {width}x{height} {image}")
     if window < 1 or window % 2 == 0:
         raise MeasurementError(f"the window must be an odd number of pixels >= 1, got {window}")
     rect = rectification(model)
