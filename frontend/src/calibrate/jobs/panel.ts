@@ -299,6 +299,12 @@ function mountKind(root: HTMLElement, context: ViewContext, kind: Kind): () => v
     const status = h("p", { class: "cal-line", role: "status", "data-testid": "jobs-form-line" });
     const start = h("button", { class: "big", "data-control": "jobs-run", type: "submit" }, "Run the job");
     const element = h("form", { class: "panel", "data-testid": `jobs-form-${kind}` }, h("h2", {}, `${KINDS.find((k) => k.id === kind)?.title}: inputs`), form.element, h("div", { class: "cal-actions" }, start), status);
+    // a refusal of the page's speaks of the inputs as they were: gone once they change
+    const clear = () => {
+      if (status.classList.contains("bad")) say(status, "");
+    };
+    element.addEventListener("input", clear);
+    element.addEventListener("change", clear);
     element.addEventListener("submit", (event) => {
       event.preventDefault();
       const body = form.body();

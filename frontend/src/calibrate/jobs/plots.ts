@@ -1,7 +1,7 @@
 // A finished job's result as plots: the version's document (`GET /api/versions/{id}`) read by
 // shape.ts and drawn by svg.ts, with the figures that matter in large type and their units.
 import { fmt, h } from "../../dom";
-import { curveFit, marisHeatMap, refinementText, signed, vergedSeries } from "./shape";
+import { curveFit, decimal, marisHeatMap, refinementText, signed, vergedSeries } from "./shape";
 import { heatMapChart, xyChart } from "./svg";
 
 type Obj = Record<string, unknown>;
@@ -46,7 +46,7 @@ function verged(parameters: unknown): HTMLElement {
           table(
             `jobs-residuals-${s.key}`,
             ["S (steps)", `measured (${s.unit})`, `model (${s.unit})`, `residual (${s.unit})`],
-            s.points.map((p) => [signed(p.steps), p.measured.toFixed(digits(s.unit)), p.fitted.toFixed(digits(s.unit)), signed(p.residual, digits(s.unit) + 1)]),
+            s.points.map((p) => [signed(p.steps), decimal(p.measured, digits(s.unit)), decimal(p.fitted, digits(s.unit)), signed(p.residual, digits(s.unit) + 1)]),
           ),
         ),
       ),
@@ -83,7 +83,7 @@ function curve(parameters: unknown): HTMLElement {
     "div",
     {},
     h("p", { class: "jobs-big", "data-testid": "jobs-curve-rmse" }, `RMSE ${fmt(fit.rmse_percent, 2, "%")} · ${fmt(fit.rmse_mm, 1, "mm")}`),
-    h("p", { class: "big" }, `z = ${fit.a.toPrecision(5)} · d^${fit.b.toFixed(4)} (z metres, d = xL − xR pixels) · max error ${fmt(fit.max_error_percent, 2, "%")} · ${fit.used} of ${fit.points.length} points fitted`),
+    h("p", { class: "big" }, `z = ${fit.a.toPrecision(5)} · d^${decimal(fit.b, 4)} (z metres, d = xL − xR pixels) · max error ${fmt(fit.max_error_percent, 2, "%")} · ${fit.used} of ${fit.points.length} points fitted`),
     h(
       "div",
       { class: "jobs-grid" },

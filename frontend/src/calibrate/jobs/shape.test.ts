@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { colourAt, curveFit, refinementText, extent, marisHeatMap, parseDistances, polynomial, signed, ticks, vergedPositions, vergedSeries } from "./shape";
+import { colourAt, curveFit, decimal, refinementText, extent, marisHeatMap, parseDistances, polynomial, signed, ticks, vergedPositions, vergedSeries } from "./shape";
 
 const DEG = Math.PI / 180;
 
@@ -146,6 +146,9 @@ describe("verged inputs and axes", () => {
     expect(extent([1, 3], 0)).toEqual([1, 3]);
     expect(extent([2, 2], 0)).toEqual([1.98, 2.02]);
     expect(signed(-2)).toBe("−2");
+    expect(decimal(-30.4812, 3)).toBe("−30.481");
+    expect(decimal(-0.0001, 2)).toBe("0.00");
+    expect(decimal(null)).toBe("–");
     expect(signed(0.004, 2)).toBe("+0.00");
     expect(signed(1.25, 1)).toBe("+1.3");
   });

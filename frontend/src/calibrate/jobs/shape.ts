@@ -319,6 +319,13 @@ export function vergedPositions(
   return { positions, error };
 }
 
+/** A number with `digits` decimals and a real minus sign ("−30.481"); "–" when missing. */
+export function decimal(value: number | null | undefined, digits = 0): string {
+  if (value === null || value === undefined || !Number.isFinite(value)) return "–";
+  const text = Math.abs(value).toFixed(digits);
+  return value < 0 && Number(text) !== 0 ? `−${text}` : text;
+}
+
 /** A signed number for the page: "−2", "+0.013", with a real minus sign. */
 export function signed(value: number, digits = 0): string {
   const text = Math.abs(value).toFixed(digits);

@@ -21,7 +21,8 @@ function label(value: number): string {
   const a = Math.abs(value);
   if (a === 0) return "0";
   let text: string;
-  if (a >= 100) text = a.toFixed(0);
+  if (Number.isInteger(a)) text = a.toFixed(0);
+  else if (a >= 100) text = a.toFixed(0);
   else if (a >= 10) text = a.toFixed(1).replace(/\.0$/, "");
   else if (a >= 0.1) text = a.toFixed(2).replace(/0$/, "");
   else text = a.toPrecision(2);
