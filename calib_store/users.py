@@ -11,16 +11,17 @@ tokens are bound to, so old tokens stop working at once.
 
 from __future__ import annotations
 
+import datetime
 import hashlib
 import hmac
 import secrets
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from calib_store import audit
 from calib_store.db import StoreError
-from calib_store.models import ROLES, User
+from calib_store.models import ROLES, AuditEntry, User
 
 SCRYPT_N = 2**14
 SCRYPT_R = 8
@@ -99,6 +100,26 @@ def get_user(session: Session, name: str) -> User | None:
 def list_users(session: Session) -> list[User]:
     """Every user (enabled or not), by name."""
     return list(session.scalars(select(User).order_by(User.name)))
+
+
+def last_logins(session: Session, names: list[str] | None = None) -> dict[str, datetime.datetime]:
+    """The time of each user's newest successful log-in (``auth.login`` audit lines), by name.
+
+    Args:
+        session: a store session.
+        names: only these users (None: every user with a log-in).
+
+    Returns:
+        Name -> UTC time; a user who never logged in is missing.
+    """
+    query = (
+        select(AuditEntry.who, func.max(AuditEntry.at))
+        .where(AuditEntry.action == "auth.login")
+        .group_by(AuditEntry.who)
+    )
+    if names is not None:
+        query = query.where(AuditEntry.who.in_(names))
+    return {who: at for who, at in session.execute(query)}
 
 
 def is_disabled(user: User) -> bool:

@@ -7,6 +7,7 @@ admin (by a role change or by disabling it).
 
 from __future__ import annotations
 
+import datetime
 from collections.abc import Callable
 
 from sqlalchemy.orm import Session
@@ -30,6 +31,12 @@ def list_accounts(store: Store) -> list[User]:
         rows = users.list_users(session)
         session.expunge_all()
         return rows
+
+
+def last_logins(store: Store, names: list[str] | None = None) -> dict[str, datetime.datetime]:
+    """Each user's newest log-in time, by name (``calib_store.users.last_logins``)."""
+    with store.sessions() as session:
+        return users.last_logins(session, names)
 
 
 def create_account(store: Store, name: str, role: str, password: str, *, by: str) -> User:

@@ -78,9 +78,11 @@ def test_an_admin_manages_a_user_who_changes_their_own_password(
     row.wait_for()
     assert row.get_by_test_id("user-role").inner_text() == "operator"
     assert row.get_by_test_id("user-state").inner_text() == "enabled"
-    assert "created 20" in row.inner_text() and "UTC" in row.inner_text()
+    times = row.get_by_test_id("user-times")
+    assert times.inner_text().startswith("created 20") and "never logged in" in times.inner_text()
     made = {u["name"]: u for u in _users(base)}[name]
     assert made["role"] == "operator" and made["disabled"] is False
+    assert made["last_login_at"] is None
     screenshot(page, "dashboard-users")
 
     # the new user, in a context of their own, changes their own password from the user menu
@@ -128,6 +130,9 @@ def test_an_admin_manages_a_user_who_changes_their_own_password(
         confirm.locator("[data-control=user-disable-confirm]").click()
         page.get_by_test_id("users-status").filter(has_text=f"{name} disabled").wait_for()
         row.get_by_test_id("user-state").filter(has_text="disabled").wait_for()
+        last = {u["name"]: u for u in _users(base)}[name]["last_login_at"]
+        assert last is not None  # the list was read again: it has their log-ins now
+        assert f"last log-in {last[:10]} {last[11:16]} UTC" in times.inner_text()
         # ... and the user's next request is refused: back to the log-in, saying why
         user_page.evaluate("location.hash = '#/rig'")  # reads /api/rig/state (if not already out)
         error = user_page.get_by_test_id("login-error")
@@ -169,7 +174,7 @@ def test_an_admin_manages_a_user_who_changes_their_own_password(
         screenshot(page, "dashboard-users-last-admin")
         assert not {u["name"]: u for u in _users(base)}["admin"]["disabled"]
     page.set_viewport_size(PHONE)
-    page.evaluate("window.scrollTo(0, 0)")
+    page.get_by_test_id("users-count").evaluate("e => e.scrollIntoView()")  # the rows, not the form
     screenshot(page, "dashboard-users-admin-phone")
 
 

@@ -13,6 +13,7 @@ from backend.api.deps import AdminUser, StoreDep, require_role
 from backend.auth import accounts
 from backend.auth.identity import AuthError
 from backend.auth.roles import ADMIN
+from calib_store.db import Store
 from calib_store.models import User
 from calib_store.users import is_disabled
 
@@ -31,6 +32,9 @@ class UserPublic(BaseModel):
     role: str
     disabled: bool
     created_at: datetime.datetime
+    last_login_at: datetime.datetime | None = Field(
+        None, description="the newest successful log-in (from the audit log); null: never"
+    )
 
 
 class UserCreate(BaseModel):
@@ -55,15 +59,17 @@ class PasswordReset(BaseModel):
 
 @router.get("")
 def list_users(store: StoreDep) -> list[UserPublic]:
-    """Every user, by name."""
-    return [_public(u) for u in accounts.list_accounts(store)]
+    """Every user, by name, with their newest log-in."""
+    logins = accounts.last_logins(store)
+    return [_public(u, logins.get(u.name)) for u in accounts.list_accounts(store)]
 
 
 @router.post("", status_code=201, responses={409: {}})
 def create_user(body: UserCreate, store: StoreDep, admin: AdminUser) -> UserPublic:
     """Create a user with a role and a password."""
     return _call(
-        lambda: accounts.create_account(store, body.name, body.role, body.password, by=admin.name)
+        store,
+        lambda: accounts.create_account(store, body.name, body.role, body.password, by=admin.name),
     )
 
 
@@ -72,7 +78,7 @@ def change_role(
     body: RoleChange, store: StoreDep, admin: AdminUser, name: str = UserName
 ) -> UserPublic:
     """Change a user's role (the user logs in again)."""
-    return _call(lambda: accounts.change_role(store, name, body.role, by=admin.name))
+    return _call(store, lambda: accounts.change_role(store, name, body.role, by=admin.name))
 
 
 @router.put("/{name}/password", responses={404: {}})
@@ -80,23 +86,28 @@ def reset_password(
     body: PasswordReset, store: StoreDep, admin: AdminUser, name: str = UserName
 ) -> UserPublic:
     """Reset a user's password (enables a disabled user; older tokens end)."""
-    return _call(lambda: accounts.reset_password(store, name, body.password, by=admin.name))
+    return _call(store, lambda: accounts.reset_password(store, name, body.password, by=admin.name))
 
 
 @router.post("/{name}/disable", responses={404: {}, 409: {}})
 def disable_user(store: StoreDep, admin: AdminUser, name: str = UserName) -> UserPublic:
     """Disable a user: no log-in, every token of theirs ends now."""
-    return _call(lambda: accounts.disable_account(store, name, by=admin.name))
+    return _call(store, lambda: accounts.disable_account(store, name, by=admin.name))
 
 
-def _call(change: Callable[[], User]) -> UserPublic:
+def _call(store: Store, change: Callable[[], User]) -> UserPublic:
     try:
-        return _public(change())
+        user = change()
     except AuthError as exc:
         raise HTTPException(exc.status, exc.detail) from None
+    return _public(user, accounts.last_logins(store, [user.name]).get(user.name))
 
 
-def _public(user: User) -> UserPublic:
+def _public(user: User, last_login_at: datetime.datetime | None) -> UserPublic:
     return UserPublic(
-        name=user.name, role=user.role, disabled=is_disabled(user), created_at=user.created_at
+        name=user.name,
+        role=user.role,
+        disabled=is_disabled(user),
+        created_at=user.created_at,
+        last_login_at=last_login_at,
     )

@@ -4,7 +4,7 @@ import type { UserPublic } from "../api/types";
 import {
   changeProblem,
   countLine,
-  createdLine,
+  lastLoginLine,
   disableQuestion,
   MAX_PASSWORD_CHARS,
   MIN_PASSWORD_CHARS,
@@ -14,6 +14,7 @@ import {
   passwordProblem,
   ROLES,
   sortUsers,
+  utcLine,
 } from "./rules";
 
 const user = (name: string, role: string, disabled = false): UserPublic => ({
@@ -21,6 +22,7 @@ const user = (name: string, role: string, disabled = false): UserPublic => ({
   role,
   disabled,
   created_at: "2026-12-15T03:37:12Z",
+  last_login_at: null,
 });
 
 describe("the server's rules", () => {
@@ -80,6 +82,8 @@ describe("the list", () => {
   it("names the user in the confirm, and says when it is you", () => {
     expect(disableQuestion("bob", "admin")).toBe("Disable bob? Their log-in stops and they are logged out at once.");
     expect(disableQuestion("admin", "admin")).toContain("That is you");
-    expect(createdLine("2026-12-15T03:37:12Z")).toBe("2026-12-15 03:37 UTC");
+    expect(utcLine("2026-12-15T03:37:12Z")).toBe("2026-12-15 03:37 UTC");
+    expect(lastLoginLine("2026-12-15T04:03:59.5+00:00")).toBe("last log-in 2026-12-15 04:03 UTC");
+    expect(lastLoginLine(null)).toBe("never logged in");
   });
 });

@@ -74,10 +74,15 @@ export function sortUsers(users: readonly UserPublic[]): UserPublic[] {
 }
 
 /** `2026-12-15 03:37 UTC` of an ISO time (UTC, as the other views' lists). */
-export function createdLine(iso: string): string {
+export function utcLine(iso: string): string {
   const t = new Date(iso);
   if (Number.isNaN(t.getTime())) return iso;
   return `${t.toISOString().slice(0, 16).replace("T", " ")} UTC`;
+}
+
+/** "last log-in 2026-12-15 04:03 UTC", or "never logged in". */
+export function lastLoginLine(iso: string | null | undefined): string {
+  return iso ? `last log-in ${utcLine(iso)}` : "never logged in";
 }
 
 /** The counts above the list: "5 users: 4 enabled (1 admin), 1 disabled". */

@@ -4,7 +4,7 @@
 // Other roles reach #/users only by typing it: they get one line saying it is for admins.
 import type { Role, UserPublic } from "../api/types";
 import { h, replace } from "../dom";
-import { createdLine, countLine, disableQuestion, NAME_RULE, newUserProblem, otherAdmins, passwordProblem, PASSWORD_RULE, ROLES, sortUsers } from "../users/rules";
+import { countLine, lastLoginLine, utcLine, disableQuestion, NAME_RULE, newUserProblem, otherAdmins, passwordProblem, PASSWORD_RULE, ROLES, sortUsers } from "../users/rules";
 import { errorText, field, passwordInput, statusLine, type Status } from "../users/ui";
 import "../users/users.css";
 import type { View, ViewContext } from "./view";
@@ -196,7 +196,11 @@ export const usersView: View = {
           h("span", { class: "users-name" }, user.name, self ? h("span", { class: "users-you" }, " (you)") : null),
           h("span", { class: `pill users-role role-${user.role}`, "data-testid": "user-role" }, user.role),
           h("span", { class: `pill ${user.disabled ? "offline" : "connected"}`, "data-testid": "user-state" }, user.disabled ? "disabled" : "enabled"),
-          h("span", { class: "muted users-created" }, `created ${createdLine(user.created_at)}`),
+          h(
+            "span",
+            { class: "muted users-created", "data-testid": "user-times" },
+            `created ${utcLine(user.created_at)} · ${lastLoginLine(user.last_login_at)}`,
+          ),
         ),
         h("div", { class: "users-actions" }, select, setRole, reset, user.disabled ? null : disable),
         ...extra,

@@ -184,3 +184,32 @@ def test_users_routes_refuse_bad_input_and_keep_an_admin(client: httpx.Client) -
     assert "last enabled admin" in last.json()["detail"]
     demote = client.put("/api/users/admin/role", json={"role": "lab"}, headers=admin)
     assert demote.status_code == 409
+
+
+def test_the_users_list_says_each_users_newest_log_in(client: httpx.Client) -> None:
+    admin = login(client, "admin", ADMIN_PASSWORD)
+    add_user(client, admin, "wim", "support", "wim-password")
+
+    def wim() -> dict[str, str | bool | None]:
+        users = client.get("/api/users", headers=admin).json()
+        found: dict[str, str | bool | None] = next(u for u in users if u["name"] == "wim")
+        return found
+
+    assert wim()["last_login_at"] is None  # made, never logged in
+    before = datetime.datetime.now(datetime.UTC) - datetime.timedelta(seconds=1)
+    login(client, "wim", "wim-password")
+    first = wim()["last_login_at"]
+    assert isinstance(first, str) and datetime.datetime.fromisoformat(first) >= before
+    assert (
+        client.post(
+            "/api/auth/login", json={"username": "wim", "password": "wrong-password"}
+        ).status_code
+        == 401
+    )
+    assert wim()["last_login_at"] == first  # a failed log-in is no log-in
+    login(client, "wim", "wim-password")
+    second = wim()["last_login_at"]
+    assert isinstance(second, str) and second > first
+    # a change's answer carries it too
+    changed = client.put("/api/users/wim/role", json={"role": "lab"}, headers=admin).json()
+    assert changed["last_login_at"] == second
