@@ -252,3 +252,14 @@ def test_a_verged_models_parameters_are_plotted_against_the_verge_position(
     )
     page.get_by_test_id("jobs-result").scroll_into_view_if_needed()
     screenshot(page, "dashboard-calibrate-verged")
+    page.set_viewport_size(PHONE)  # one chart a row, its table under it
+    yaw.scroll_into_view_if_needed()
+    screenshot(page, "dashboard-calibrate-verged-phone")
+    widest = page.evaluate(
+        "() => [...document.querySelectorAll('[data-testid=jobs-kind] *')]"
+        ".filter((e) => e.getBoundingClientRect().right > 392)"
+        ".slice(0, 5).map((e) => e.tagName + '.' + e.className + ' ' + e.getBoundingClientRect().right)"
+    )
+    assert widest == [], widest
+    box = page.get_by_test_id("jobs-chart-yaw").bounding_box()
+    assert box is not None and 300 < box["width"] <= 390

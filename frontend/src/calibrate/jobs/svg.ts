@@ -41,7 +41,7 @@ export interface XYChart {
 
 const W = 560;
 const H = 320;
-const M = { left: 78, right: 14, top: 14, bottom: 58 };
+const M = { left: 90, right: 14, top: 14, bottom: 58 };
 
 /** An x-y chart: round ticks on both axes, the fitted line, the measured points over it. */
 export function xyChart(chart: XYChart): SVGSVGElement {
