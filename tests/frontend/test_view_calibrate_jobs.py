@@ -258,7 +258,7 @@ def test_a_verged_models_parameters_are_plotted_against_the_verge_position(
     widest = page.evaluate(
         "() => [...document.querySelectorAll('[data-testid=jobs-kind] *')]"
         ".filter((e) => e.getBoundingClientRect().right > 392)"
-        ".slice(0, 5).map((e) => e.tagName + '.' + e.className + ' ' + e.getBoundingClientRect().right)"
+        ".slice(0, 5).map((e) => `${e.tagName}.${e.className} ${e.getBoundingClientRect().right}`)"
     )
     assert widest == [], widest
     box = page.get_by_test_id("jobs-chart-yaw").bounding_box()
