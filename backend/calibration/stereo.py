@@ -9,6 +9,7 @@ time, worst first, and the solve repeated; every rejection is reported by name.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -29,9 +30,11 @@ from backend.calibration.result import (
 )
 from backend.calibration.uncertainty import (
     METHOD,
+    CameraFit,
     Uncertainty,
-    bootstrap_extrinsics,
+    free_intrinsics,
     intrinsic_std,
+    propagate,
     range_errors,
 )
 
@@ -53,8 +56,8 @@ class SolveSettings:
         outlier_factor: a view is an outlier above ``outlier_factor`` x the median per-view RMS...
         outlier_floor_px: ...and above this absolute floor, pixels.
         camera_flags: ``cv2.calibrateCamera`` flags (0: fx, fy, c, k1, k2, p1, p2, k3).
-        bootstrap_resamples: resamples of the extrinsic uncertainty (0 to skip it).
-        seed: bootstrap seed.
+        uncertainty: propagate the corner noise to the extrinsics and the range table (False:
+            only the intrinsics' standard deviations, the rest 0).
         range_distances: distances of the range-error table, board unit.
     """
 
@@ -62,8 +65,7 @@ class SolveSettings:
     outlier_factor: float = 3.0
     outlier_floor_px: float = 0.5
     camera_flags: int = 0
-    bootstrap_resamples: int = 500
-    seed: int = 0
+    uncertainty: bool = True
     range_distances: tuple[float, ...] = field(default=(0.5, 1.0, 2.0, 3.0, 5.0))
 
 
@@ -77,8 +79,12 @@ class _Solve:
     right: CameraModel
     left_std: np.ndarray
     right_std: np.ndarray
+    left_fit: CameraFit
+    right_fit: CameraFit
     R: np.ndarray
     T: np.ndarray
+    rvecs: np.ndarray
+    tvecs: np.ndarray
     rms_px: float
     per_view_left: np.ndarray
     per_view_right: np.ndarray
@@ -87,16 +93,24 @@ class _Solve:
 
 def _calibrate_camera(
     obj: list[np.ndarray], img: list[np.ndarray], size: tuple[int, int], flags: int
-) -> tuple[CameraModel, np.ndarray, np.ndarray]:
-    rms, K, dist, _, _, std, _, per_view = cv2.calibrateCameraExtended(
+) -> tuple[CameraModel, np.ndarray, np.ndarray, CameraFit]:
+    rms, K, dist, rvecs, tvecs, std, _, per_view = cv2.calibrateCameraExtended(
         obj, img, size, np.eye(3), np.zeros(5), flags=flags, criteria=_CRITERIA
     )
-    return CameraModel(K, dist.ravel(), float(rms)), std.ravel(), per_view.ravel()
+    dist = dist.ravel()
+    fit = CameraFit(
+        K,
+        dist,
+        np.reshape(rvecs, (-1, 3)),
+        np.reshape(tvecs, (-1, 3)),
+        free_intrinsics(flags, len(dist)),
+    )
+    return CameraModel(K, dist, float(rms)), std.ravel(), per_view.ravel(), fit
 
 
 def _fixed_camera(
     obj: list[np.ndarray], img: list[np.ndarray], model: CameraModel
-) -> tuple[CameraModel, np.ndarray, np.ndarray]:
+) -> tuple[CameraModel, np.ndarray, np.ndarray, CameraFit]:
     """Given intrinsics: per-view RMS of each view's own pose (``solvePnP``), no std."""
     per_view = []
     for o, i in zip(obj, img, strict=True):
@@ -105,7 +119,8 @@ def _fixed_camera(
         per_view.append(np.sqrt(np.mean(np.sum((projected - i.reshape(-1, 2)) ** 2, axis=1))))
     values = np.array(per_view)
     rms = float(np.sqrt(np.mean(values**2)))
-    return CameraModel(model.K, model.dist, rms), np.zeros(9), values
+    fit = CameraFit(model.K, model.dist, np.zeros((0, 3)), np.zeros((0, 3)), ())
+    return CameraModel(model.K, model.dist, rms), np.zeros(9), values, fit
 
 
 def _solve(
@@ -119,11 +134,11 @@ def _solve(
     img_l = [v.left.corners.astype(np.float32) for v in views]  # type: ignore[union-attr]
     img_r = [v.right.corners.astype(np.float32) for v in views]  # type: ignore[union-attr]
     if intrinsics is None:
-        left, left_std, pv_l = _calibrate_camera(obj, img_l, size, flags)
-        right, right_std, pv_r = _calibrate_camera(obj, img_r, size, flags)
+        left, left_std, pv_l, fit_l = _calibrate_camera(obj, img_l, size, flags)
+        right, right_std, pv_r, fit_r = _calibrate_camera(obj, img_r, size, flags)
     else:
-        left, left_std, pv_l = _fixed_camera(obj, img_l, intrinsics[0])
-        right, right_std, pv_r = _fixed_camera(obj, img_r, intrinsics[1])
+        left, left_std, pv_l, fit_l = _fixed_camera(obj, img_l, intrinsics[0])
+        right, right_std, pv_r, fit_r = _fixed_camera(obj, img_r, intrinsics[1])
     result = cv2.stereoCalibrateExtended(
         obj,
         img_l,
@@ -141,7 +156,21 @@ def _solve(
     rms, R, T, per_view = float(result[0]), result[5], result[6].ravel(), result[-1]
     stereo = np.sqrt((per_view[:, 0] ** 2 + per_view[:, 1] ** 2) / 2.0)
     return _Solve(
-        [v.name for v in views], left, right, left_std, right_std, R, T, rms, pv_l, pv_r, stereo
+        [v.name for v in views],
+        left,
+        right,
+        left_std,
+        right_std,
+        fit_l,
+        fit_r,
+        R,
+        T,
+        np.reshape(result[9], (-1, 3)),
+        np.reshape(result[10], (-1, 3)),
+        rms,
+        pv_l,
+        pv_r,
+        stereo,
     )
 
 
@@ -245,7 +274,7 @@ def calibrate_stereo(
     )
     rect = Rectification(R1, R2, P1, P2, Q)
     epi_rms, epi_mean = _epipolar(usable, solve, rect)
-    uncertainty = _uncertainty(usable, board, solve, settings)
+    uncertainty = _uncertainty(usable, board, solve, settings, size)
     names = solve.names
     return StereoCalibration(
         image_size=(int(size[0]), int(size[1])),
@@ -282,41 +311,67 @@ def _uncertainty(
     board: ChessBoard,
     solve: _Solve,
     settings: SolveSettings,
+    size: tuple[int, int],
 ) -> Uncertainty:
+    """Standard deviations and the range table (``uncertainty.propagate``; where a distance's
+    test point is outside either image, its row is the parallel-camera formula in quadrature)."""
     left_std, right_std = intrinsic_std(solve.left_std), intrinsic_std(solve.right_std)
-    resamples = settings.bootstrap_resamples
-    t_std, b_std, a_std = (0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0)
-    if resamples >= 2:
-        scatter = bootstrap_extrinsics(
-            board.object_points(),
-            [v.left.corners.astype(np.float32) for v in views],  # type: ignore[union-attr]
-            [v.right.corners.astype(np.float32) for v in views],  # type: ignore[union-attr]
-            (solve.left.K, solve.left.dist),
-            (solve.right.K, solve.right.dist),
-            resamples=resamples,
-            seed=settings.seed,
-        )
-        t_std, b_std, a_std = scatter.T_std, scatter.baseline_std, scatter.angle_std
-    else:
-        resamples = 0
     focal = float(solve.left.K[0, 0])
+    baseline = float(np.linalg.norm(solve.T))
+    distances = settings.range_distances
+    if not settings.uncertainty:
+        zero = (0.0, 0.0, 0.0)
+        return Uncertainty(
+            left_std=left_std,
+            right_std=right_std,
+            T_std=zero,
+            baseline_std=0.0,
+            yaw_std=0.0,
+            pitch_std=0.0,
+            roll_std=0.0,
+            method="intrinsics: calibrateCameraExtended stdDeviations only",
+            resamples=0,
+            seed=0,
+            range_error=range_errors(
+                baseline, 0.0, focal, left_std.get("fx", 0.0), 0.0, distances=distances
+            ),
+        )
+    p = propagate(
+        board.object_points(),
+        [v.left.corners for v in views],  # type: ignore[misc]
+        [v.right.corners for v in views],  # type: ignore[misc]
+        solve.left_fit,
+        solve.right_fit,
+        solve.R,
+        solve.T,
+        solve.rvecs,
+        solve.tvecs,
+        size,
+        distances=distances,
+    )
+    terms = range_errors(
+        baseline,
+        p.baseline_std,
+        focal,
+        left_std.get("fx", 0.0),
+        p.angle_std[0],
+        distances=distances,
+    )
     return Uncertainty(
         left_std=left_std,
         right_std=right_std,
-        T_std=t_std,
-        baseline_std=b_std,
-        yaw_std=a_std[0],
-        pitch_std=a_std[1],
-        roll_std=a_std[2],
-        method=METHOD if resamples else "intrinsics: calibrateCameraExtended stdDeviations only",
-        resamples=resamples,
-        seed=settings.seed,
-        range_error=range_errors(
-            float(np.linalg.norm(solve.T)),
-            b_std,
-            focal,
-            left_std.get("fx", 0.0),
-            a_std[0],
-            distances=settings.range_distances,
+        T_std=p.T_std,
+        baseline_std=p.baseline_std,
+        yaw_std=p.angle_std[0],
+        pitch_std=p.angle_std[1],
+        roll_std=p.angle_std[2],
+        method=METHOD,
+        resamples=0,
+        seed=0,
+        range_error=tuple(
+            r
+            if sigma is None
+            else dataclasses.replace(r, sigma=sigma, percent=100 * sigma / r.distance)
+            for r, sigma in zip(terms, p.range_sigma, strict=True)
         ),
     )
