@@ -10,12 +10,15 @@ each grab sees the board in a different pose.
 
 from __future__ import annotations
 
+import logging
 import time
 from typing import Any
 
 import httpx
 
 from tests.backend.jobs.jobs_app import HANG_S, wait_job
+
+log = logging.getLogger(__name__)
 
 CHESSBOARD_CAMERAS = "sim://?target=chessboard&medium=air&scale=0.5&fps=5&view_every=1"
 """The simulated rig showing its chessboard in air, a new pose every pair."""
@@ -155,3 +158,17 @@ def wait_pipeline_uses(client: httpx.Client, headers: Headers, version_id: int) 
         time.sleep(0.1)
     assert last["calibration"]["how"] == "exact" and last["rectified"]
     return last
+
+
+class Steps:
+    """Times each step of the story and logs it."""
+
+    def __init__(self) -> None:
+        self.t0 = self.last = time.monotonic()
+        self.times: dict[str, float] = {}
+
+    def done(self, name: str) -> None:
+        now = time.monotonic()
+        self.times[name] = now - self.last
+        self.last = now
+        log.info("story step %-28s %6.2f s (%.1f s in)", name, self.times[name], now - self.t0)

@@ -31,6 +31,7 @@ from tests.backend.service_helpers import app_settings, running_app
 from tests.backend.story_steps import (
     CHESSBOARD_CAMERAS,
     KEEP,
+    Steps,
     activate,
     finish_session,
     finished_job,
@@ -58,20 +59,6 @@ VERGE = -2
 
 PATIENCE_S = 120.0
 """How long a step may take before the test gives up (a hang guard, not a performance limit)."""
-
-
-class Steps:
-    """Times each step of the story and logs it."""
-
-    def __init__(self) -> None:
-        self.t0 = self.last = time.monotonic()
-        self.times: dict[str, float] = {}
-
-    def done(self, name: str) -> None:
-        now = time.monotonic()
-        self.times[name] = now - self.last
-        self.last = now
-        log.info("story step %-28s %6.2f s (%.1f s in)", name, self.times[name], now - self.t0)
 
 
 def frame(match: Callable[[Message], bool]) -> Callable[[Message], bool]:

@@ -90,3 +90,30 @@ def calibrate_chessboard(page: Any, *, keep: int, shot: str) -> int:
     page.evaluate("window.scrollTo(0, 0)")
     screenshot(page, f"{shot}-results")
     return int(found.group(1))
+
+
+def text_of(page: Any, testid: str, expected: str) -> None:
+    """Wait until the element ``testid`` reads ``expected``."""
+    page.wait_for_function(
+        "([id, want]) => document.querySelector(`[data-testid=${id}]`)?.textContent === want",
+        arg=[testid, expected],
+    )
+
+
+def drag_slider_to(page: Any, value: int) -> None:
+    """Press on the slider's thumb and move the mouse until it reads ``value``; do not release."""
+    slider = page.get_by_test_id("rig-slider")
+    box = slider.bounding_box()
+    low, high = float(slider.get_attribute("min")), float(slider.get_attribute("max"))
+    now = float(slider.input_value())
+    y = box["y"] + box["height"] / 2
+    x = box["x"] + 8 + (box["width"] - 16) * (now - low) / (high - low)  # the thumb's centre
+    page.mouse.move(x, y)
+    page.mouse.down()
+    direction = -1 if value < now else 1
+    for _ in range(int(box["width"])):
+        if int(slider.input_value()) == value:
+            return
+        x += direction * 2
+        page.mouse.move(x, y)
+    raise AssertionError(f"the slider never read {value}: {slider.input_value()}")

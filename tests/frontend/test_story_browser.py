@@ -26,10 +26,12 @@ import pytest
 
 from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
 from tests.backend.service_helpers import app_settings, running_app
-from tests.backend.story_steps import CHESSBOARD_CAMERAS, wait_for_cameras
-from tests.backend.test_story import Steps
+from tests.backend.story_steps import Steps
+from tests.frontend.apps import chessboard_app
 from tests.frontend.browser import DESKTOP, PHONE, require_browser, screenshot
 from tests.frontend.pages import (
+    drag_slider_to,
+    text_of,
     PATIENCE_MS,
     alarm_line,
     calibrate_chessboard,
@@ -37,8 +39,6 @@ from tests.frontend.pages import (
     log_in,
     open_view,
 )
-from tests.frontend.test_view_calibrate import _snapshot
-from tests.frontend.test_view_rig import drag_slider_to, text_of
 
 pytestmark = pytest.mark.slow
 
@@ -55,20 +55,8 @@ VIEWS = ("rig", "calibrate", "calibrations", "telemetry", "dives", "live")
 @pytest.fixture(scope="module")
 def story(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     """The app (see the module docstring), a user of each role, the cameras giving pairs."""
-    require_browser()
-    folder = tmp_path_factory.mktemp("story")
-    settings = app_settings(
-        folder,
-        frontend_dir=_snapshot(folder / "dist"),
-        admin_password=ADMIN_PASSWORD,
-        cameras=CHESSBOARD_CAMERAS,
-        medium="air",
-        serial="sim?medium=air",
-    )
-    with running_app(settings) as url, httpx.Client(base_url=url, timeout=60) as client:
-        roles = role_headers(client)
-        wait_for_cameras(client, roles["operator"])
-        yield {"url": url, "client": client, "roles": roles}
+    with chessboard_app(tmp_path_factory.mktemp("story"), serial="sim?medium=air") as app:
+        yield app
 
 
 def _page(browser: Any, viewport: dict[str, int], errors: list[str]) -> Any:

@@ -24,48 +24,19 @@ from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
 from tests.backend.service_helpers import app_settings, running_app
 from tests.backend.story_steps import wait_for_cameras
 from tests.frontend.browser import DESKTOP, PHONE, require_browser, screenshot
+from tests.frontend.apps import chessboard_app
 from tests.frontend.pages import log_in
 
 pytestmark = pytest.mark.slow
 
-CAMERAS = "sim://?target=chessboard&medium=air&scale=0.5&fps=5&view_every=1"
 KEEP = 5
-
-
-def _snapshot(folder: Path) -> Path:
-    """A copy of the built dashboard, whole (index.html and every asset it names): other test runs
-    may rebuild ``frontend/dist`` while this module's pages load."""
-    for _ in range(20):
-        shutil.rmtree(folder, ignore_errors=True)
-        try:
-            shutil.copytree(FRONTEND_DIR, folder)
-            index = (folder / "index.html").read_text()
-            names = re.findall(r'(?:src|href)="/(assets/[^"]+)"', index)
-        except (OSError, shutil.Error):
-            names = []
-        if names and all((folder / name).is_file() for name in names):
-            return folder
-        time.sleep(0.5)
-    raise AssertionError(f"no whole build in {FRONTEND_DIR}")
 
 
 @pytest.fixture(scope="module")
 def chess(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     """An app of its own whose cameras show the chessboard (the live pipeline off: less CPU)."""
-    require_browser()
-    folder = tmp_path_factory.mktemp("calibrate")
-    settings = app_settings(
-        folder,
-        frontend_dir=_snapshot(folder / "dist"),
-        admin_password=ADMIN_PASSWORD,
-        cameras=CAMERAS,
-        medium="air",
-        live=False,
-    )
-    with running_app(settings) as url, httpx.Client(base_url=url, timeout=60) as client:
-        roles = role_headers(client)
-        wait_for_cameras(client, roles["operator"])
-        yield {"url": url, "client": client, "roles": roles}
+    with chessboard_app(tmp_path_factory.mktemp("calibrate"), live=False) as app:
+        yield app
 
 
 def _step(page: Any, name: str) -> None:

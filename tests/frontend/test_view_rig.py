@@ -15,7 +15,7 @@ import pytest
 
 from tests.backend.auth.auth_helpers import login
 from tests.frontend.browser import PHONE, screenshot
-from tests.frontend.pages import PATIENCE_MS, log_in
+from tests.frontend.pages import PATIENCE_MS, drag_slider_to, log_in, text_of
 
 pytestmark = pytest.mark.slow
 
@@ -31,14 +31,6 @@ def operator_api(base: str) -> Iterator[tuple[httpx.Client, dict[str, str]]]:
         yield client, headers
 
 
-def text_of(page: Any, testid: str, expected: str) -> None:
-    """Wait until the element ``testid`` reads ``expected``."""
-    page.wait_for_function(
-        "([id, want]) => document.querySelector(`[data-testid=${id}]`)?.textContent === want",
-        arg=[testid, expected],
-    )
-
-
 def open_rig(page: Any, base: str, user: str, password: str) -> None:
     log_in(page, base, user, password)
     page.get_by_test_id("who").wait_for()
@@ -47,25 +39,6 @@ def open_rig(page: Any, base: str, user: str, password: str) -> None:
     page.wait_for_function(
         "() => document.querySelector('[data-testid=rig-position-L]')?.textContent !== '–'"
     )
-
-
-def drag_slider_to(page: Any, value: int) -> None:
-    """Press on the slider's thumb and move the mouse until it reads ``value``; do not release."""
-    slider = page.get_by_test_id("rig-slider")
-    box = slider.bounding_box()
-    low, high = float(slider.get_attribute("min")), float(slider.get_attribute("max"))
-    now = float(slider.input_value())
-    y = box["y"] + box["height"] / 2
-    x = box["x"] + 8 + (box["width"] - 16) * (now - low) / (high - low)  # the thumb's centre
-    page.mouse.move(x, y)
-    page.mouse.down()
-    direction = -1 if value < now else 1
-    for _ in range(int(box["width"])):
-        if int(slider.input_value()) == value:
-            return
-        x += direction * 2
-        page.mouse.move(x, y)
-    raise AssertionError(f"the slider never read {value}: {slider.input_value()}")
 
 
 def test_an_operator_verges_with_the_slider_steps_stops_and_homes(
