@@ -22,6 +22,7 @@ from backend.api.routes import (
     alarms,
     auth,
     capture,
+    datasets,
     dives,
     health,
     jobs,
@@ -146,6 +147,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(live.ws_router)
     app.include_router(versions.router)
     app.include_router(preview.router)
+    app.include_router(datasets.router)
 
     @app.get("/", include_in_schema=False)
     def dashboard() -> Response:

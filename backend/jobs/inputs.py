@@ -9,7 +9,7 @@ missing dataset a 404), and in the worker, where the store may have changed sinc
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
@@ -85,9 +85,14 @@ def input_dataset(session: Session, dataset_id: int, *, field: str = "dataset") 
 def dataset_pairs(dataset: Dataset) -> list[tuple[str, str, str]]:
     """(pair name, left file, right file) of each image pair of a dataset, by the names of its
     files alone (nothing read; the files are the dataset's names, ``blobs.manifest`` keys)."""
+    return named_pairs(blobs.manifest(dataset))
+
+
+def named_pairs(names: Iterable[str]) -> list[tuple[str, str, str]]:
+    """(pair name, left file, right file) of each image pair among a dataset's file names."""
     with tempfile.TemporaryDirectory(prefix="vergecal-names-") as tmp:
         root = Path(tmp)
-        for name in blobs.manifest(dataset):
+        for name in names:
             path = root / name
             if root.resolve() in path.resolve().parents:
                 path.parent.mkdir(parents=True, exist_ok=True)
