@@ -4,10 +4,13 @@ Inputs made here (the app is shared): small simulated renders (the spot target a
 distances in water; two pipe pairs in water) and the simulator's true in-air calibration imported
 as lab, on a rig name of this module's own. An operator picks "Distance curve", uploads the spot
 pairs through the page, types the distances, runs the job through the page to its plot, and the
-plotted RMSE is the version's metric, one plotted point per pair. A maris job (exhaustive search
-on a coarse grid) started through the API is shown to a support user on a phone, read-only: the
-heat map has a cell per evaluated grid cell and its marked minimum is the version's dK1, dK2.
-A verged model imported as lab is plotted per parameter against S, its residual RMS the model's.
+plotted RMSE is the version's metric, one plotted point per pair. Spot pairs uploaded through
+the API are listed in the curve and underwater forms' pickers among every stored dataset, and
+picking them fills the curve's background and distance lines with their pair names. A maris
+job (exhaustive search on a coarse grid) started through the API is shown to a support user on a
+phone, read-only: the heat map has a cell per evaluated grid cell and its marked minimum is the
+version's dK1, dK2. A verged model imported as lab is plotted per parameter against S, its
+residual RMS the model's.
 """
 
 from __future__ import annotations
@@ -115,6 +118,52 @@ def test_an_operator_runs_a_distance_curve_to_its_plot(
     screenshot(page, "dashboard-calibrate-curve")
     # the job is among the earlier results of its kind, with its version
     page.get_by_test_id(f"jobs-show-{version['id']}").wait_for()
+
+
+def test_an_operator_picks_any_stored_dataset(
+    page: Any, base: str, renders: dict[str, Path]
+) -> None:
+    name = f"spot-{secrets.token_hex(3)}.zip"
+    with httpx.Client(base_url=base, timeout=60) as client:
+        operator = login(client, "operator", "operator-password")
+        files = {"file": (name, zip_tree(renders["spot"]))}
+        response = client.post("/api/jobs/uploads", files=files, headers=operator)
+        assert response.status_code == 201, response.text
+        dataset = response.json()["dataset"]
+        stored = client.get("/api/datasets", params={"limit": 200}, headers=operator).json()
+    log_in(page, base, "operator", "operator-password")
+    open_view(page, "calibrate")
+    page.get_by_test_id("jobs-kind-curve").click()
+    form = page.get_by_test_id("jobs-form-curve")
+    picker = form.locator("[data-control=jobs-curve-dataset-select]")
+    option = picker.locator(f"option[value='{dataset}']")
+    option.wait_for(state="attached")
+    assert option.inner_text().startswith(f"dataset {dataset} · 7 pairs · upload of {name} by")
+    assert picker.locator("option[value]:not([value=''])").count() == len(stored)  # every one
+    picker.select_option(str(dataset))
+    line = page.get_by_test_id("jobs-curve-dataset-line")
+    picked = f"dataset {dataset}: 7 pairs (0001, 0002, 0003, …) · upload of {name} by operator"
+    line.filter(has_text=picked).wait_for()
+    assert form.locator("[data-control=jobs-background]").input_value() == "0001"
+    listed = form.locator("[data-control=jobs-distances]").input_value().splitlines()
+    assert listed == [f"{n:04d} = " for n in range(2, 8)]
+    screenshot(page, "dashboard-calibrate-curve-picked")
+    page.set_viewport_size(PHONE)
+    box = picker.bounding_box()
+    assert box is not None and box["x"] >= 0 and box["x"] + box["width"] <= PHONE["width"], box
+    line.scroll_into_view_if_needed()
+    screenshot(page, "dashboard-calibrate-curve-picked-phone")
+    page.set_viewport_size(DESKTOP)
+    typed = form.locator("[data-control=jobs-curve-dataset-id]")
+    typed.fill("999999")
+    typed.dispatch_event("change")
+    line.filter(has_text="no dataset 999999").wait_for()
+    # the underwater form lists the same datasets
+    page.get_by_test_id("jobs-kind-underwater").click()
+    page.locator("[data-control=jobs-method]").select_option("maris")
+    uw = page.locator("[data-control=jobs-uw-dataset-select]")
+    uw.locator(f"option[value='{dataset}']").wait_for(state="attached")
+    assert uw.locator("option[value]:not([value=''])").count() == len(stored)
 
 
 def _maris_job(base: str, renders: dict[str, Path]) -> tuple[int, int]:

@@ -25,6 +25,8 @@ export type DivePublic = Schemas["DivePublic"];
 export type DiveCreate = Schemas["DiveCreate"];
 export type DiveEventPublic = Schemas["EventPublic"];
 export type DiveEventCreate = Schemas["EventCreate"];
+export type DatasetPublic = Schemas["DatasetPublic"];
+export type DatasetDetail = Schemas["DatasetDetail"];
 
 /** The roles of the service (docs/service.md, "Policy"). */
 export type Role = "operator" | "support" | "lab" | "admin";

@@ -1,24 +1,25 @@
 // The inputs of the other jobs, picked from what exists: versions (`GET /api/versions`, read with
-// the Calibrations view's parser) and datasets (uploaded here, finished capture sessions, the
-// datasets earlier jobs ran on, or an id typed). docs/jobs.md lists each kind's inputs.
+// the Calibrations view's parser) and datasets (`GET /api/datasets`: every stored one, or an id
+// typed, or uploaded here). docs/jobs.md lists each kind's inputs.
 import type { ApiClient } from "../../api/client";
 import { ApiError, errorLine } from "../../api/errors";
 import type { components } from "../../api/schema";
 import { parseVersions, type Version } from "../../calibrations/model";
 import { h, replace } from "../../dom";
+import { message, say } from "../ui";
+import { datasetLabel, pairsLine } from "./datasets";
 
 type Upload = components["schemas"]["UploadPublic"];
 type Query = { kind?: "stereo" | "verged_model" | "distance_curve"; medium?: "air" | "water"; method?: "chessboard"; limit: number };
 
-/** A dataset the page knows of: its id, where it comes from, its pair names when known. */
+/** A dataset the page knows of: its id, its option's text, where it comes from (its notes),
+ * its pair names when read. */
 export interface DatasetChoice {
   id: number;
   label: string;
+  notes: string;
   pairs: string[] | null;
 }
-
-/** Datasets uploaded from this page (kept while the page is open, across views). */
-const uploaded: DatasetChoice[] = [];
 
 export async function versions(api: ApiClient, query: Query): Promise<Version[]> {
   return parseVersions(await api.get("/api/versions", { query }));
@@ -51,28 +52,21 @@ export async function uploadPairs(api: ApiClient, files: File[]): Promise<Upload
   return body as Upload;
 }
 
-/** The datasets the page can offer: this page's uploads, finished capture sessions, earlier jobs'. */
+/** The most datasets a picker lists (the newest); an older one is given by its id. */
+export const LISTED = 200;
+
+/** Every dataset the store holds (the newest `LISTED`), newest first, as picker choices; the
+ * pair names are read when one is picked (`GET /api/datasets/{id}`). */
 export async function knownDatasets(api: ApiClient): Promise<DatasetChoice[]> {
-  const out: DatasetChoice[] = [...uploaded];
-  const has = (id: number) => out.some((d) => d.id === id);
-  const [sessions, jobs] = await Promise.all([api.get("/api/capture/sessions").catch(() => []), api.get("/api/jobs", { query: { limit: 100 } }).catch(() => [])]);
-  for (const s of sessions) {
-    if (s.dataset === null || s.dataset === undefined || has(s.dataset)) continue;
-    out.push({ id: s.dataset, label: `dataset ${s.dataset}: capture session ${s.id}, ${s.board}, ${s.medium}, ${s.pairs} pairs`, pairs: null });
-  }
-  for (const j of jobs) {
-    const inputs = (j.inputs ?? {}) as Record<string, unknown>;
-    const id = inputs.dataset;
-    if (typeof id !== "number" || has(id)) continue;
-    const pairs = j.kind === "curve" && typeof inputs.background === "string" ? [inputs.background, ...Object.keys((inputs.distances ?? {}) as object)].sort() : null;
-    const what = j.kind === "underwater" ? `${String(inputs.method)} ` : "";
-    out.push({ id, label: `dataset ${id}: used by ${what}${j.kind} job ${j.id}`, pairs });
-  }
-  return out;
+  const rows = await api.get("/api/datasets", { query: { limit: LISTED } });
+  return rows.map((d) => ({ id: d.id, label: datasetLabel(d), notes: d.notes, pairs: null }));
 }
 
-/** A dataset picker: a list of known datasets, an id typed, and uploads of a pairs archive or
- * folder; `onPick` gets the choice (its pairs when known). */
+/** The pair names of each dataset read so far (kept while the page is open, across views). */
+const pairNames = new Map<number, string[]>();
+
+/** A dataset picker: every dataset (origin, pair count), an id typed, and uploads of a pairs
+ * archive or folder; `onPick` gets the choice, again with its pair names once they are read. */
 export function datasetPicker(api: ApiClient, testid: string, onPick: (choice: DatasetChoice | null) => void): { element: HTMLElement; value: () => DatasetChoice | null; refresh: () => void } {
   const select = h("select", { "data-control": `${testid}-select` });
   const typed = h("input", { type: "number", min: "1", step: "1", placeholder: "id", "data-control": `${testid}-id`, class: "jobs-id" });
@@ -82,51 +76,72 @@ export function datasetPicker(api: ApiClient, testid: string, onPick: (choice: D
   let choices: DatasetChoice[] = [];
   const value = (): DatasetChoice | null => {
     const id = Number(typed.value);
-    if (typed.value.trim() !== "" && Number.isInteger(id) && id > 0) return choices.find((c) => c.id === id) ?? { id, label: `dataset ${id}`, pairs: null };
-    return choices.find((c) => String(c.id) === select.value) ?? null;
+    const picked = typed.value.trim() !== "" && Number.isInteger(id) && id > 0 ? (choices.find((c) => c.id === id) ?? { id, label: `dataset ${id}`, notes: "", pairs: null }) : (choices.find((c) => String(c.id) === select.value) ?? null);
+    return picked && { ...picked, pairs: pairNames.get(picked.id) ?? null };
+  };
+  /** Tell the form, then read the pair names if not known yet and tell it again. */
+  const picked = () => {
+    const choice = value();
+    onPick(choice);
+    if (!choice) return say(status, "");
+    if (choice.pairs) return say(status, `dataset ${choice.id}: ${pairsLine(choice.pairs)}${choice.notes ? ` · ${choice.notes}` : ""}`, "ok");
+    say(status, `reading the pairs of dataset ${choice.id}…`);
+    api
+      .get("/api/datasets/{dataset_id}", { params: { dataset_id: choice.id } })
+      .then((d) => {
+        pairNames.set(d.id, d.pairs);
+        const known = choices.find((c) => c.id === d.id);
+        if (known) known.notes = d.notes;
+        else choices = [...choices, { id: d.id, label: datasetLabel(d), notes: d.notes, pairs: null }];
+        if (value()?.id === d.id) picked();
+      })
+      .catch((error) => {
+        if (value()?.id === choice.id) say(status, message(error), "bad");
+      });
   };
   const fill = (list: DatasetChoice[], pick?: number) => {
     choices = list;
-    replace(select, h("option", { value: "" }, list.length ? "— pick a dataset —" : "— no dataset known yet: upload one —"), ...list.map((c) => h("option", { value: String(c.id) }, c.label)));
+    const head = list.length ? `— pick one of ${list.length}${list.length >= LISTED ? " (the newest; an older one by its id)" : ""} —` : "— no dataset stored yet: upload one —";
+    replace(select, h("option", { value: "" }, head), ...list.map((c) => h("option", { value: String(c.id) }, c.label)));
     if (pick !== undefined) select.value = String(pick);
-    onPick(value());
   };
-  const refresh = () => void knownDatasets(api).then((list) => fill(list, value()?.id));
+  const refresh = () => {
+    const was = select.value ? Number(select.value) : undefined;
+    void knownDatasets(api)
+      .then((list) => fill(list, was))
+      .catch((error) => say(status, `the datasets cannot be listed: ${message(error)}`, "bad"));
+  };
   const send = (files: File[]) => {
     if (!files.length) return;
-    status.textContent = `uploading ${files.length === 1 ? files[0]?.name : `${files.length} files`}…`;
-    status.className = "cal-line";
+    say(status, `uploading ${files.length === 1 ? files[0]?.name : `${files.length} files`}…`);
     uploadPairs(api, files)
-      .then((u) => {
-        const choice = { id: u.dataset, label: `dataset ${u.dataset}: uploaded here, ${u.pairs.length} pairs (${u.pairs.slice(0, 3).join(", ")}${u.pairs.length > 3 ? ", …" : ""})`, pairs: u.pairs };
-        uploaded.unshift(choice);
+      .then(async (u) => {
+        pairNames.set(u.dataset, u.pairs);
+        const list = await knownDatasets(api).catch(() => choices);
+        fill(list.some((c) => c.id === u.dataset) ? list : [{ id: u.dataset, label: `dataset ${u.dataset} · ${u.pairs.length} pairs · uploaded here`, notes: "uploaded here", pairs: null }, ...list], u.dataset);
         typed.value = "";
-        fill([choice, ...choices.filter((c) => c.id !== u.dataset)], u.dataset);
-        status.textContent = `stored as dataset ${u.dataset}: ${u.pairs.length} pairs${u.skipped?.length ? `, ${u.skipped.length} files skipped` : ""}`;
-        status.className = "cal-line ok";
+        picked();
+        say(status, `stored as dataset ${u.dataset}: ${pairsLine(u.pairs)}${u.skipped?.length ? `, ${u.skipped.length} files skipped` : ""}`, "ok");
       })
-      .catch((error) => {
-        status.textContent = error instanceof ApiError ? error.message : String(error);
-        status.className = "cal-line bad";
-      });
+      .catch((error) => say(status, message(error), "bad"));
   };
   select.addEventListener("change", () => {
     typed.value = "";
-    onPick(value());
+    picked();
   });
-  typed.addEventListener("input", () => onPick(value()));
+  typed.addEventListener("change", picked);
   archive.addEventListener("change", () => send([...(archive.files ?? [])]));
   folder.addEventListener("change", () => send([...(folder.files ?? [])]));
   const element = h(
     "div",
     { class: "jobs-dataset", "data-testid": testid },
-    h("label", {}, "dataset", select),
+    h("label", { class: "jobs-dataset-list" }, "dataset (newest first: origin, pairs, versions made from it)", select),
     h("label", {}, "or its id", typed),
     h("label", {}, "or upload a pairs archive", archive),
     h("label", {}, "or a pairs folder", folder),
     status,
   );
-  fill([...uploaded]);
+  fill([]);
   refresh();
   return { element, value, refresh };
 }

@@ -3,15 +3,15 @@
 // wizard; the other kinds get a form of their inputs (operator and admin, `may("jobs")`), the
 // job's progress line with Cancel, and the result's plots; every role sees the earlier results
 // and a running job's progress, read-only.
-import { ApiError } from "../../api/errors";
 import type { components } from "../../api/schema";
 import type { Version } from "../../calibrations/model";
 import { fmt, h, replace } from "../../dom";
 import type { ViewContext } from "../../views/view";
 import { timeLeft } from "../logic";
+import { message, say } from "../ui";
 import { datasetPicker, versionLabel, versions, type DatasetChoice } from "./inputs";
 import { resultPlots } from "./plots";
-import { parseDistances, vergedPositions } from "./shape";
+import { curvePrefill, parseDistances, vergedPositions } from "./shape";
 import "./jobs.css";
 
 type Job = components["schemas"]["JobPublic"];
@@ -26,15 +26,6 @@ const KINDS: { id: "stereo" | Kind; title: string; what: string }[] = [
   { id: "curve", title: "Distance curve", what: "z = a·d^b from a target at measured distances (background pair + target pairs)" },
 ];
 const FINAL = ["finished", "failed", "cancelled"];
-
-function message(error: unknown): string {
-  return error instanceof ApiError ? error.message : String(error);
-}
-
-function say(element: HTMLElement, text: string, tone: "" | "ok" | "bad" | "warn" = ""): void {
-  element.textContent = text;
-  element.className = `cal-line ${tone}`;
-}
 
 /** "job 12 (curve): running · locate 3/7 · 40 % · 5 s left" */
 function jobText(job: Job): string {
@@ -243,15 +234,15 @@ function curveForm(context: ViewContext): Form {
   const medium = select("jobs-medium", [["water", "water"], ["air", "air"]]);
   const steps = h("input", { type: "number", step: "1", "data-control": "jobs-curve-steps" });
   const outside = h("input", { type: "checkbox", "data-control": "jobs-include-outside" });
-  const hint = h("p", { class: "muted" }, "pick the dataset first: its pairs are listed here when known");
+  const hint = h("p", { class: "muted" }, "pick the dataset first: its pairs are then listed below, one line each");
   const onPick = (choice: DatasetChoice | null) => {
     const pairs = choice?.pairs ?? null;
     replace(pairList, ...(pairs ?? []).map((p) => h("option", { value: p })));
     if (!pairs) return;
-    if (!background.value) background.value = pairs[0] ?? "";
-    const typed = parseDistances(distances.value).distances;
-    distances.value = pairs.filter((p) => p !== background.value).map((p) => `${p} = ${typed[p] ?? ""}`).join("\n");
-    hint.textContent = `${pairs.length} pairs; the first is taken as the background (the scene without the target): change it if not`;
+    const filled = curvePrefill(pairs, background.value, distances.value);
+    background.value = filled.background;
+    distances.value = filled.text;
+    hint.textContent = filled.background ? `${filled.background} is taken as the background (the scene without the target): change it if not` : "this dataset holds no pairs";
   };
   const picker = datasetPicker(context.api, "jobs-curve-dataset", onPick);
   context.api

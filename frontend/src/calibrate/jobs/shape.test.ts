@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { colourAt, curveFit, decimal, refinementText, extent, marisHeatMap, parseDistances, polynomial, signed, ticks, vergedPositions, vergedSeries } from "./shape";
+import { colourAt, curveFit, curvePrefill, decimal, refinementText, extent, marisHeatMap, parseDistances, polynomial, signed, ticks, vergedPositions, vergedSeries } from "./shape";
 
 const DEG = Math.PI / 180;
 
@@ -151,5 +151,18 @@ describe("verged inputs and axes", () => {
     expect(decimal(null)).toBe("–");
     expect(signed(0.004, 2)).toBe("+0.00");
     expect(signed(1.25, 1)).toBe("+1.3");
+  });
+});
+
+describe("curvePrefill", () => {
+  it("takes the first pair as the background and lists the others to fill in", () => {
+    expect(curvePrefill(["0001", "0002", "0003"], "", "")).toEqual({ background: "0001", text: "0002 = \n0003 = " });
+  });
+  it("keeps a background of the dataset and the metres typed for its pairs", () => {
+    expect(curvePrefill(["0001", "0002", "0003"], "0002", "0001 = 0.9\nold = 2")).toEqual({ background: "0002", text: "0001 = 0.9\n0003 = " });
+  });
+  it("replaces a background the new dataset does not hold", () => {
+    expect(curvePrefill(["b1", "t1"], "0001", "").background).toBe("b1");
+    expect(curvePrefill([], "0001", "")).toEqual({ background: "", text: "" });
   });
 });

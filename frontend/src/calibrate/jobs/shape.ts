@@ -299,6 +299,16 @@ export function parseDistances(text: string): { distances: Record<string, number
   return { distances, errors };
 }
 
+/** The curve form once a dataset's pairs are known: the background kept if it is one of them
+ * (else the first pair), and one `NAME = ` line per other pair, keeping the metres typed for a
+ * pair of the same name. */
+export function curvePrefill(pairs: string[], background: string, text: string): { background: string; text: string } {
+  const keep = pairs.includes(background.trim()) ? background.trim() : (pairs[0] ?? "");
+  const typed = parseDistances(text).distances;
+  const lines = pairs.filter((p) => p !== keep).map((p) => `${p} = ${typed[p] ?? ""}`);
+  return { background: keep, text: lines.join("\n") };
+}
+
 /** The verged job's positions from picked stereo versions (each its verge position and its
  * dataset); an error line when one lacks either, a position repeats, or fewer than 3. */
 export function vergedPositions(
