@@ -8,7 +8,6 @@ missing dataset a 404), and in the worker, where the store may have changed sinc
 
 from __future__ import annotations
 
-import tempfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +18,7 @@ from sqlalchemy.orm import Session
 from calib_store import blobs
 from calib_store.db import Store
 from calib_store.models import Dataset, Version
-from hw.cameras.pairs import scan_pairs
+from hw.cameras.pairs import match_names
 
 Progress = Callable[[str, float], None]
 """``progress(stage, fraction)``: fraction 0-1 of the whole job."""
@@ -90,17 +89,7 @@ def dataset_pairs(dataset: Dataset) -> list[tuple[str, str, str]]:
 
 def named_pairs(names: Iterable[str]) -> list[tuple[str, str, str]]:
     """(pair name, left file, right file) of each image pair among a dataset's file names."""
-    with tempfile.TemporaryDirectory(prefix="vergecal-names-") as tmp:
-        root = Path(tmp)
-        for name in names:
-            path = root / name
-            if root.resolve() in path.resolve().parents:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                path.touch()
-        return [
-            (name, left.relative_to(root).as_posix(), right.relative_to(root).as_posix())
-            for name, left, right in scan_pairs(root).pairs
-        ]
+    return match_names(names).pairs
 
 
 def pair_names(dataset: Dataset, *, field: str = "dataset", at_least: int = 1) -> list[str]:

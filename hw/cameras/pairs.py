@@ -23,8 +23,9 @@ import json
 import logging
 import math
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 log = logging.getLogger(__name__)
@@ -63,26 +64,71 @@ class PairListing:
     layout: str = "empty"
 
 
-def _is_image(path: Path) -> bool:
+@dataclass(frozen=True)
+class NameListing:
+    """The pairs among a pairs folder's file names (``match_names``): as ``PairListing``, with
+    the files' relative ``/``-separated names instead of paths."""
+
+    pairs: list[tuple[str, str, str]]
+    unmatched: list[str] = field(default_factory=list)
+    layout: str = "empty"
+
+
+def _is_image_name(name: str) -> bool:
     """An image file by its extension; hidden files (e.g. a recorder's temporaries) are not."""
-    return (
-        not path.name.startswith(".") and path.is_file() and path.suffix.lower() in IMAGE_EXTENSIONS
-    )
+    return not name.startswith(".") and PurePosixPath(name).suffix.lower() in IMAGE_EXTENSIONS
 
 
-def _by_name(files: list[tuple[str, Path]], unmatched: list[Path]) -> dict[str, Path]:
-    """Map name -> path; a name seen twice (e.g. 01.png and 01.jpg) is ambiguous: unmatched."""
-    named: dict[str, Path] = {}
+def _by_name(files: list[tuple[str, str]], unmatched: list[str]) -> dict[str, str]:
+    """Map name -> file; a name seen twice (e.g. 01.png and 01.jpg) is ambiguous: unmatched."""
+    named: dict[str, str] = {}
     duplicate: set[str] = set()
-    for name, path in sorted(files, key=lambda item: str(item[1])):
+    for name, file in sorted(files, key=lambda item: item[1]):
         if name in named:
             duplicate.add(name)
-            unmatched.append(path)
+            unmatched.append(file)
         else:
-            named[name] = path
+            named[name] = file
     for name in duplicate:
         unmatched.append(named.pop(name))
     return named
+
+
+def match_names(files: Iterable[str], *, subfolders: bool | None = None) -> NameListing:
+    """The pairs among the files of a pairs folder, by their relative names alone (nothing read:
+    a stored dataset's manifest, or a folder's listing).
+
+    Args:
+        files: ``/``-separated paths relative to the folder (``left/0001.png``, ``left01.jpg``).
+        subfolders: whether the folder has ``left/`` and ``right/`` folders (None: when files lie
+            in both).
+    """
+    paths = [PurePosixPath(f) for f in files]
+    if subfolders is None:
+        tops = {p.parts[0] for p in paths if len(p.parts) > 1}
+        subfolders = {"left", "right"} <= tops
+    unmatched: list[str] = []
+    if subfolders:
+        layout = "subfolders"
+        sides: dict[str, list[tuple[str, str]]] = {"left": [], "right": []}
+        for p in paths:
+            if len(p.parts) == 2 and p.parts[0] in sides and _is_image_name(p.name):
+                sides[p.parts[0]].append((PurePosixPath(p.name).stem, p.as_posix()))
+    else:
+        layout = "side_by_side"
+        sides = {"left": [], "right": []}
+        for p in paths:
+            match = _SIDE_BY_SIDE.match(p.stem)
+            if len(p.parts) == 1 and match and _is_image_name(p.name):
+                sides[match.group(1).lower()].append((match.group(2), p.as_posix()))
+    lefts, rights = _by_name(sides["left"], unmatched), _by_name(sides["right"], unmatched)
+    names = sorted(lefts.keys() & rights.keys(), key=natural_key)
+    unmatched.extend(lefts[n] for n in lefts.keys() - rights.keys())
+    unmatched.extend(rights[n] for n in rights.keys() - lefts.keys())
+    pairs = [(name, lefts[name], rights[name]) for name in names]
+    if not pairs and not unmatched:
+        layout = "empty"
+    return NameListing(pairs, sorted(unmatched, key=natural_key), layout)
 
 
 def scan_pairs(directory: str | Path) -> PairListing:
@@ -97,27 +143,16 @@ def scan_pairs(directory: str | Path) -> PairListing:
         raise FileNotFoundError(f"no such pairs folder: {root}")
     if not root.is_dir():
         raise NotADirectoryError(f"not a folder: {root}")
-    unmatched: list[Path] = []
     left_dir, right_dir = root / "left", root / "right"
-    if left_dir.is_dir() and right_dir.is_dir():
-        layout = "subfolders"
-        lefts = _by_name([(p.stem, p) for p in left_dir.iterdir() if _is_image(p)], unmatched)
-        rights = _by_name([(p.stem, p) for p in right_dir.iterdir() if _is_image(p)], unmatched)
-    else:
-        layout = "side_by_side"
-        sides: dict[str, list[tuple[str, Path]]] = {"left": [], "right": []}
-        for path in root.iterdir():
-            match = _SIDE_BY_SIDE.match(path.stem)
-            if match and _is_image(path):
-                sides[match.group(1).lower()].append((match.group(2), path))
-        lefts, rights = _by_name(sides["left"], unmatched), _by_name(sides["right"], unmatched)
-    names = sorted(lefts.keys() & rights.keys(), key=natural_key)
-    unmatched.extend(lefts[n] for n in lefts.keys() - rights.keys())
-    unmatched.extend(rights[n] for n in rights.keys() - lefts.keys())
-    pairs = [(name, lefts[name], rights[name]) for name in names]
-    if not pairs and not unmatched:
-        layout = "empty"
-    return PairListing(pairs, sorted(unmatched, key=lambda p: natural_key(str(p))), layout)
+    subfolders = left_dir.is_dir() and right_dir.is_dir()
+    folders = [left_dir, right_dir] if subfolders else [root]
+    files = [p.relative_to(root).as_posix() for d in folders for p in d.iterdir() if p.is_file()]
+    listing = match_names(files, subfolders=subfolders)
+    return PairListing(
+        [(name, root / left, root / right) for name, left, right in listing.pairs],
+        [root / name for name in listing.unmatched],
+        listing.layout,
+    )
 
 
 def find_pairs(directory: str | Path) -> list[tuple[str, Path, Path]]:

@@ -188,3 +188,29 @@ def test_to_frame_normalises_decoded_images() -> None:
     assert to_frame(np.zeros((4, 5, 1), np.uint8)).shape == (4, 5)
     with pytest.raises(ValueError, match="pixel type"):
         to_frame(np.zeros((4, 5), np.float32))
+
+
+@pytest.mark.parametrize(
+    "names",
+    [
+        ["left01.jpg", "right01.jpg", "left2.png", "right2.png", "left10.jpg", "README.txt"],
+        ["left/0002.png", "right/0002.png", "left/10.png", "right/10.png", "left/0003.png"],
+        ["left/01.png", "left/01.jpg", "right/01.png", "left/.tmp.png", "right/x/02.png"],
+        ["left01.jpg", "right01.jpg", "left/01.png", "right/01.png", "frames.csv"],
+        ["corners/left01.npz", "notes.md"],
+    ],
+)
+def test_match_names_lists_what_scan_pairs_finds(tmp_path: Path, names: list[str]) -> None:
+    from hw.cameras.pairs import match_names
+
+    for name in names:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).touch()
+    scanned = scan_pairs(tmp_path)
+    matched = match_names(names)
+    assert matched.layout == scanned.layout
+    relative = [
+        (n, str(a.relative_to(tmp_path)), str(b.relative_to(tmp_path))) for n, a, b in scanned.pairs
+    ]
+    assert matched.pairs == relative
+    assert matched.unmatched == [str(p.relative_to(tmp_path)) for p in scanned.unmatched]
