@@ -18,9 +18,11 @@ a good pair returns. Cameras that fail (the source raises or ends) are closed an
 
 from __future__ import annotations
 
+import datetime
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import cv2
@@ -41,7 +43,7 @@ from hw.serial.firmware_sim import FirmwareSim
 from hw.serial.link import SerialLink
 from hw.serial.pty_server import PtyServer
 from hw.serial.stepper import StepperController
-from hw.serial.telemetry import TelemetryReader
+from hw.serial.telemetry import TelemetryReader, TelemetrySample
 
 log = logging.getLogger(__name__)
 
@@ -113,6 +115,9 @@ class RigRuntime:
         self.link: SerialLink | None = None
         self.stepper: StepperController | None = None
         self.telemetry: TelemetryReader | None = None
+        self._shutdown_since: float | None = None
+        self.shutdown_rule: Callable[[], str | None] | None = None
+        """The alarm rule the service last sent ``SHUTDOWN`` for (set by the monitor), or None."""
 
     # -- life cycle -------------------------------------------------------------------------------
 
@@ -171,6 +176,15 @@ class RigRuntime:
         self.link = link
         self.stepper = StepperController(link)
         self.telemetry = TelemetryReader(link)
+        self.telemetry.subscribe(self._on_sample)
+
+    def _on_sample(self, sample: TelemetrySample) -> None:
+        """Note when the controller entered ``SHUTDOWN`` (it latches until its reset)."""
+        with self._lock:
+            if sample.state != "SHUTDOWN":
+                self._shutdown_since = None
+            elif self._shutdown_since is None:
+                self._shutdown_since = sample.t_host_s
 
     # -- cameras ----------------------------------------------------------------------------------
 
@@ -318,7 +332,45 @@ class RigRuntime:
             return PartStatus(False, silent_problem(link.url, silent_s=silent_s, bad_lines=bad))
         if not self._serial_status.ok:
             self._serial_status = PartStatus(True, link.url)
+        latched = self._shutdown_line()
+        if latched is not None:
+            return PartStatus(False, f"{self._serial_status.detail}: {latched}")
         return self._serial_status
+
+    def _shutdown_line(self) -> str | None:
+        """What a latched ``SHUTDOWN`` means and how to clear it, or None when not in it.
+
+        The controller latches ``SHUTDOWN`` until it is reset (docs/firmware.md; the protocol has
+        no command to leave it): a Nano resets when its port is opened, so a service restart
+        clears it (the built-in simulator starts anew with the service), or a power-cycle.
+        """
+        with self._lock:
+            since = self._shutdown_since
+        if since is None:
+            return None
+        why = self._shutdown_why()
+        if why == "host":
+            rule = self.shutdown_rule() if self.shutdown_rule is not None else None
+            cause = rule if rule is not None else "the service"
+        elif why:
+            cause = f"its own {why} threshold"
+        else:
+            cause = "an unknown cause"
+        at = datetime.datetime.fromtimestamp(since, datetime.UTC).strftime("%H:%M UTC")
+        return (
+            f"SHUTDOWN latched by {cause} at {at}: motors off until the controller resets; "
+            "restart the service (reopening the port resets it) or power-cycle the controller"
+        )
+
+    def _shutdown_why(self) -> str:
+        """The reason of the last ``EVT SHUTDOWN`` (``host``, ``cpu``, ``rh`` ...), or ""."""
+        reader = self.telemetry
+        if reader is None:
+            return ""
+        for event in reversed(list(reader.events)):
+            if event.args and event.args[0] == "SHUTDOWN":
+                return event.args[1] if len(event.args) > 1 else ""
+        return ""
 
 
 def _kind(part: PartStatus) -> str:

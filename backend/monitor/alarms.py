@@ -364,6 +364,11 @@ class AlarmMonitor:
         self._shutdown_latched = True
         self._shutdown_wanted = None
 
+    def last_shutdown_rule(self) -> str | None:
+        """The rule of the last ``SHUTDOWN`` sent to the controller, or None."""
+        sent = [record.rule for record in self.shutdowns if record.sent]
+        return sent[-1] if sent else None
+
     def _record_shutdown(self, rule: str, sent: bool, detail: str) -> None:
         record = ShutdownRecord(datetime.datetime.now(datetime.UTC), rule, sent, detail)
         self.shutdowns.append(record)

@@ -65,6 +65,7 @@ class Monitor:
             self.rules,
             shutdown=stepper.shutdown if stepper is not None else None,
         )
+        runtime.shutdown_rule = self.alarms.last_shutdown_rule  # the health names the rule
         retention = settings.telemetry_retention_days
         self.recorder = TelemetryRecorder(
             store,

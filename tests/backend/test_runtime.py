@@ -40,3 +40,21 @@ def test_the_simulated_controller_says_so_and_names_its_pty(tmp_path: Path) -> N
         assert detail.startswith("firmware simulator on /dev/pts/"), detail
     finally:
         runtime.stop()
+
+
+def test_a_latched_shutdown_is_unhealthy_and_says_how_to_clear_it(tmp_path: Path) -> None:
+    runtime = RigRuntime(app_settings(tmp_path, serial="sim"))
+    runtime.start()
+    try:
+        _controller_detail(runtime)
+        assert runtime.stepper is not None and runtime.telemetry is not None
+        runtime.stepper.shutdown()
+        runtime.telemetry.wait_samples(2, PATIENCE_S)
+        part = runtime.status()["controller"]
+        assert not part.ok
+        assert "SHUTDOWN latched by the service at " in part.detail, part.detail
+        assert "restart the service" in part.detail and "power-cycle" in part.detail
+        runtime.shutdown_rule = lambda: "cpu_critical"
+        assert "SHUTDOWN latched by cpu_critical at " in runtime.status()["controller"].detail
+    finally:
+        runtime.stop()

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
@@ -85,6 +86,17 @@ def test_samples_reach_the_store_in_batches_and_every_client_gets_them_live(
                 LiveClient(base, "not-a-token")
 
 
+def _latched_controller(base: str) -> dict[str, Any]:
+    """The health's controller part once it reports the latched ``SHUTDOWN``."""
+    deadline = time.monotonic() + TIMEOUT_S
+    while True:
+        part: dict[str, Any] = httpx.get(base + "/api/health").json()["parts"]["controller"]
+        if "SHUTDOWN" in part["detail"] or time.monotonic() > deadline:
+            assert not part["ok"], part
+            return part
+        time.sleep(0.05)
+
+
 @pytest.mark.slow
 def test_heating_the_canister_raises_alarms_pushed_live_and_shuts_the_controller_down(
     tmp_path: Path,
@@ -120,6 +132,9 @@ def test_heating_the_canister_raises_alarms_pushed_live_and_shuts_the_controller
                 assert warning["raised_at"] < critical["raised_at"]
                 assert shutdown["sent"] and shutdown["rule"] == "cpu_critical"
                 assert server.sim.shutdown_why == "host"  # ours, before the firmware's 80 C
+                controller = _latched_controller(base)
+                assert "SHUTDOWN latched by cpu_critical at " in controller["detail"], controller
+                assert "restart the service" in controller["detail"]
 
                 # The computer is off: the heat sink cools below 68 C, then below 58 C.
                 live.wait(alarm_change("cleared", "cpu_critical"))
