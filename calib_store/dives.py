@@ -26,7 +26,9 @@ from calib_store.formats.common import write_text_atomic
 from calib_store.models import LEVELS, Alarm, Dive, DiveEvent, Rig, utc_now
 
 CSV_COLUMNS = ("time_utc", "time_s", "record", "source", "channel", "value", "kind", "text", "by")
-"""Columns of ``export_dive_csv``: a sample fills source/channel/value, an event kind/text/by."""
+"""Columns of ``export_dive_csv``: a sample fills source/channel/value, an event kind/text/by;
+the ``dive`` records (``dive_start`` first, ``dive_end`` last when it ended) say which dive, rig,
+calibration and notes, and who started it."""
 
 
 def start_dive(
@@ -238,9 +240,10 @@ def open_alarms(session: Session) -> list[Alarm]:
 def export_dive_csv(store: Store, dive_id: int, path: str | Path) -> Path:
     """Write a dive's telemetry (every series) and events as one CSV, in time order.
 
-    Rows are samples in ``[start, end]`` of the dive (up to now while it runs) and the dive's
-    events; columns ``CSV_COLUMNS``, times as ISO 8601 UTC and float seconds. Written through a
-    temporary file and renamed, so a reader never sees half a file.
+    Rows are a ``dive`` record at its start, samples in ``[start, end]`` of the dive (up to now
+    while it runs), the dive's events, and a ``dive`` record at its end once it ended; columns
+    ``CSV_COLUMNS``, times as ISO 8601 UTC and float seconds. Written through a temporary file
+    and renamed, so a reader never sees half a file.
 
     Returns:
         The path written.
@@ -252,12 +255,26 @@ def export_dive_csv(store: Store, dive_id: int, path: str | Path) -> Path:
         dive = get_dive(session, dive_id)
         start, end = dive.started_at, dive.ended_at or utc_now()
         log = [(e.at.timestamp(), e.kind, e.text, e.by) for e in events(session, dive)]
+        calibration = dive.calibration_version_id
+        started = (
+            f"dive {dive.id} on rig {dive.rig.name}; calibration "
+            + (f"v{calibration}" if calibration is not None else "none active")
+            + (f"; notes: {dive.notes}" if dive.notes else "")
+        )
+        marks: list[tuple[float, int, list[object]]] = [
+            (start.timestamp(), -1, ["dive", "", "", "", "dive_start", started, dive.created_by])
+        ]
+        if dive.ended_at is not None:  # who ended it is in the audit log (dive.end)
+            marks.append(
+                (end.timestamp(), 2, ["dive", "", "", "", "dive_end", f"dive {dive.id} ended", ""])
+            )
     samples = telemetry.raw_samples(store, telemetry.series_names(store), start, end)
     records: list[tuple[float, int, list[object]]] = [
         (t, 0, ["sample", source, channel, repr(value), "", "", ""])
         for t, source, channel, value in samples
     ]
     records += [(t, 1, ["event", "", "", "", kind, text, by]) for t, kind, text, by in log]
+    records += marks
     records.sort(key=lambda record: (record[0], record[1]))
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")

@@ -182,13 +182,20 @@ def test_export_dive_csv_holds_its_samples_and_events_in_time_order(
         rows = list(csv.DictReader(handle))
     assert list(rows[0]) == list(dives.CSV_COLUMNS)
     assert [(r["record"], r["channel"], r["value"], r["text"]) for r in rows] == [
+        ("dive", "", "", f"dive {dive_id} on rig tank; calibration none active"),
         ("sample", "hum_pct", "50.0", ""),
         ("sample", "cpu_c", "41.25", ""),
         ("event", "", "", 'pipe, "big"'),
         ("sample", "cpu_c", "42.0", ""),
+        ("dive", "", "", f"dive {dive_id} ended"),
     ]
-    assert rows[1]["time_utc"] == "2026-03-01T09:00:00.500000+00:00"
-    assert float(rows[1]["time_s"]) == t0 + 0.5
+    assert [(r["kind"], r["by"]) for r in (rows[0], rows[-1])] == [
+        ("dive_start", "sam"),
+        ("dive_end", ""),
+    ]
+    assert float(rows[0]["time_s"]) == t0 and float(rows[-1]["time_s"]) == t0 + 10.0
+    assert rows[2]["time_utc"] == "2026-03-01T09:00:00.500000+00:00"
+    assert float(rows[2]["time_s"]) == t0 + 0.5
     assert sorted(p.name for p in out.parent.iterdir()) == ["dive.csv"]
     with pytest.raises(StoreError, match="no dive"):
         dives.export_dive_csv(any_store, 999, tmp_path / "x.csv")
