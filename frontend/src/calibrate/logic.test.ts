@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { againBody, againLabel, barWidth, coverageAdvice, initialMarks, parseBoard, percent, rangeAt, readResults, rowsLine, timeLeft } from "./logic";
+import { againBody, againLabel, barWidth, coverageHints, coverageRows, initialMarks, metricWarnings, pairsText, parseBoard, percent, rangeAt, readResults, rowsLine, sameViews, simulatedBoardHint, timeLeft, warningsText } from "./logic";
 
 describe("calibrate logic", () => {
   it("parses boards", () => {
@@ -9,13 +9,51 @@ describe("calibrate logic", () => {
     expect(parseBoard("2x6")).toBeNull();
     expect(parseBoard("9x6x2")).toBeNull();
   });
-  it("says the missing poses in words", () => {
-    expect(coverageAdvice(null)[0]).toMatch(/first pair/);
-    const advice = coverageAdvice({ x: 0.5, y: 1, size: 0.3, skew: 1, low: ["x", "size"] });
-    expect(advice).toHaveLength(2);
-    expect(advice[0]).toMatch(/left and the right edges/);
-    expect(advice[1]).toMatch(/nearer/);
-    expect(coverageAdvice({ x: 1, y: 1, size: 1, skew: 1, low: [] })).toEqual([]);
+  it("says the missing poses in words, from the bars' own rows", () => {
+    const cov = (x: number, y: number, size: number, skew: number) => ({ x, y, size, skew, low: ["x", "y", "size", "skew"] });
+    expect(coverageHints(coverageRows(null, null), 0, 6, false)[0]?.text).toMatch(/first pair/);
+    // the trial: skew at 100 % / 98 % was listed as missing (the server's low is "below 1")
+    const rows = coverageRows(cov(0.5, 1, 0.3, 1), cov(0.9, 0.85, 0.95, 0.98));
+    expect(rows.map((r) => [r.left, r.right, r.low])).toEqual([[50, 90, true], [100, 85, false], [30, 95, true], [100, 98, false]]);
+    const hints = coverageHints(rows, 4, 6);
+    expect(hints.map((h) => h.text)).toEqual([
+      "move the board across the image: to the left and the right edges (X: left 50 %, right 90 %)",
+      "bring the board nearer and take it farther away (size: left 30 %, right 95 %)",
+    ]);
+    // every hint is for a bar below 80 %, every bar below 80 % has a hint
+    expect(coverageHints(coverageRows(cov(0.57, 0.79, 0.8, 1), cov(1, 1, 1, 1)), 8, 6).map((h) => h.text)).toEqual([
+      expect.stringMatching(/^move the board across/),
+      expect.stringMatching(/^move the board up and down/),
+    ]);
+    expect(coverageHints(coverageRows(cov(1, 1, 0.9, 1), cov(1, 1, 1, 1)), 3, 6)).toEqual([{ text: "coverage is good: finish when you have 6 pairs (3 now)", tone: "ok" }]);
+    expect(coverageHints(coverageRows(cov(1, 1, 1, 1), cov(1, 1, 1, 1)), 7, 6)).toEqual([{ text: "coverage is complete: finish now (7 pairs kept)", tone: "ok" }]);
+    expect(pairsText(1)).toBe("1 pair");
+    expect(pairsText(2)).toBe("2 pairs");
+  });
+  it("reads the warnings and names them", () => {
+    expect(metricWarnings({ rms_px: 0.2 })).toEqual([]);
+    expect(metricWarnings(null)).toEqual([]);
+    expect(metricWarnings({ warnings: ["baseline 0.05 m is 6x off the rig's 0.29 m", ""] })).toEqual(["baseline 0.05 m is 6x off the rig's 0.29 m"]);
+    expect(warningsText(1, [])).toBe("");
+    expect(warningsText(1, ["a", "b"])).toBe("v1 has 2 warnings: a; b");
+    expect(warningsText(3, ["a"])).toBe("v3 has 1 warning: a");
+    const r = readResults({ rms_px: 0.246, epipolar_rms_px: 3.5, warnings: ["x"] });
+    expect(r.epipolar_rms_px).toBe(3.5);
+    expect(r.warnings).toEqual(["x"]);
+    expect(readResults({ rms_px: 0.2 }).warnings).toEqual([]);
+  });
+  it("tells how to start the simulated chessboard when the simulated cameras show another scene", () => {
+    expect(simulatedBoardHint("sim://?target=scene&medium=water&scale=0.5&fps=5")).toMatch(/VERGECAL_CAMERAS='sim:\/\/\?target=chessboard&medium=water&scale=0.5&fps=5&view_every=3' make run/);
+    expect(simulatedBoardHint("sim://?medium=water: opening")).toMatch(/no chessboard/);
+    expect(simulatedBoardHint("sim://?target=chessboard&medium=water")).toBe("");
+    expect(simulatedBoardHint("sim://?target=chessboard: no frame for 7 s")).toBe("");
+    expect(simulatedBoardHint("v4l2://0,1")).toBe("");
+    expect(simulatedBoardHint(undefined)).toBe("");
+  });
+  it("sees when calibrating again would leave out the same views", () => {
+    expect(sameViews(new Set(["0002"]), ["0002"])).toBe(true);
+    expect(sameViews(new Set(["0002", "0003"]), ["0002"])).toBe(false);
+    expect(sameViews(new Set<string>(), [])).toBe(true);
   });
   it("percent and time left", () => {
     expect(percent(0.684)).toBe(68);
@@ -51,7 +89,7 @@ describe("calibrate logic", () => {
     expect(r.rejectedOnly).toEqual([]);
   });
   it("reads empty metrics", () => {
-    expect(readResults(null)).toEqual({ rms_px: null, views: [], rejectedOnly: [], excluded: [], range: [] });
+    expect(readResults(null)).toEqual({ rms_px: null, epipolar_rms_px: null, warnings: [], views: [], rejectedOnly: [], excluded: [], range: [] });
     expect(readResults({ per_view_rms_px: { a: "x" } }).views).toEqual([]);
   });
   it("marks the rejected and hand-excluded views, and builds the job that leaves them out", () => {

@@ -22,10 +22,76 @@ const ADVICE: Record<string, string> = {
   skew: "tilt the board (left, right, up, down)",
 };
 
-/** The poses still missing, in words; "" when none is (or nothing is known yet). */
-export function coverageAdvice(coverage: Coverage | null | undefined): string[] {
-  if (!coverage) return ["grab a first pair: show the whole board to both cameras"];
-  return coverage.low.map((name) => ADVICE[name] ?? `more views for ${name}`);
+/** The coverage parameters in the order of the bars, with their labels. */
+export const PARAMS: [keyof Coverage & string, string][] = [
+  ["x", "X"],
+  ["y", "Y"],
+  ["size", "size"],
+  ["skew", "skew"],
+];
+
+/** Below this many percent (in either camera) a parameter is low: a hint asks for such poses. */
+export const LOW_PERCENT = 80;
+
+export interface CoverageRow {
+  key: string;
+  label: string;
+  /** Whole percent, as its bar shows it. */
+  left: number;
+  right: number;
+  /** Below LOW_PERCENT in either camera. */
+  low: boolean;
+}
+
+/** One row per parameter: the bars' percentages and whether it is low. The bars and the hints
+ * (coverageHints) both read these rows, so they cannot disagree. */
+export function coverageRows(left: Coverage | null | undefined, right: Coverage | null | undefined): CoverageRow[] {
+  return PARAMS.map(([key, label]) => {
+    const l = percent(left ? (left[key] as number) : 0);
+    const r = percent(right ? (right[key] as number) : 0);
+    return { key, label, left: l, right: r, low: Math.min(l, r) < LOW_PERCENT };
+  });
+}
+
+export interface Hint {
+  text: string;
+  tone: "" | "ok";
+}
+
+/** The poses still missing, in words, from the rows: one hint per low parameter with its
+ * percentages; when none is low, that the coverage is good and when to finish. */
+export function coverageHints(rows: CoverageRow[], pairs: number, minPairs: number, known = true): Hint[] {
+  if (!known || pairs === 0) return [{ text: "grab a first pair: show the whole board to both cameras", tone: "" }];
+  const low = rows.filter((r) => r.low);
+  if (low.length) return low.map((r) => ({ text: `${ADVICE[r.key] ?? `more views for ${r.key}`} (${r.label}: left ${r.left} %, right ${r.right} %)`, tone: "" }));
+  const full = rows.every((r) => r.left >= 100 && r.right >= 100);
+  const what = full ? "coverage is complete" : "coverage is good";
+  return [{ text: pairs >= minPairs ? `${what}: finish now (${pairs} pairs kept)` : `${what}: finish when you have ${minPairs} pairs (${pairs} now)`, tone: "ok" }];
+}
+
+/** `n pair` / `n pairs`. */
+export function pairsText(n: number): string {
+  return `${n} pair${n === 1 ? "" : "s"}`;
+}
+
+/** The version's warnings (`metrics.warnings`: one-line strings); [] when absent (older versions). */
+export function metricWarnings(metrics: unknown): string[] {
+  const m = metrics && typeof metrics === "object" ? (metrics as Record<string, unknown>) : {};
+  return Array.isArray(m.warnings) ? m.warnings.map(String).filter((w) => w.trim() !== "") : [];
+}
+
+/** "v1 has 2 warnings: a; b" ("" when none), for the confirm steps and the results. */
+export function warningsText(id: number, warnings: string[]): string {
+  if (!warnings.length) return "";
+  return `v${id} has ${warnings.length} warning${warnings.length === 1 ? "" : "s"}: ${warnings.join("; ")}`;
+}
+
+/** When the camera source (health's `cameras` detail starts with its URL) is simulated and does not
+ * show the chessboard, the one line that says how to start the simulated chessboard; else "". */
+export function simulatedBoardHint(cameraDetail: string | null | undefined): string {
+  const url = ((cameraDetail ?? "").trim().split(/\s/)[0] ?? "").replace(/:$/, "");
+  if (!url.startsWith("sim://") || /[?&]target=chessboard(&|$)/.test(url)) return "";
+  return "the cameras are simulated and show no chessboard, so no grab is kept: stop the service and start it with VERGECAL_CAMERAS='sim://?target=chessboard&medium=water&scale=0.5&fps=5&view_every=3' make run";
 }
 
 /** Coverage 0..1 as a whole percentage, clamped. */
@@ -62,6 +128,10 @@ export interface Results {
   /** Views left out by hand (`views_excluded`: "Calibrate again without N views"). */
   excluded: string[];
   range: RangeError[];
+  /** `epipolar_rms_px`: the rectified rows' disagreement, px. */
+  epipolar_rms_px: number | null;
+  /** `warnings`: one line each, [] when none (or an older version). */
+  warnings: string[];
 }
 
 function num(value: unknown): number | null {
@@ -96,7 +166,7 @@ export function readResults(metrics: unknown, parameters?: unknown): Results {
     .map((r) => ({ distance_m: num(r.distance_m), sigma_m: num(r.sigma_m), percent: num(r.percent) }))
     .filter((r): r is RangeError => r.distance_m !== null && r.sigma_m !== null && r.percent !== null);
   const excluded = Array.isArray(m.views_excluded) ? m.views_excluded.map(String) : [];
-  return { rms_px: num(m.rms_px), views, rejectedOnly, excluded, range };
+  return { rms_px: num(m.rms_px), views, rejectedOnly, excluded, range, epipolar_rms_px: num(m.epipolar_rms_px), warnings: metricWarnings(m) };
 }
 
 /** The range errors at the given distances (1, 2, 3 m), those the metrics carry. */
@@ -116,6 +186,13 @@ export function barWidth(value: number, views: ViewError[]): number {
  * this version left out by hand already. */
 export function initialMarks(r: Results): Set<string> {
   return new Set([...r.views.filter((v) => v.rejected).map((v) => v.name), ...r.rejectedOnly, ...r.excluded]);
+}
+
+/** Whether the marked views are exactly `excluded` (calibrating again would make the same version). */
+export function sameViews(marked: Iterable<string>, excluded: string[]): boolean {
+  const a = new Set(marked);
+  const b = new Set(excluded);
+  return a.size === b.size && [...a].every((n) => b.has(n));
 }
 
 /** The label of the button that calibrates again without the marked views. */

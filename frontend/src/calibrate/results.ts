@@ -8,7 +8,7 @@ import type { ApiClient } from "../api/client";
 import type { components } from "../api/schema";
 import { fmt, h, replace } from "../dom";
 import { loadImage, message, say } from "./ui";
-import { againBody, againLabel, barWidth, initialMarks, rangeAt, readResults, rowsLine, timeLeft, type Results } from "./logic";
+import { againBody, againLabel, barWidth, initialMarks, rangeAt, readResults, rowsLine, sameViews, timeLeft, warningsText, type Results } from "./logic";
 
 type Job = components["schemas"]["JobPublic"];
 type Version = Record<string, unknown> & { id: number; dataset?: number | null; rig?: string | null };
@@ -59,8 +59,26 @@ export function showResults(body: HTMLElement, context: ResultsContext, job: Job
 }
 
 function resultParts(body: HTMLElement, context: ResultsContext, job: Job, version: Version, r: Results, earlier: Earlier | null): Node[] {
-  const rms = h("div", { class: "cal-rms-box" }, h("span", { class: "muted" }, `version ${version.id}${r.excluded.length ? `, ${r.excluded.length} left out by hand` : ""}`), h("span", { class: "cal-rms", "data-testid": "cal-rms" }, fmt(r.rms_px, 3, "px")), h("span", { class: "muted" }, `${usedCount(r)} views used`));
-  const head: Node[] = [h("p", { class: "cal-rms-label" }, "RMS reprojection error")];
+  const tone = r.warnings.length ? "warn" : "ok";
+  const rms = h(
+    "div",
+    { class: `cal-rms-box ${tone}` },
+    h("span", { class: "muted" }, `version ${version.id}${r.excluded.length ? `, ${r.excluded.length} left out by hand` : ""}`),
+    h("span", { class: `cal-rms ${tone}`, "data-testid": "cal-rms" }, fmt(r.rms_px, 3, "px")),
+    h("span", { class: "cal-epi", "data-testid": "cal-epipolar" }, `epipolar ${fmt(r.epipolar_rms_px, 3, "px")} RMS`),
+    h("span", { class: "muted" }, `${usedCount(r)} views used`),
+  );
+  const head: Node[] = [];
+  if (r.warnings.length)
+    head.push(
+      h(
+        "div",
+        { class: "cal-warnings", "data-testid": "cal-warnings", role: "alert" },
+        h("p", { class: "big" }, `⚠ ${warningsText(version.id, r.warnings).replace(/:.*$/, "")}: check before anyone approves it`),
+        h("ul", {}, ...r.warnings.map((w) => h("li", {}, w))),
+      ),
+    );
+  head.push(h("p", { class: "cal-rms-label" }, "RMS reprojection error · epipolar (rows of the rectified pairs)"));
   if (earlier) {
     const better = r.rms_px !== null && earlier.rms_px !== null && r.rms_px < earlier.rms_px;
     head.push(
@@ -81,14 +99,17 @@ function outliers(body: HTMLElement, context: ResultsContext, job: Job, version:
   const marks = initialMarks(r);
   const names = [...r.views.map((v) => v.name), ...r.rejectedOnly, ...r.excluded.filter((n) => !r.views.some((v) => v.name === n))];
   const again = h("button", { class: "big primary", "data-control": "cal-again-without" }, "");
+  const reason = h("span", { class: "muted", "data-testid": "cal-again-reason" }, "");
   const status = h("p", { class: "cal-line", "data-testid": "cal-again-line", role: "status" }, "");
   const bar = h("div", { class: "cal-progress", role: "progressbar", "data-testid": "cal-again-progress" }, h("div", { style: "width: 0%" }));
   bar.hidden = true;
   const update = () => {
     again.textContent = againLabel(marks.size);
     const left = names.length - marks.size;
-    again.disabled = marks.size === 0 || left < MIN_VIEWS;
-    again.title = marks.size === 0 ? "click the views to leave out" : left < MIN_VIEWS ? `a calibration needs ${MIN_VIEWS} views; ${left} would be left` : "";
+    const same = r.excluded.length > 0 && sameViews(marks, r.excluded);
+    again.disabled = marks.size === 0 || left < MIN_VIEWS || same;
+    again.title = marks.size === 0 ? "click the views to leave out" : left < MIN_VIEWS ? `a calibration needs ${MIN_VIEWS} views; ${left} would be left` : same ? `version ${version.id} already left out these views: mark another view to change the solve` : "";
+    reason.textContent = again.disabled && marks.size > 0 ? again.title : "";
   };
   const row = (name: string) => {
     const view = r.views.find((v) => v.name === name);
@@ -135,7 +156,7 @@ function outliers(body: HTMLElement, context: ResultsContext, job: Job, version:
   return [
     h("h3", {}, `Per-view error (${names.length} views) `, h("span", { class: "muted" }, "red: rejected as an outlier · click a view to leave it out, again to keep it")),
     h("div", { class: "cal-views", "data-testid": "cal-views" }, ...names.map(row)),
-    h("div", { class: "cal-actions" }, again),
+    h("div", { class: "cal-actions" }, again, reason),
     bar,
     status,
   ];

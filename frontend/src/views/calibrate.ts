@@ -8,7 +8,7 @@
 // Operator and admin drive it; other roles see the open session's and the running job's progress.
 import type { components } from "../api/schema";
 import { fmt, h, replace } from "../dom";
-import { coverageAdvice, parseBoard, percent, timeLeft, type Coverage } from "../calibrate/logic";
+import { coverageHints, coverageRows, pairsText, parseBoard, simulatedBoardHint, timeLeft, LOW_PERCENT, type Coverage, type CoverageRow } from "../calibrate/logic";
 import { showResults } from "../calibrate/results";
 import { loadImage, message, say } from "../calibrate/ui";
 import "../calibrate/calibrate.css";
@@ -21,34 +21,44 @@ type Job = components["schemas"]["JobPublic"];
 type Side = "left" | "right";
 
 const STEPS = ["Setup", "Capture", "Run", "Results"];
-const PARAMS: [keyof Coverage & string, string][] = [
-  ["x", "X"],
-  ["y", "Y"],
-  ["size", "size"],
-  ["skew", "skew"],
-];
 
 function line(testid: string): HTMLElement {
   return h("p", { class: "cal-line", "data-testid": testid, role: "status" }, "");
 }
 
-/** Coverage bars of one camera, 0-100 %. */
-function coverageBars(side: Side, coverage: Coverage | null | undefined): HTMLElement {
+/** Coverage bars of one camera, 0-100 %, from the rows the hints read too (amber: low). */
+function coverageBars(side: Side, rows: CoverageRow[]): HTMLElement {
   return h(
     "div",
     { "data-testid": `cal-coverage-${side}` },
     h("h3", {}, `${side} camera`),
-    ...PARAMS.map(([key, label]) => {
-      const value = percent(coverage ? (coverage[key] as number) : 0);
+    ...rows.map((row) => {
+      const value = row[side];
+      const tone = value >= 100 ? " full" : value < LOW_PERCENT ? " low" : "";
       return h(
         "div",
         { class: "cal-bar" },
-        h("span", {}, label),
-        h("div", { class: "cal-track" }, h("div", { class: `cal-fill${value >= 100 ? " full" : ""}`, style: `width: ${value}%` })),
-        h("span", { class: "num", "data-testid": `cal-cov-${side}-${key}` }, `${value} %`),
+        h("span", {}, row.label),
+        h("div", { class: "cal-track" }, h("div", { class: `cal-fill${tone}`, style: `width: ${value}%` })),
+        h("span", { class: "num", "data-testid": `cal-cov-${side}-${row.key}` }, `${value} %`),
       );
     }),
   );
+}
+
+/** The camera source's line: how to start the simulated chessboard when the simulated cameras
+ * show something else (health's cameras detail names the URL); nothing otherwise. */
+function simulatedLine(context: ViewContext): HTMLElement {
+  const el = h("p", { class: "cal-line warn", "data-testid": "cal-sim-hint", hidden: true }, "");
+  context.api
+    .get("/api/health")
+    .then((health) => {
+      const hint = simulatedBoardHint(health.parts?.cameras?.detail);
+      el.textContent = hint;
+      el.hidden = hint === "";
+    })
+    .catch(() => undefined);
+  return el;
 }
 
 /** A camera image with an SVG over it for the corners (image pixels: the raw frame). */
@@ -81,6 +91,11 @@ function drawCorners(svg: SVGSVGElement, img: HTMLImageElement, corners: number[
     c.setAttribute("r", String(r));
     svg.append(c);
   }
+}
+
+function coverBoth(left: Coverage | null | undefined, right: Coverage | null | undefined): HTMLElement[] {
+  const rows = coverageRows(left, right);
+  return [coverageBars("left", rows), coverageBars("right", rows)];
 }
 
 function jobLine(job: Job): string {
@@ -122,7 +137,7 @@ function mountReadOnly(root: HTMLElement, context: ViewContext): () => void {
       if (open) {
         parts.push(
           h("p", { class: "big" }, `capture session ${open.id} by ${open.created_by}: ${open.board} board, ${open.medium}, `, h("span", { class: "cal-count" }, String(open.pairs)), ` pairs kept of ${open.grabs} grabs`),
-          h("div", { class: "cal-cover" }, coverageBars("left", open.coverage?.left), coverageBars("right", open.coverage?.right)),
+          h("div", { class: "cal-cover" }, ...coverBoth(open.coverage?.left, open.coverage?.right)),
         );
         if (open.auto_reason) parts.push(h("p", { class: "cal-line warn" }, `auto: ${open.auto_reason}`));
       } else parts.push(h("p", { class: "big" }, "no capture session is open"));
@@ -185,7 +200,7 @@ export const calibrateView: View = {
       const start = h("button", { class: "big", "data-control": "cal-start", type: "submit" }, "Start capture");
       const form = h(
         "form",
-        {},
+        { novalidate: true },
         h("h2", {}, "1 · Board and medium"),
         h(
           "div",
@@ -197,6 +212,7 @@ export const calibrateView: View = {
         ),
         h("div", { class: "cal-actions" }, start),
         status,
+        simulatedLine(context),
         resume,
       );
       form.addEventListener("submit", (event) => {
@@ -293,16 +309,16 @@ export const calibrateView: View = {
         count.textContent = String(s.pairs);
         finish.disabled = s.pairs < s.min_pairs;
         finish.title = finish.disabled ? `needs ${s.min_pairs} kept pairs` : "";
-        replace(cover, coverageBars("left", s.coverage?.left), coverageBars("right", s.coverage?.right));
-        const low = new Set<string>([...(s.coverage?.left?.low ?? []), ...(s.coverage?.right?.low ?? [])]);
-        const words = s.coverage?.left ? coverageAdvice({ ...(s.coverage.left as Coverage), low: [...low] }) : coverageAdvice(null);
-        replace(advice, ...(words.length ? words.map((w) => h("li", {}, w)) : [h("li", { class: "ok" }, "coverage complete: every pose ROS asks for is there")]));
+        const rows = coverageRows(s.coverage?.left, s.coverage?.right);
+        replace(cover, coverageBars("left", rows), coverageBars("right", rows));
+        const hints = coverageHints(rows, s.pairs, s.min_pairs, Boolean(s.coverage?.left && s.coverage?.right));
+        replace(advice, ...hints.map((hint) => h("li", { class: hint.tone }, hint.text)));
         if (s.auto && s.auto_reason) say(grabLine, `auto: ${s.auto_reason}`, "warn");
       };
       const showGrab = (g: Grab) => {
         lastGrab = g;
         for (const side of ["left", "right"] as Side[]) drawCorners(frames[side].svg, frames[side].img, g.corners?.[side] ?? null);
-        if (g.kept) say(grabLine, `pair ${g.seq} kept: ${g.pairs} pairs`, "ok");
+        if (g.kept) say(grabLine, `pair ${g.seq} kept: ${pairsText(g.pairs)}`, "ok");
         else say(grabLine, `not kept: ${g.reason}`, "warn");
       };
 
@@ -365,6 +381,7 @@ export const calibrateView: View = {
               h("label", { class: "check big" }, auto, "Auto: keep a pair each time the board holds still in a new pose"),
             ),
             grabLine,
+            simulatedLine(context),
           ),
           h(
             "div",
