@@ -1,5 +1,7 @@
 import { describe, expect, it } from "vitest";
 import {
+  confirmWithWarnings,
+  importFieldError,
   historyLines,
   rowMetricText,
   versionHash,
@@ -194,5 +196,21 @@ describe("deep links, history and the list's metrics", () => {
     expect(rowMetricText({ rmse_percent: 1.5 })).toBe("1.50% (rmse_percent)");
     expect(rowMetricText({})).toBe("–");
     expect(rowMetricText(undefined)).toBe("–");
+  });
+  it("names a version's warnings in the approve and activate confirms", () => {
+    const text = "activate v1 as the water stereo calibration of rig default: none is active now";
+    expect(confirmWithWarnings("activate", text, 1, ["baseline 0.05 m, the rig says 0.29 m", "epipolar RMS 3.1 px"])).toBe(
+      `${text} · v1 has 2 warnings: baseline 0.05 m, the rig says 0.29 m; epipolar RMS 3.1 px. Activate anyway?`,
+    );
+    expect(confirmWithWarnings("approve", "approve v1", 1, ["a"])).toBe("approve v1 · v1 has 1 warning: a. Approve anyway?");
+    expect(confirmWithWarnings("activate", text, 1, [])).toBe(text);
+    expect(confirmWithWarnings("retire", "retire v1", 1, ["a"])).toBe("retire v1");
+  });
+  it("checks the import form's numbers itself", () => {
+    expect(importFieldError({ verge_steps: "", parent: "" })).toBe("");
+    expect(importFieldError({ verge_steps: "-3", parent: "2" })).toBe("");
+    expect(importFieldError({ verge_steps: "2.5", parent: "" })).toMatch(/^verge position: a whole number of steps .* not 2\.5$/);
+    expect(importFieldError({ verge_steps: "20000", parent: "" })).toMatch(/^verge position/);
+    expect(importFieldError({ verge_steps: "", parent: "0" })).toMatch(/^parent version: .* not 0$/);
   });
 });

@@ -2,6 +2,7 @@
 // /api/versions answer plain objects, docs/versions_api.md), filters, the lineage tree, the one
 // metric a row shows, and the sentences of the confirm step. No DOM here (vitest runs it in node).
 import type { components, operations } from "../api/schema";
+import { warningsText } from "../calibrate/logic";
 
 /** A slot of the store (rig, kind, medium: one active version each), from the generated schema. */
 export type VersionSlot = components["schemas"]["Slot"];
@@ -423,4 +424,23 @@ export function historyLines(rows: readonly Activation[]): HistoryLine[] {
 export function rowMetricText(summary: Record<string, number> | undefined): string {
   const key = keyMetric(summary ?? {});
   return key ? `${metricText(key[0], key[1])}${key[0] === "rms_px" ? "" : ` (${key[0]})`}` : "–";
+}
+
+/** The confirm sentence with the version's warnings named (approve and activate only):
+ * `... · v1 has 2 warnings: a; b. Activate anyway?`; the sentence alone when there are none. */
+export function confirmWithWarnings(change: Change, text: string, id: number, warnings: string[]): string {
+  const named = warningsText(id, warnings);
+  if (!named || (change !== "approve" && change !== "activate")) return text;
+  return `${text} · ${named}. ${CHANGE_LABEL[change]} anyway?`;
+}
+
+/** The import form's own check of its number fields (the browser's check would block the submit
+ * with a tooltip and leave the old line): "" when they are fine, else one line for the field. */
+export function importFieldError(fields: { verge_steps: string; parent: string }): string {
+  const steps = fields.verge_steps.trim();
+  if (steps !== "" && !(/^-?\d+$/.test(steps) && Math.abs(Number(steps)) <= 10000))
+    return `verge position: a whole number of steps from -10000 to 10000 (negative converges), not ${steps}`;
+  const parent = fields.parent.trim();
+  if (parent !== "" && !(/^\d+$/.test(parent) && Number(parent) >= 1)) return `parent version: a version number (1 or more), not ${parent}`;
+  return "";
 }

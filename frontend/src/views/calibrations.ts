@@ -11,6 +11,8 @@ import {
   changedFirst,
   changesFor,
   confirmText,
+  confirmWithWarnings,
+  importFieldError,
   deltaText,
   EXPORT_FORMATS,
   filterQuery,
@@ -48,6 +50,7 @@ import {
   type VersionRow,
 } from "../calibrations/model";
 import { downloadBackup, downloadExport, importFile } from "../calibrations/transfer";
+import { metricWarnings, warningsText } from "../calibrate/logic";
 import { h, replace } from "../dom";
 import type { View } from "./view";
 
@@ -88,6 +91,8 @@ export const calibrationsView: View = {
     let selected: number | null = null;
     const compare: number[] = [];
     const details = new Map<number, VersionDetail>();
+    /** The versions whose detail showed warnings: marked ⚠ in the list. */
+    const marked = new Set<number>();
     let summaries = new Map<number, Record<string, number>>();
 
     // ---- filters
@@ -184,7 +189,7 @@ export const calibrationsView: View = {
               tabindex: 0,
             },
             h("td", {}, box),
-            h("td", { class: "vid" }, `v${v.id}`, v.state === "active" ? h("span", { class: "in-use small" }, " in use") : null),
+            h("td", { class: "vid" }, `v${v.id}`, v.state === "active" ? h("span", { class: "in-use small" }, " in use") : null, marked.has(v.id) ? h("span", { class: "warn-mark", title: "this version has warnings", "data-testid": `warn-mark-${v.id}` }, " ⚠") : null),
             h("td", {}, v.rig),
             h("td", {}, v.kind.replace(/_/g, " ")),
             h("td", {}, v.method.replace(/_/g, " ")),
@@ -289,6 +294,7 @@ export const calibrationsView: View = {
           d.state === "active" ? h("strong", { class: "in-use" }, "in use for " + d.medium) : null,
           h("a", { class: "small deep-link", href: versionHash(d.id), "data-testid": "detail-link", title: "the address of this version" }, `link: ${versionHash(d.id)}`),
         ),
+        warningsBox(d),
         manage ? actions(d, actionLine, confirmBox) : null,
         confirmBox,
         actionLine,
@@ -350,6 +356,26 @@ export const calibrationsView: View = {
       return h("li", {}, label, node.children.length ? h("ul", {}, ...node.children.map((c) => treeItem(c, current))) : null);
     }
 
+    /** The version's warnings (`metrics.warnings`), amber, above its actions; null when none. */
+    function warningsBox(d: VersionDetail): HTMLElement | null {
+      const warnings = metricWarnings(d.metrics);
+      if (!warnings.length) return null;
+      marked.add(d.id);
+      markRow(d.id);
+      return h(
+        "div",
+        { class: "version-warnings", "data-testid": "detail-warnings", role: "alert" },
+        h("p", { class: "big" }, `⚠ ${warningsText(d.id, warnings).replace(/:.*$/, "")}`),
+        h("ul", {}, ...warnings.map((w) => h("li", {}, w))),
+      );
+    }
+
+    /** Mark a listed version whose detail has warnings (the list carries no warnings). */
+    function markRow(id: number): void {
+      const cell = tbody.querySelector(`[data-testid="version-row-${id}"] td.vid`);
+      if (cell && !cell.querySelector(".warn-mark")) cell.append(h("span", { class: "warn-mark", title: "this version has warnings", "data-testid": `warn-mark-${id}` }, " ⚠"));
+    }
+
     // ---- state changes (lab, admin)
     function actions(d: VersionDetail, line: HTMLElement, confirmBox: HTMLElement): HTMLElement {
       const bar = h("div", { class: "actions" });
@@ -382,7 +408,9 @@ export const calibrationsView: View = {
       say(line, "", "done");
       const yes = h("button", { type: "button", class: "primary", "data-control": "version-confirm" }, `Yes, ${CHANGE_LABEL[change].toLowerCase()}`);
       const no = h("button", { type: "button", class: "quiet" }, "Cancel");
-      replace(box, h("p", { class: "big", "data-testid": "confirm-text" }, confirmText(change, d, active, previous)), h("div", { class: "actions" }, yes, no));
+      const warnings = metricWarnings((d as Partial<VersionDetail>).metrics);
+      const text = confirmWithWarnings(change, confirmText(change, d, active, previous), d.id, warnings);
+      replace(box, h("p", { class: `big${warnings.length ? " warn" : ""}`, "data-testid": "confirm-text" }, text), h("div", { class: "actions" }, yes, no));
       box.hidden = false;
       no.addEventListener("click", () => {
         box.hidden = true;
@@ -521,7 +549,7 @@ export const calibrationsView: View = {
       line.setAttribute("data-testid", "import-message");
       const form = h(
         "form",
-        { class: "import-form", "data-testid": "import-form" },
+        { class: "import-form", "data-testid": "import-form", novalidate: true },
         h("label", {}, "calibration file", h("input", { name: "file", type: "file", required: true, accept: ".json,.yaml,.yml,.zip" })),
         h("label", {}, "rig", h("input", { name: "rig", list: "version-rigs", placeholder: "the parent's, else default" })),
         h("label", {}, "kind", h("input", { value: "read from the file", disabled: true })),
@@ -537,6 +565,11 @@ export const calibrationsView: View = {
         const file = data.get("file");
         if (!(file instanceof File) || !file.name) {
           say(line, "choose a file first", "error");
+          return;
+        }
+        const invalid = importFieldError({ verge_steps: String(data.get("verge_steps") ?? ""), parent: String(data.get("parent") ?? "") });
+        if (invalid) {
+          say(line, invalid, "error");
           return;
         }
         const button = form.querySelector("button[type=submit]") as HTMLButtonElement;
