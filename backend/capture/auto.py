@@ -4,6 +4,11 @@ As ROS's calibrator does (``is_slow_moving`` and ``is_good_sample``): the board 
 no corner moved more than ``STEADY_PX`` pixels since the previous pair, in either image; a view
 **adds coverage** when its (x, y, size, skew) parameters (``backend.calibration.coverage``) differ
 from those of every kept view by more than ``NOVELTY`` (sum of absolute differences, left image).
+
+A manual grab keeps any whole board, but not a **repeated pose**: one whose parameters are within
+``REPEAT`` of a kept pair's in both images (``repeated_pose``). Repeated poses add nothing to the
+solve but weight, and a session of them alone gives a draft with a small RMS and a meaningless
+stereo geometry.
 """
 
 from __future__ import annotations
@@ -22,6 +27,13 @@ STEADY_PX = 2.0
 
 NOVELTY = 0.2
 """Smallest parameter distance of a new view from every kept one (ROS's threshold)."""
+
+
+REPEAT = 0.02
+"""Largest parameter distance (as ``NOVELTY``, in each image) of a repeated pose. Measured on the
+simulated rig at half size: the same pose rendered again 0.0001-0.0006, the two closest of 11
+random poses 0.13 (left) and 0.10 (right); 0.02 is 30 times the first and 5 times below the
+second (about 2 % of the image's free width of board motion, or 0.01 of size and 0.01 of skew)."""
 
 
 def _moved_px(before: np.ndarray | None, after: np.ndarray | None) -> float:
@@ -54,12 +66,38 @@ def auto_reason(
     if moved > STEADY_PX:
         return f"board not steady: moved {moved:.0f} px since the previous pair (<= {STEADY_PX:g})"
     assert current.left is not None
-    params = np.array(view_parameters(current.left, board, current.image_size))
     for corners in kept_left:
-        other = np.array(view_parameters(corners, board, current.image_size))
-        if float(np.abs(params - other).sum()) <= NOVELTY:
+        if pose_distance(current.left, corners, board, current.image_size) <= NOVELTY:
             return "no new coverage: the view is like a kept one (move or tilt the board)"
     return ""
+
+
+def pose_distance(
+    a: np.ndarray, b: np.ndarray, board: ChessBoard, image_size: tuple[int, int]
+) -> float:
+    """Sum of absolute differences of the (x, y, size, skew) parameters of two views, (N, 2) px."""
+    first = np.array(view_parameters(a, board, image_size))
+    second = np.array(view_parameters(b, board, image_size))
+    return float(np.abs(first - second).sum())
+
+
+def repeated_pose(
+    current: PairCorners, kept: Sequence[PairCorners], board: ChessBoard
+) -> int | None:
+    """The index in ``kept`` of a pair whose board pose ``current`` repeats (within ``REPEAT`` in
+    both images), or None. Pairs without the whole board, or of another image size, repeat none."""
+    if not current.both:
+        return None
+    assert current.left is not None and current.right is not None
+    for index, other in enumerate(kept):
+        if other.left is None or other.right is None or other.image_size != current.image_size:
+            continue
+        if (
+            pose_distance(current.left, other.left, board, current.image_size) <= REPEAT
+            and pose_distance(current.right, other.right, board, current.image_size) <= REPEAT
+        ):
+            return index
+    return None
 
 
 def not_whole(corners: PairCorners, board: ChessBoard) -> str:

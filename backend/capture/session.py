@@ -6,9 +6,10 @@ service drives one rig); it is lost when the service stops, and the last ``RECEN
 source that is newer than the last grab's and **still**: captured after the last move of the
 steppers ended, with both cameras at the settled position (``backend.rig.motion``); it waits up to
 ``GRAB_WAIT_S`` for one. It finds the board in both images (``backend.capture.detection``) and
-keeps the pair only when the whole board shows in both and the pair is at the session's verge
-position (the first kept pair's; both cameras at one symmetric position S). ``finish`` stores
-the kept pairs as a dataset, the same as an upload of a pairs folder
+keeps the pair only when the whole board shows in both, the pair is at the session's verge
+position (the first kept pair's; both cameras at one symmetric position S) and the board has moved
+since every kept pair (``backend.capture.auto.repeated_pose``: not the same pose in both
+images). ``finish`` stores the kept pairs as a dataset, the same as an upload of a pairs folder
 (``left/NNNN.png`` + ``right/NNNN.png`` + ``frames.csv``, ``backend.jobs.uploads.store_folder``), so
 a stereo job runs on it.
 
@@ -35,7 +36,7 @@ import numpy as np
 
 from backend.calibration.board import ChessBoard
 from backend.calibration.coverage import Coverage, coverage
-from backend.capture.auto import auto_reason, not_whole
+from backend.capture.auto import auto_reason, not_whole, repeated_pose
 from backend.capture.detection import PairCorners, detect_pair
 from backend.jobs.uploads import store_folder
 from backend.live.calibration import verge_position
@@ -402,7 +403,8 @@ class CaptureSessions:
                     result = self._result(session, pair, None, where)
                 else:
                     corners = detect_pair(pair.left, pair.right, session.board)
-                    result = self._keep(session, pair, corners, _why_not(corners, session))
+                    why = _why_not(corners, session) or _repeated(corners, session)
+                    result = self._keep(session, pair, corners, why)
         self._send(result)
         return result
 
@@ -569,6 +571,14 @@ def _why_not(corners: PairCorners, session: CaptureSession) -> str:
             )
         return ""
     return not_whole(corners, session.board)
+
+
+def _repeated(corners: PairCorners, session: CaptureSession) -> str:
+    """Why ``corners`` repeat the pose of a kept pair ("" when they do not)."""
+    index = repeated_pose(corners, [k.corners for k in session.kept], session.board)
+    if index is None:
+        return ""
+    return f"the board has not moved since pair {session.kept[index].pair.seq}: move or tilt it"
 
 
 def _wrong_position(pair: FramePair, session: CaptureSession) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -9,11 +10,13 @@ import numpy as np
 import pytest
 
 from backend.calibration.board import ChessBoard
+from backend.capture.auto import REPEAT, pose_distance, repeated_pose
+from backend.capture.detection import PairCorners, detect_pair
 from backend.capture.session import MIN_PAIRS, CaptureError, CaptureSessions
 from calib_store import blobs
 from calib_store.db import open_store
 from calib_store.models import Dataset
-from hw.cameras import FramePair
+from hw.cameras import FramePair, open_source
 
 BOARD = ChessBoard(9, 6, 0.034)
 
@@ -112,3 +115,50 @@ def test_kept_pairs_grow_coverage_and_finish_into_a_pairs_dataset(
         assert summary["pairs"] == kept and summary["verge_steps"] == 0
     finally:
         store.close()
+
+
+def test_a_grab_of_a_pose_already_kept_is_refused_and_a_moved_board_is_kept(
+    rendered: list[FramePair],
+) -> None:
+    """The simulated source without ``view_every`` renders one pose again and again: a grab of
+    it after the first is "the board has not moved since pair N" (what the new user's 6 grabs of
+    one pose should have said); the same images with a fraction of a pixel of noise too."""
+    with open_source("sim://?target=chessboard&medium=air&scale=0.5") as source:
+        still = [source.read(timeout=60) for _ in range(2)]
+    feed = Feed()
+    sessions = CaptureSessions(feed, wait_s=0.1)
+    session = sessions.open(BOARD, medium="air", by="olga")
+    feed.pair = still[0]
+    assert sessions.grab(session.id).kept
+    feed.pair = still[1]  # the sim rendered the same pose again
+    again = sessions.grab(session.id)
+    assert not again.kept and again.pairs == 1
+    assert again.reason == (f"the board has not moved since pair {still[0].seq}: move or tilt it")
+    noise = np.random.default_rng(1).normal(0.0, 2.0, still[0].left.shape)
+    feed.pair = dataclasses.replace(
+        still[0],
+        seq=still[1].seq + 1,
+        left=np.clip(still[0].left + noise, 0, 255).astype(np.uint8),
+    )
+    assert "has not moved since" in sessions.grab(session.id).reason
+    kept = 1
+    for seq, pair in enumerate(rendered[1:], start=still[1].seq + 2):  # new poses (the first
+        # of ``rendered`` is the still source's pose)
+        feed.pair = dataclasses.replace(pair, seq=seq)
+        result = sessions.grab(session.id)
+        assert "has not moved" not in result.reason
+        kept += result.kept
+    assert kept >= MIN_PAIRS and sessions.describe(session.id)["pairs"] == kept
+
+
+def test_repeated_pose_needs_the_same_pose_in_both_images(rendered: list[FramePair]) -> None:
+    first = detect_pair(rendered[0].left, rendered[0].right, BOARD)
+    second = detect_pair(rendered[1].left, rendered[1].right, BOARD)
+    assert first.left is not None and first.right is not None and second.both
+    assert repeated_pose(first, [second, first], BOARD) == 1
+    assert repeated_pose(first, [second], BOARD) is None
+    half = PairCorners(first.left, second.right, first.image_size)  # left same, right moved
+    assert repeated_pose(half, [first], BOARD) is None
+    assert (
+        pose_distance(first.left, first.left + np.float64(0.05), BOARD, first.image_size) < REPEAT
+    )
