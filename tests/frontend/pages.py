@@ -45,7 +45,8 @@ def frames_move(page: Any, more: int = 2) -> None:
 
 
 def alarm_line(page: Any, text: str) -> None:
-    """Until the top bar's alarm pill reads exactly ``text`` ("1 alarm (1 new)", "no alarms")."""
+    """Until the top bar's alarm pill reads exactly ``text`` ("no active alarms",
+    "1 active · 1 to acknowledge")."""
     pill = page.get_by_test_id("alarm-count")
     pill.filter(has_text=re.compile(f"^{re.escape(text)}$")).wait_for()
 

@@ -50,7 +50,7 @@ def test_live_frames_arrive_and_the_connection_says_connected(page: Any, base: s
     assert "calibration v1" in page.get_by_test_id("live-calibration").inner_text()
     assert page.get_by_test_id("live-scale").locator(".scale-ticks span").count() >= 2
     assert page.get_by_test_id("live-stream-state").inner_text() == "connected"
-    assert page.get_by_test_id("alarm-count").inner_text().startswith("1 alarm")
+    page.get_by_test_id("alarm-count").filter(has_text=re.compile(r"^1 active")).wait_for()
     # an admin sees the controls: STOP and the pipeline settings
     assert page.get_by_test_id("stop").is_visible()
     page.get_by_test_id("live-settings-form").wait_for()  # shown once the settings are read
@@ -79,7 +79,7 @@ def test_the_page_shows_every_frame_the_pipeline_makes(page: Any, base: str) -> 
 def test_the_alarm_count_follows_the_telemetry_stream(page: Any, base: str) -> None:
     log_in(page, base, "admin", ADMIN_PASSWORD)
     count = page.get_by_test_id("alarm-count")
-    count.filter(has_text=re.compile(r"^1 alarm \(1 new\)$")).wait_for()
+    count.filter(has_text=re.compile(r"^1 active · 1 to acknowledge$")).wait_for()
     assert count.get_attribute("class") == "pill big stale"  # a warning: amber
     with httpx.Client(base_url=base, timeout=60) as client:
         operator = login(client, "operator", "operator-password")
@@ -87,7 +87,7 @@ def test_the_alarm_count_follows_the_telemetry_stream(page: Any, base: str) -> N
         assert [a["rule"] for a in active] == ["cpu_warning"]
         answer = client.post(f"/api/alarms/{active[0]['id']}/acknowledge", headers=operator)
         assert answer.status_code == 200, answer.text
-    count.filter(has_text=re.compile(r"^1 alarm$")).wait_for()  # seen, still active
+    count.filter(has_text=re.compile(r"^1 active alarm$")).wait_for()  # seen, still active
 
 
 def test_a_session_that_the_service_ends_goes_back_to_the_log_in(page: Any, base: str) -> None:
@@ -167,7 +167,8 @@ def test_log_out_goes_back_to_the_log_in_and_forgets_the_token(page: Any, base: 
 def test_the_top_bar_says_stale_without_telemetry_and_offline_without_the_service(
     browser: Any, tmp_path: Path
 ) -> None:
-    """A controller that never answers: stale (the socket is open, nothing comes); then offline."""
+    """A controller that never answers: stale (the socket is open, nothing comes); then offline.
+    The alarm pill says it does not know meanwhile (it recovers: the alarm count test)."""
     settings = app_settings(
         tmp_path, admin_password=ADMIN_PASSWORD, serial=str(tmp_path / "no-such-tty"), live=False
     )
@@ -180,6 +181,9 @@ def test_the_top_bar_says_stale_without_telemetry_and_offline_without_the_servic
             log_in(page, url, "admin", ADMIN_PASSWORD)
             state.filter(has_text=re.compile(r"^stale: nothing for \d+ s$")).wait_for()
             assert "pill big stale" == state.get_attribute("class")
+            alarms = page.get_by_test_id("alarm-count")  # claims nothing it cannot know
+            alarms.filter(has_text=re.compile(r"^alarms: unknown \(stale\)$")).wait_for()
+            assert alarms.get_attribute("class") == "pill big unknown"  # grey
             page.get_by_test_id("rig-health").filter(has_text="controller fault").wait_for()
             # the live pipeline is off: the stream's close reason is shown
             page.get_by_test_id("live-calibration").filter(has_text="pipeline is off").wait_for()
@@ -187,5 +191,6 @@ def test_the_top_bar_says_stale_without_telemetry_and_offline_without_the_servic
             screenshot(page, "dashboard-stale")
         state.filter(has_text="offline: reconnecting").wait_for()
         assert "pill big offline" == state.get_attribute("class")
+        alarms.filter(has_text=re.compile(r"^alarms: unknown \(offline\)$")).wait_for()
     finally:
         context.close()

@@ -13,7 +13,8 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.backend.auth.auth_helpers import login
+from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, login
+from tests.frontend.apps import chessboard_app
 from tests.frontend.browser import PHONE, screenshot
 from tests.frontend.pages import PATIENCE_MS, drag_slider_to, log_in, text_of
 
@@ -188,6 +189,9 @@ def test_an_operator_sets_the_soft_limits_and_the_slider_follows(
         assert line.startswith("soft limits of L to −2 … +2 steps: the L target 3"), line
         assert "error" in (refused.get_attribute("class") or "") and "\n" not in line
         text_of(page, "rig-limits-L", "soft limits −4 … +4 steps")  # unchanged
+        # the refused -2 .. 2 is not left in the fields: they show the limits in force again
+        assert page.get_by_test_id("rig-limit-L-min").input_value() == "-4"
+        assert page.get_by_test_id("rig-limit-L-max").input_value() == "4"
         assert slider.get_attribute("min") == "-3" and slider.get_attribute("max") == "4"
         screenshot(page, "dashboard-rig-limits")
     finally:
@@ -226,3 +230,38 @@ def test_lab_staff_see_stop_but_cannot_move(page: Any, base: str) -> None:
     assert page.get_by_test_id("rig-home").count() == 0
     assert page.get_by_test_id("rig-distance").count() == 0
     assert page.get_by_test_id("rig-limit-L-min").count() == 0  # limits: operator and admin
+
+
+HEAT_TO_SHUTDOWN = {"load": 1.0, "time_scale": 200.0}
+"""Full load in air: the heat sink heads for 86 C; the service's critical alarm (70 C) sends
+SHUTDOWN."""
+
+
+def test_a_latched_shutdown_is_red_in_the_top_bar_and_disables_the_motion_controls(
+    browser: Any, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    """An app of its own (the shared one must not latch): the canister heated to SHUTDOWN."""
+    with chessboard_app(
+        tmp_path_factory.mktemp("shutdown"), live=False, serial="sim?medium=air"
+    ) as app:
+        client, roles = app["client"], app["roles"]
+        heated = client.put("/api/sim/controller", json=HEAT_TO_SHUTDOWN, headers=roles["operator"])
+        assert heated.status_code == 200, heated.text
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        try:
+            open_rig(page, app["url"], "admin", ADMIN_PASSWORD)
+            line = page.get_by_test_id("rig-shutdown")
+            line.filter(has_text="SHUTDOWN latched by cpu_critical at ").wait_for(
+                timeout=4 * PATIENCE_MS
+            )
+            assert "restart the service" in line.inner_text()
+            assert page.get_by_test_id("rig-state").inner_text() == "SHUT DOWN (latched)"
+            for control in ("rig-home", "rig-step-L-", "rig-step-R+", "rig-limits-set-L"):
+                assert page.get_by_test_id(control).is_disabled(), control
+            assert page.get_by_test_id("rig-stop").is_enabled()  # a stop always goes out
+            health = page.get_by_test_id("rig-health").locator("[data-part=controller]")
+            health.filter(has_text="controller SHUTDOWN latched").wait_for(timeout=PATIENCE_MS)
+            assert health.get_attribute("class") == "bad"
+            screenshot(page, "dashboard-rig-shutdown")
+        finally:
+            page.close()

@@ -1,6 +1,6 @@
 // The alarms the top bar counts, as the telemetry stream tells them (docs/monitor.md): the `hello`
 // lists the open ones, then `alarm` messages raise, acknowledge and clear them. An alarm that
-// cleared before anyone acknowledged it stays (cleared, "new") until someone does: the page reads
+// cleared before anyone acknowledged it stays (cleared, unacknowledged) until someone does: the page reads
 // `GET /api/alarms?state=unacknowledged` for those (`mergeAlarms`). Pure: a map in, a map out.
 import type { AlarmPublic, TelemetryMessage } from "./types";
 
@@ -67,9 +67,24 @@ export function alarmSummary(alarms: AlarmMap): {
   return { active, unacknowledged, critical };
 }
 
-/** The top bar's line: "no alarms", "2 alarms (1 new)", "no alarms (1 cleared, new)". */
-export function alarmLine(s: ReturnType<typeof alarmSummary>): string {
-  const cleared = s.unacknowledged > 0 && s.active === 0;
-  if (s.active === 0) return cleared ? `no alarms (${s.unacknowledged} cleared, new)` : "no alarms";
-  return `${s.active} alarm${s.active > 1 ? "s" : ""}` + (s.unacknowledged ? ` (${s.unacknowledged} new)` : "");
+/** The top bar's alarm pill: its words and its colour (a `.pill` class; "unknown" is grey).
+ *
+ * - the stream is not live (offline or stale): "alarms: unknown (offline)", grey: what the page
+ *   knew may be out of date, so it claims nothing;
+ * - "no active alarms" (green); "no active alarms · 3 cleared unacknowledged" (amber);
+ * - "2 active alarms" (all acknowledged) or "2 active · 3 to acknowledge" (open or cleared ones
+ *   nobody has acknowledged yet), red when an open one is critical, else amber.
+ */
+export function alarmPill(
+  s: ReturnType<typeof alarmSummary>,
+  link: "connected" | "stale" | "offline",
+): { text: string; tone: "connected" | "stale" | "offline" | "unknown" } {
+  if (link !== "connected") return { text: `alarms: unknown (${link})`, tone: "unknown" };
+  if (s.active === 0) {
+    if (s.unacknowledged === 0) return { text: "no active alarms", tone: "connected" };
+    return { text: `no active alarms · ${s.unacknowledged} cleared unacknowledged`, tone: "stale" };
+  }
+  const tone = s.critical ? "offline" : "stale";
+  if (s.unacknowledged === 0) return { text: `${s.active} active alarm${s.active > 1 ? "s" : ""}`, tone };
+  return { text: `${s.active} active · ${s.unacknowledged} to acknowledge`, tone };
 }

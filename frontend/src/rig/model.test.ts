@@ -4,6 +4,7 @@ import {
   autoVergeSummary,
   calibrationLine,
   convergenceDeg,
+  latchedShutdown,
   limitsText,
   parseDistance,
   parseLimits,
@@ -150,5 +151,17 @@ describe("soft limits", () => {
   it("lets the slider range follow the limits of both axes", () => {
     expect(sliderRange({ L: [-4, 4], R: [-3, 5] })).toEqual([-3, 4]);
     expect(sliderRange({ L: [0, 0], R: [-8, 8] })).toEqual([0, 0]);
+  });
+});
+
+describe("a latched SHUTDOWN", () => {
+  it("is the health's line, apart from the port", () => {
+    const controller = "firmware simulator on /dev/pts/0: SHUTDOWN latched by cpu_critical at 04:31 UTC: restart the service";
+    expect(latchedShutdown({ state: "SHUTDOWN", controller })).toEqual({
+      line: "SHUTDOWN latched by cpu_critical at 04:31 UTC: restart the service",
+      port: "firmware simulator on /dev/pts/0",
+    });
+    expect(latchedShutdown({ state: "SHUTDOWN", controller: "/dev/ttyUSB0" })?.line).toMatch(/^SHUTDOWN latched: only a controller reset/);
+    expect(latchedShutdown({ state: "IDLE", controller })).toBeNull();
   });
 });

@@ -2,6 +2,7 @@
 // sends, the state's label, the poll rate, and the auto-verge answer in plain lines
 // (docs/rig_control.md). No DOM here: vitest tests sit beside it.
 import type { AutoVergePublic, RigState } from "../api/types";
+import { shutdownLine } from "../shell/health";
 
 export type Axis = "L" | "R";
 export const AXES: readonly Axis[] = ["L", "R"];
@@ -202,4 +203,15 @@ export function parseLimits(lowText: string, highText: string): { min: number; m
   if (max < 0) return "the upper limit must be 0 or above";
   if (min < -MAX_LIMIT_STEPS || max > MAX_LIMIT_STEPS) return `soft limits lie within ±${MAX_LIMIT_STEPS} steps`;
   return { min, max };
+}
+
+/** The controller has latched SHUTDOWN: the line that says so and how to clear it (the health's
+ * detail: who latched it and when), else null. The motion controls are disabled meanwhile. */
+export function latchedShutdown(s: Pick<RigState, "state" | "controller">): { line: string; port: string } | null {
+  if (s.state !== "SHUTDOWN") return null;
+  const line = shutdownLine(s.controller);
+  if (line === null) {
+    return { line: "SHUTDOWN latched: only a controller reset clears it (restart the service or power-cycle the controller)", port: s.controller };
+  }
+  return { line, port: s.controller.slice(0, s.controller.indexOf(line)).replace(/:\s*$/, "") };
 }

@@ -1,13 +1,15 @@
 // The top bar: connection state (big, coloured), active alarms, rig health, the user and role,
 // log-out, and the STOP button for the roles that may stop the motors.
-import { alarmLine, alarmSummary, applyAlarmMessage, mergeAlarms, type AlarmMap } from "../api/alarms";
+import { alarmPill, alarmSummary, applyAlarmMessage, mergeAlarms, type AlarmMap } from "../api/alarms";
 import { ApiError } from "../api/errors";
 import { stateLabel, type LinkState } from "../api/link";
 import { LiveSocket } from "../api/socket";
 import type { TelemetryMessage } from "../api/types";
 import { h, replace } from "../dom";
 import { userMenu } from "../users/menu";
+import { partLabel } from "./health";
 import type { ViewContext } from "../views/view";
+import "./shell.css";
 
 export interface TopBar {
   element: HTMLElement;
@@ -16,7 +18,7 @@ export interface TopBar {
 
 export function topBar(context: ViewContext, userName: string, onLogOut: () => void): TopBar {
   const link = h("span", { class: "pill big offline", "data-testid": "connection-state", title: "telemetry stream from the canister controller" }, "offline");
-  const alarms = h("a", { class: "pill big", href: "#/telemetry", "data-testid": "alarm-count" }, "alarms –");
+  const alarms = h("a", { class: "pill big unknown", href: "#/telemetry", "data-testid": "alarm-count" }, "alarms: unknown (offline)");
   const health = h("span", { class: "health muted", "data-testid": "rig-health" }, "");
   const who = userMenu(context, userName);
   const logout = h("button", { type: "button", class: "quiet", "data-testid": "logout" }, "Log out");
@@ -45,11 +47,11 @@ export function topBar(context: ViewContext, userName: string, onLogOut: () => v
   );
 
   let active: AlarmMap = new Map();
+  let linkState: LinkState = "offline";
   const showAlarms = () => {
-    const s = alarmSummary(active);
-    const quiet = s.active === 0 && s.unacknowledged === 0;
-    alarms.className = `pill big ${quiet ? "connected" : s.critical ? "offline" : "stale"}`;
-    alarms.textContent = alarmLine(s);
+    const pill = alarmPill(alarmSummary(active), linkState);
+    alarms.className = `pill big ${pill.tone}`;
+    alarms.textContent = pill.text;
   };
   // alarms that cleared before anyone acknowledged them: the hello lists only the open ones
   const readUnacknowledged = () => {
@@ -67,6 +69,10 @@ export function topBar(context: ViewContext, userName: string, onLogOut: () => v
   const setLink = (state: LinkState) => {
     link.className = `pill big ${state}`;
     link.textContent = stateLabel(state, socket.link.ageMs(Date.now()));
+    if (state !== linkState) {
+      linkState = state;
+      showAlarms();
+    }
   };
   const socket = new LiveSocket({
     url: () => context.api.socketUrl("/api/ws/telemetry"),
@@ -92,9 +98,10 @@ export function topBar(context: ViewContext, userName: string, onLogOut: () => v
     context.api
       .get("/api/health", { anonymous: true })
       .then((answer) => {
-        const parts = Object.entries(answer.parts).map(([name, part]) =>
-          h("span", { class: part.ok ? "ok" : "bad", title: part.detail }, `${name} ${part.ok ? "ok" : "fault"}`),
-        );
+        const parts = Object.entries(answer.parts).map(([name, part]) => {
+          const label = partLabel(name, part);
+          return h("span", { class: label.ok ? "ok" : "bad", title: part.detail, "data-part": name }, label.text);
+        });
         replace(health, ...parts);
       })
       .catch(() => replace(health, h("span", { class: "bad" }, "service not answering")));

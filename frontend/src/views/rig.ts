@@ -13,6 +13,7 @@ import {
   AXIS_NAME,
   calibrationLine,
   DEFAULT_DEG_PER_STEP,
+  latchedShutdown,
   limitsText,
   MAX_LIMIT_STEPS,
   parseDistance,
@@ -200,8 +201,11 @@ export const rigView: View = {
             return;
           }
           const label = `soft limits of ${axis} to ${limitsText([limits.min, limits.max])}`;
-          void send(label, () => context.api.post("/api/rig/limits", { axis, min_steps: limits.min, max_steps: limits.max })).then((answer) => {
-            if (answer) limitEdits.delete(axis);
+          void send(label, () => context.api.post("/api/rig/limits", { axis, min_steps: limits.min, max_steps: limits.max })).then(() => {
+            // set or refused, the fields show the controller's limits again (the message says which)
+            limitEdits.delete(axis);
+            const current = latest?.limits?.[axis];
+            if (current) [low.value, high.value] = [String(current[0]), String(current[1])];
             if (latest) render(latest);
           });
         });
@@ -316,15 +320,18 @@ export const rigView: View = {
           .catch((e: unknown) => say(`STOP: ${e instanceof ApiError ? e.message : String(e)}`, "error"));
       });
     }
+    let latched = false; // the controller latched SHUTDOWN: it refuses every motion command
     const setDisabled = (disabled: boolean) => {
-      for (const element of controlElements) element.disabled = disabled;
+      for (const element of controlElements) element.disabled = disabled || latched;
     };
+    const shutdown = h("p", { class: "rig-shutdown", role: "alert", "data-testid": "rig-shutdown", hidden: true });
 
     const head = h("div", { class: "rig-head" }, h("span", { class: "muted" }, "steppers"), statePill, controller, stopButton);
     const view = h(
       "div",
       { class: "rig", "data-testid": "view-rig" },
       head,
+      shutdown,
       message,
       verge,
       h("div", { class: "rig-grid" }, axisCards.L.element, axisCards.R.element, convergence, ...controls),
@@ -336,7 +343,14 @@ export const rigView: View = {
       const label = stateLabel(s);
       statePill.className = `pill big ${label.tone}`;
       statePill.textContent = label.text;
-      controller.textContent = s.controller;
+      const down = latchedShutdown(s);
+      controller.textContent = down ? down.port : s.controller;
+      shutdown.hidden = down === null;
+      shutdown.textContent = down ? down.line : "";
+      if (latched !== (down !== null)) {
+        latched = down !== null;
+        setDisabled(busy);
+      }
       for (const axis of AXES) {
         const card = axisCards[axis];
         card.position.textContent = signed(s.positions[axis]);
