@@ -25,6 +25,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from backend.live.messages import message_of
 from backend.live.settings import CloudSettings
 
 log = logging.getLogger(__name__)
@@ -168,5 +169,5 @@ def main() -> int:
         try:
             answer: Any = clean_cloud(points, colours, settings)
         except Exception as exc:  # report to the parent, keep serving
-            answer = f"{type(exc).__name__}: {exc}"
+            answer = message_of(exc)
         _write(answers, answer)

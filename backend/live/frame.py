@@ -22,6 +22,7 @@ from backend.live.cloud_worker import CloudError
 from backend.live.colour import DisparityScale, colourise, disparity_scale
 from backend.live.enhance import enhance, range_map, restore_attenuation
 from backend.live.match import match, search_range
+from backend.live.messages import message_of
 from backend.live.rectify_stage import RectifyCache
 from backend.live.settings import LiveSettings
 from backend.stereo.disparity import DisparitySearch
@@ -106,7 +107,7 @@ class FrameProcessor:
         try:
             self._stages(frame, calibration, settings)
         except (ValueError, cv2.error) as exc:
-            frame.error = f"{type(exc).__name__}: {exc}".splitlines()[0]
+            frame.error = message_of(exc)
             frame.warnings.append(frame.error)
         return frame
 

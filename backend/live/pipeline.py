@@ -31,6 +31,7 @@ import numpy as np
 
 from backend.live.calibration import LiveCalibration, verge_position, with_frame_size
 from backend.live.frame import FrameProcessor
+from backend.live.messages import message_of
 from backend.live.results import LiveResult, LiveStatus
 from backend.live.settings import LiveSettings, SettingsBox
 from backend.live.subscribers import Subscription
@@ -262,7 +263,7 @@ class LivePipeline:
             except Exception as exc:  # the source is someone else's code: report, retry
                 self._source_errors += 1
                 source_failed = True
-                self._set_state("error", f"the source raised {type(exc).__name__}: {exc}")
+                self._set_state("error", f"the source failed: {message_of(exc)}")
                 self._stop.wait(ERROR_BACKOFF_S)
                 continue
             if source_failed:
@@ -293,7 +294,7 @@ class LivePipeline:
                 self._process(seq, t_left, t_right, left, right, steps)
             except Exception as exc:  # a bug in a stage: report it, keep the thread alive
                 log.exception("live pipeline stage failed")
-                self._set_state("error", f"processing failed: {type(exc).__name__}: {exc}")
+                self._set_state("error", f"processing failed: {message_of(exc)}")
             last_new = time.monotonic()  # idle from the end of the work: a slow pair is not a stop
 
     def _take_faults(self) -> None:

@@ -189,7 +189,7 @@ def test_garbage_errors_and_a_stopping_source(running: list[LivePipeline]) -> No
     mode["now"] = "raise"
     until(lambda: pipeline.status().source_errors >= 2)
     assert pipeline.status().state == "error"
-    assert pipeline.status().detail == "the source raised OSError: camera unplugged"
+    assert pipeline.status().detail == "the source failed: camera unplugged"
     for count, name in enumerate(garbage, start=1):
         mode["now"] = name
         until(lambda count=count: pipeline.status().garbage == count)  # type: ignore[misc]

@@ -19,6 +19,7 @@ from backend.live.enhance import (
 )
 from backend.live.frame import FrameProcessor
 from backend.live.match import match, search_range
+from backend.live.messages import message_of
 from backend.live.rectify_stage import RectifyCache, scaled_model
 from backend.live.settings import (
     CloudSettings,
@@ -363,3 +364,22 @@ def test_a_stage_error_leaves_the_raw_images() -> None:
     frame = FrameProcessor().process(left, right, ideal_calibration(), LiveSettings())
     assert frame.error is not None and "another aspect ratio" in frame.error
     assert frame.left is left and not frame.rectified and frame.disparity is None
+
+
+def test_a_stage_error_is_its_message_without_the_python_class() -> None:
+    """The new user's Live view said "ValueError: the right camera must sit ...": the message
+    alone is what a user reads (a calibration whose right camera is to the left)."""
+    doc = pinhole_doc(W, H, fx=FX, baseline_m=BASELINE)
+    doc["T"] = [BASELINE, 0.0, 0.0]  # the right camera to the left of the left one
+    calibration = LiveCalibration(stereo_model_from_dict(doc), (1,), "exact", 0, "v1")
+    left, right = shifted_pair(W, H, TRUE_D)
+    frame = FrameProcessor().process(left, right, calibration, LiveSettings())
+    assert frame.error is not None
+    assert frame.error.startswith("the right camera must sit to the right of the left one")
+    assert frame.warnings == [frame.error] and "Error" not in frame.error
+
+
+def test_message_of_is_the_first_line_or_the_class() -> None:
+    assert message_of(ValueError("bad T\nmore")) == "bad T"
+    assert message_of(cv2.error("OpenCV(4.9) (-215) assert")) == "OpenCV(4.9) (-215) assert"
+    assert message_of(KeyError()) == "KeyError"
