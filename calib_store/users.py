@@ -65,17 +65,30 @@ def add_user(session: Session, name: str, role: str, password: str, *, by: str) 
     """Create a user (audited).
 
     Raises:
-        StoreError: unknown role, empty password or a name already taken.
+        StoreError: unknown role, empty password or a name already taken, or one that differs
+            from an existing name only by case ("OLGA" beside "olga" would be two people in the
+            audit log who are one).
     """
     _check_role(role)
     _check_password(password)
-    if session.scalar(select(User).where(User.name == name)) is not None:
-        raise StoreError(f"user {name!r} exists already")
+    clash = name_clash(session, name)
+    if clash is not None:
+        raise StoreError(clash)
     user = User(name=name, role=role, password_hash=hash_password(password))
     session.add(user)
     session.flush()
     audit.record(session, who=by, action="user.add", after_id=user.id, details={"role": role})
     return user
+
+
+def name_clash(session: Session, name: str) -> str | None:
+    """Why ``name`` cannot be a new user's (taken, or a user's but for case), or None."""
+    taken = session.scalar(select(User.name).where(func.lower(User.name) == name.lower()))
+    if taken is None:
+        return None
+    if taken == name:
+        return f"user {name!r} exists already"
+    return f"user {name!r} differs from the existing user {taken!r} only by case: pick another name"
 
 
 def authenticate(session: Session, name: str, password: str) -> User | None:

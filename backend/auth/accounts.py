@@ -43,12 +43,13 @@ def create_account(store: Store, name: str, role: str, password: str, *, by: str
     """A new user.
 
     Raises:
-        AuthError: 409 when the name is taken.
+        AuthError: 409 when the name is taken, or differs from a user's only by case.
     """
 
     def change(session: Session) -> User:
-        if users.get_user(session, name) is not None:
-            raise AuthError(409, f"user {name!r} exists already")
+        clash = users.name_clash(session, name)
+        if clash is not None:
+            raise AuthError(409, clash)
         return users.add_user(session, name, role, password, by=by)
 
     return _write(store, change)

@@ -52,6 +52,10 @@ def test_role_password_and_disabling_are_audited_and_take_effect(any_store: Stor
 def test_unknown_users_roles_and_empty_passwords_are_refused(any_store: Store) -> None:
     with any_store.transaction() as session:
         add_user(session, "bob", "operator", "bob-password", by="admin")
+        with pytest.raises(StoreError, match="exists already"):
+            add_user(session, "bob", "lab", "bob-password", by="admin")
+        with pytest.raises(StoreError, match="'Bob' differs from the existing user 'bob' only by"):
+            add_user(session, "Bob", "lab", "bob-password", by="admin")
         with pytest.raises(StoreError, match="no user"):
             set_role(session, "nobody", "lab", by="admin")
         with pytest.raises(StoreError, match="role must be"):

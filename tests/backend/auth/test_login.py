@@ -175,6 +175,13 @@ def test_users_routes_refuse_bad_input_and_keep_an_admin(client: httpx.Client) -
         return client.post("/api/users", json=body, headers=admin).status_code
 
     assert create({"name": "una", "role": "lab", "password": "another-pw"}) == 409
+    shouted = client.post(
+        "/api/users", json={"name": "UNA", "role": "lab", "password": "another-pw"}, headers=admin
+    )
+    assert shouted.status_code == 409  # one person, one name, whatever its case
+    assert shouted.json()["detail"] == (
+        "user 'UNA' differs from the existing user 'una' only by case: pick another name"
+    )
     assert create({"name": "../x", "role": "lab", "password": "another-pw"}) == 422
     assert create({"name": "vic", "role": "boss", "password": "another-pw"}) == 422
     assert create({"name": "vic", "role": "lab", "password": "short"}) == 422
