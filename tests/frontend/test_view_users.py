@@ -64,14 +64,14 @@ def test_an_admin_manages_a_user_who_changes_their_own_password(
     assert "at least 8 characters" in form.inner_text()
     form.locator("input[name=new-name]").fill(name)
     form.locator("select[name=new-role]").select_option("operator")
-    form.locator("input[name=new-password]").fill("short")
-    form.locator("input[name=new-repeat]").fill("short")
+    form.locator("input[name=new-user-password]").fill("short")
+    form.locator("input[name=new-user-repeat]").fill("short")
     page.locator("[data-control=user-create]").click()
     status = page.get_by_test_id("user-create-status")
     assert status.inner_text() == "the password needs at least 8 characters (5 typed)"
     assert name not in {u["name"] for u in _users(base)}
-    form.locator("input[name=new-password]").fill(first)
-    form.locator("input[name=new-repeat]").fill(first)
+    form.locator("input[name=new-user-password]").fill(first)
+    form.locator("input[name=new-user-repeat]").fill(first)
     page.locator("[data-control=user-create]").click()
     status.filter(has_text=f"user {name} created (operator)").wait_for()
     row = page.get_by_test_id(f"user-{name}")
@@ -84,6 +84,19 @@ def test_an_admin_manages_a_user_who_changes_their_own_password(
     assert made["role"] == "operator" and made["disabled"] is False
     assert made["last_login_at"] is None
     screenshot(page, "dashboard-users")
+    # the New user form and the Account panel (in the page, hidden) name their fields apart
+    fields = page.locator("input[type=password]").evaluate_all(
+        "els => els.map(e => [e.name, e.id, e.autocomplete])"
+    )
+    names = [f[0] for f in fields]
+    assert len(set(names)) == len(names) and all(f[0] == f[1] for f in fields), fields
+    assert {f[0]: f[2] for f in fields if not f[0].startswith("reset-")} == {
+        "new-user-password": "new-password",
+        "new-user-repeat": "new-password",
+        "my-old-password": "current-password",
+        "my-new-password": "new-password",
+        "my-repeat-password": "new-password",
+    }
 
     # the new user, in a context of their own, changes their own password from the user menu
     user_context, user_page = _context_page(browser, DESKTOP)
@@ -96,18 +109,18 @@ def test_an_admin_manages_a_user_who_changes_their_own_password(
         account.wait_for()
         pw = user_page.get_by_test_id("password-form")
         pw_status = user_page.get_by_test_id("password-status")
-        pw.locator("input[name=old-password]").fill(first)
-        pw.locator("input[name=new-password]").fill(second)
-        pw.locator("input[name=repeat-password]").fill(second + "x")
+        pw.locator("input[name=my-old-password]").fill(first)
+        pw.locator("input[name=my-new-password]").fill(second)
+        pw.locator("input[name=my-repeat-password]").fill(second + "x")
         user_page.get_by_test_id("password-change").click()
         assert pw_status.inner_text() == (
             "the new password and its repeat differ: type the same twice"
         )
-        pw.locator("input[name=old-password]").fill("not-my-password")  # one failed attempt
-        pw.locator("input[name=repeat-password]").fill(second)
+        pw.locator("input[name=my-old-password]").fill("not-my-password")  # one failed attempt
+        pw.locator("input[name=my-repeat-password]").fill(second)
         user_page.get_by_test_id("password-change").click()
         pw_status.filter(has_text="the old password is wrong").wait_for()
-        pw.locator("input[name=old-password]").fill(first)
+        pw.locator("input[name=my-old-password]").fill(first)
         user_page.get_by_test_id("password-change").click()
         pw_status.filter(has_text="password changed").wait_for()
         screenshot(user_page, "dashboard-users-account")

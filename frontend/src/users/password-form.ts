@@ -7,9 +7,9 @@ import { errorText, field, passwordInput, statusLine } from "./ui";
 
 /** The form; `onDone` after a change (the tab already holds the new token). */
 export function passwordForm(api: ApiClient, onDone: () => void = () => undefined): HTMLFormElement {
-  const old = passwordInput("old-password", "current-password");
-  const next = passwordInput("new-password");
-  const repeat = passwordInput("repeat-password");
+  const old = passwordInput("my-old-password", "current-password");
+  const next = passwordInput("my-new-password");
+  const repeat = passwordInput("my-repeat-password");
   const send = h("button", { type: "submit", class: "primary", "data-testid": "password-change" }, "Change my password");
   const status = statusLine("password-status");
   const form = h(

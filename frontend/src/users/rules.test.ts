@@ -52,6 +52,7 @@ describe("checks in the page", () => {
     expect(newUserProblem("bob smith", "12345678", "12345678", users)).toContain("not allowed");
     expect(newUserProblem("x".repeat(65), "12345678", "12345678", users)).toContain("not allowed");
     expect(newUserProblem("ann", "12345678", "12345678", users)).toBe('a user "ann" exists already');
+    expect(newUserProblem("ANN", "12345678", "12345678", users)).toBe('"ANN" differs from the user "ann" only by case: pick another name');
     expect(newUserProblem("bob.k_2-x", "1234567", "1234567", users)).toContain("at least 8 characters");
     expect(newUserProblem("bob.k_2-x", "12345678", "12345678", users)).toBeNull();
   });

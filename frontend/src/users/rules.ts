@@ -44,6 +44,8 @@ export function newUserProblem(name: string, password: string, repeat: string, u
   const bad = nameProblem(name);
   if (bad) return bad;
   if (users.some((u) => u.name === name)) return `a user "${name}" exists already`;
+  const twin = users.find((u) => u.name.toLowerCase() === name.toLowerCase());
+  if (twin) return `"${name}" differs from the user "${twin.name}" only by case: pick another name`;
   return passwordProblem(password, repeat);
 }
 

@@ -32,7 +32,8 @@ export function field(label: string, input: HTMLElement, rule = ""): HTMLElement
   return h("label", { class: "users-field" }, h("span", {}, label), input, rule ? h("span", { class: "users-rule" }, rule) : null);
 }
 
-/** A password input (`new-password` unless said). */
+/** A password input, `id` = `name` (one a page: each form names its own), `new-password` unless
+ * said (a password manager offers to make one instead of filling the admin's own in). */
 export function passwordInput(name: string, autocomplete = "new-password"): HTMLInputElement {
-  return h("input", { type: "password", name, autocomplete, maxlength: 1024 });
+  return h("input", { type: "password", name, id: name, autocomplete, maxlength: 1024 });
 }

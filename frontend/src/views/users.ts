@@ -50,8 +50,8 @@ export const usersView: View = {
     role.addEventListener("change", () => {
       roleHint.textContent = ROLES.find((r) => r.role === role.value)?.does ?? "";
     });
-    const password = passwordInput("new-password");
-    const repeat = passwordInput("new-repeat");
+    const password = passwordInput("new-user-password");
+    const repeat = passwordInput("new-user-repeat");
     const create = h("button", { type: "submit", class: "primary big", "data-control": "user-create" }, "Create user");
     const createStatus = statusLine("user-create-status");
     const form = h(
