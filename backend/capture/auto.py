@@ -6,9 +6,10 @@ no corner moved more than ``STEADY_PX`` pixels since the previous pair, in eithe
 from those of every kept view by more than ``NOVELTY`` (sum of absolute differences, left image).
 
 A manual grab keeps any whole board, but not a **repeated pose**: one whose parameters are within
-``REPEAT`` of a kept pair's in both images (``repeated_pose``). Repeated poses add nothing to the
-solve but weight, and a session of them alone gives a draft with a small RMS and a meaningless
-stereo geometry.
+``REPEAT`` of a kept pair's in both images (``repeated_pose``; ``backend.calibration.quality``,
+where the stereo job counts the distinct poses it was given by the same measure). Repeated poses
+add nothing to the solve but weight, and a session of them alone gives a draft with a small RMS
+and a meaningless stereo geometry.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from backend.calibration.board import ChessBoard
-from backend.calibration.coverage import view_parameters
+from backend.calibration.quality import pose_distance, same_pose
 from backend.capture.detection import PairCorners
 
 STEADY_PX = 2.0
@@ -27,13 +28,6 @@ STEADY_PX = 2.0
 
 NOVELTY = 0.2
 """Smallest parameter distance of a new view from every kept one (ROS's threshold)."""
-
-
-REPEAT = 0.02
-"""Largest parameter distance (as ``NOVELTY``, in each image) of a repeated pose. Measured on the
-simulated rig at half size: the same pose rendered again 0.0001-0.0006, the two closest of 11
-random poses 0.13 (left) and 0.10 (right); 0.02 is 30 times the first and 5 times below the
-second (about 2 % of the image's free width of board motion, or 0.01 of size and 0.01 of skew)."""
 
 
 def _moved_px(before: np.ndarray | None, after: np.ndarray | None) -> float:
@@ -72,15 +66,6 @@ def auto_reason(
     return ""
 
 
-def pose_distance(
-    a: np.ndarray, b: np.ndarray, board: ChessBoard, image_size: tuple[int, int]
-) -> float:
-    """Sum of absolute differences of the (x, y, size, skew) parameters of two views, (N, 2) px."""
-    first = np.array(view_parameters(a, board, image_size))
-    second = np.array(view_parameters(b, board, image_size))
-    return float(np.abs(first - second).sum())
-
-
 def repeated_pose(
     current: PairCorners, kept: Sequence[PairCorners], board: ChessBoard
 ) -> int | None:
@@ -89,13 +74,11 @@ def repeated_pose(
     if not current.both:
         return None
     assert current.left is not None and current.right is not None
+    size = current.image_size
     for index, other in enumerate(kept):
-        if other.left is None or other.right is None or other.image_size != current.image_size:
+        if other.left is None or other.right is None or other.image_size != size:
             continue
-        if (
-            pose_distance(current.left, other.left, board, current.image_size) <= REPEAT
-            and pose_distance(current.right, other.right, board, current.image_size) <= REPEAT
-        ):
+        if same_pose((current.left, current.right), (other.left, other.right), board, size):
             return index
     return None
 

@@ -14,6 +14,13 @@ version's metrics (``views_excluded``) and its document's provenance; ``parent``
 it re-calibrates (the new draft's parent, so the lineage shows it). A dataset that a stereo job
 saved holds its corner cache (``corners/``): it seeds this job's cache, so nothing is detected
 twice.
+
+Quality checks (``backend.calibration.quality``): the draft's ``metrics.warnings`` lists, one line
+each, what a small RMS does not show (too few distinct board poses, a large epipolar RMS, an
+extreme distortion coefficient, a baseline far from the rig's active stereo version's); empty
+when none. The draft is saved with them: the lab decides. A calibration the live pipeline would
+refuse outright (the right camera not to the right of the left one) is no draft: the job fails
+with that line, the other findings after it.
 """
 
 from __future__ import annotations
@@ -21,15 +28,19 @@ from __future__ import annotations
 import shutil
 from dataclasses import dataclass
 
+import numpy as np
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.calibration import SolveSettings, calibrate_stereo
 from backend.calibration.board import ChessBoard
 from backend.calibration.documents import document_from_dict
+from backend.calibration.quality import live_refusal, stereo_warnings
 from backend.calibration.stereo import MIN_VIEWS
 from backend.jobs.detection import corner_files, detect_folder_pairs
 from backend.jobs.inputs import (
     JobContext,
+    JobError,
     JobInputError,
     input_dataset,
     input_version,
@@ -38,6 +49,7 @@ from backend.jobs.inputs import (
 )
 from backend.jobs.results import JobResult, folder_files
 from backend.provenance import code_version
+from calib_store.models import Rig, Version
 
 DETECT_SHARE = 0.8
 """The part of a stereo job's progress that detection takes (the rest: solve, save)."""
@@ -124,15 +136,47 @@ def compute_stereo(ctx: JobContext) -> JobResult:
     result = calibrate_stereo(
         detections, board, medium=inputs.medium, settings=SolveSettings(), provenance=provenance
     )
+    document = result.to_dict()
+    warnings = stereo_warnings(
+        document,
+        detections,
+        board,
+        active_baseline_m=active_baseline(ctx.session, inputs.rig, inputs.medium),
+    )
+    refusal = live_refusal(document)
+    if refusal:
+        raise JobError("; ".join([refusal, *(w for w in warnings if w != refusal)]))
     notes = f"stereo job {ctx.job_id} on dataset {inputs.dataset}"
     if excluded:
         notes += f", without {len(excluded)} view(s) left out by hand ({', '.join(excluded)})"
     return JobResult(
         rig=inputs.rig,
-        document=document_from_dict(result.to_dict(), medium=inputs.medium),
+        document=document_from_dict(document, medium=inputs.medium),
         notes=notes,
         files={**folder_files(folder), **corner_files(cache_dir)},
-        metrics={"views_excluded": excluded},
+        metrics={"views_excluded": excluded, "warnings": warnings},
         verge_steps=inputs.verge_steps,
         parent=inputs.parent,
     )
+
+
+def active_baseline(session: Session, rig: str, medium: str) -> float | None:
+    """The baseline of the rig's active stereo version in ``medium``, metres, or None."""
+    version = session.scalars(
+        select(Version)
+        .join(Rig, Version.rig_id == Rig.id)
+        .where(
+            Rig.name == rig,
+            Version.kind == "stereo",
+            Version.medium == medium,
+            Version.state == "active",
+        )
+        .order_by(Version.id.desc())
+    ).first()
+    if version is None:
+        return None
+    try:
+        baseline = float(np.linalg.norm(np.asarray(version.parameters["T"], dtype=float)))
+    except (KeyError, TypeError, ValueError):  # an imported document of another shape
+        return None
+    return baseline if baseline > 0 else None

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from backend.calibration.board import ChessBoard
-from backend.capture.auto import REPEAT, pose_distance, repeated_pose
+from backend.calibration.quality import REPEAT, pose_distance
+from backend.capture.auto import repeated_pose
 from backend.capture.detection import PairCorners, detect_pair
 from backend.capture.session import MIN_PAIRS, CaptureError, CaptureSessions
 from calib_store import blobs

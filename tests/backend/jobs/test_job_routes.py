@@ -116,6 +116,7 @@ def test_a_stereo_job_saves_a_draft_version_like_the_cli(
         names = blobs.manifest(version.dataset)
         rms = version.metrics["rms_px"]
         views = version.metrics["views_used"]
+        assert version.metrics["warnings"] == []  # OpenCV's sample passes every quality check
     assert sum(1 for n in names if n.endswith(".jpg")) == 26
     assert sum(1 for n in names if n.startswith("corners/")) == 26
 
@@ -283,3 +284,31 @@ def test_a_folder_upload_takes_the_files_of_a_pairs_folder(
     response = client.post("/api/jobs/uploads", files=unpaired, headers=operator)
     assert response.status_code == 400 and "partner of the same name: left03.jpg" in response.text
     assert _counts(served["store"]) == before
+
+
+def test_a_stereo_job_on_swapped_cameras_fails_with_the_live_pipelines_refusal(
+    served: dict[str, Any], opencv_pairs: Path
+) -> None:
+    """OpenCV's pairs with left and right swapped (the cameras plugged in the other way round):
+    the solve is as good as ever but the right camera sits to the left, which the live pipeline
+    refuses, so the job fails with that line instead of saving a draft no one can use."""
+    client, operator = served["client"], served["roles"]["operator"]
+    files = {}
+    for path in sorted(opencv_pairs.glob("*.jpg")):
+        other = (
+            path.name.replace("left", "RIGHT").replace("right", "left").replace("RIGHT", "right")
+        )
+        files[f"swapped/{other}"] = path.read_bytes()
+    response = upload(client, operator, zip_of(files), "swapped.zip")
+    assert response.status_code == 201, response.text
+    before = _counts(served["store"])[0]
+    job = stereo_job(client, operator, response.json()["dataset"], medium="air")
+    done = wait_job(
+        client, operator, job["id"], lambda j: j["state"] in ("finished", "failed"), "an end"
+    )
+    assert done["state"] == "failed", done
+    assert done["error"].startswith(
+        "the right camera is not to the right of the left one: T = (0.083, "
+    ), done["error"]
+    assert done["error"].endswith("m (the live pipeline refuses it)")
+    assert done["result_version_id"] is None and _counts(served["store"])[0] == before
