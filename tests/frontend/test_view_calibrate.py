@@ -10,21 +10,13 @@ on the simulated rig's chessboard in air (a new board pose every pair, so each g
 from __future__ import annotations
 
 import re
-import shutil
-import time
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
-import httpx
 import pytest
 
-from backend.config import FRONTEND_DIR
-from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
-from tests.backend.service_helpers import app_settings, running_app
-from tests.backend.story_steps import wait_for_cameras
-from tests.frontend.browser import DESKTOP, PHONE, require_browser, screenshot
 from tests.frontend.apps import chessboard_app
+from tests.frontend.browser import DESKTOP, PHONE, screenshot
 from tests.frontend.pages import log_in
 
 pytestmark = pytest.mark.slow
@@ -59,6 +51,14 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     page.get_by_role("button", name="Start capture").click()
     page.get_by_test_id("cal-setup-line").filter(has_text="COLSxROWS").wait_for()
     page.locator("[data-control=cal-board]").fill("9x6")
+    # a square of 0 mm: the form's own line replaces the old one (no native tooltip)
+    page.locator("[data-control=cal-square]").fill("0")
+    page.get_by_role("button", name="Start capture").click()
+    page.get_by_test_id("cal-setup-line").filter(has_text="square size").wait_for()
+    assert "COLSxROWS" not in page.get_by_test_id("cal-setup-line").inner_text()
+    page.locator("[data-control=cal-square]").fill("34")
+    # the cameras show the simulated chessboard: no line on how to start it
+    assert page.get_by_test_id("cal-sim-hint").is_hidden()
     screenshot(page, "dashboard-calibrate-setup")
     page.get_by_role("button", name="Start capture").click()
 
@@ -83,6 +83,23 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     assert int(page.get_by_test_id("cal-pairs").inner_text()) >= KEEP
     kept_line = page.get_by_test_id("cal-grab-line").inner_text()
     assert kept_line.startswith("pair "), kept_line
+    assert re.search(r"kept: (1 pair|\d+ pairs)$", kept_line), kept_line
+    # a hint only for a bar below 80 %, and each such bar has one (they read the same rows)
+    page.wait_for_timeout(1600)  # the session's next read
+    low = [
+        key
+        for key in ("x", "y", "size", "skew")
+        if min(
+            int(page.get_by_test_id(f"cal-cov-{side}-{key}").inner_text().split()[0])
+            for side in ("left", "right")
+        )
+        < 80
+    ]
+    hints = page.locator("[data-testid=cal-advice] li").all_inner_texts()
+    if low:
+        assert len(hints) == len(low), (low, hints)
+    else:
+        assert len(hints) == 1 and hints[0].startswith("coverage is"), hints
     # the last (kept) grab's 54 corners over each image, coverage bars with percentages
     assert page.locator("[data-testid=cal-corners-left] circle").count() == 54
     assert page.locator("[data-testid=cal-corners-right] circle").count() == 54
@@ -126,6 +143,9 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     rms.filter(has_text="px").wait_for()
     rms_px = float(rms.inner_text().split()[0])
     assert 0 < rms_px < 2
+    assert re.fullmatch(
+        r"epipolar \d+\.\d{3} px RMS", page.get_by_test_id("cal-epipolar").inner_text()
+    )
     assert page.locator("[data-testid=cal-views] .cal-bar").count() >= 3
     page.get_by_test_id("cal-range").wait_for()
     assert "1 m" in page.get_by_test_id("cal-range").inner_text()
@@ -168,6 +188,13 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     assert again_version["metrics"]["rms_px"] == pytest.approx(rms2_px, abs=0.001)
     left_out = page.locator(f"[data-testid=cal-views] .cal-view[data-view='{name}']")
     assert left_out.get_attribute("aria-checked") == "true" and "by hand" in left_out.inner_text()
+    # the same views marked again would make the same version: disabled, with the reason
+    metrics2 = again_version["metrics"]
+    if set(metrics2.get("views_rejected", [])) <= set(metrics2["views_excluded"]):
+        assert again.is_disabled()
+        assert (
+            "already left out these views" in page.get_by_test_id("cal-again-reason").inner_text()
+        )
     _preview_loads(page)
     page.locator("[data-control=cal-preview-next]").click()
     _preview_loads(page)

@@ -47,7 +47,8 @@ def _open_view(page: Any, base: str, user: str, rig: str, count: int) -> None:
     page.get_by_role("link", name="Calibrations").click()
     page.get_by_test_id("view-calibrations").wait_for()
     page.locator("[data-testid=version-filters] input[name=rig]").fill(rig)
-    page.get_by_test_id("versions-state").filter(has_text=f"{count} versions").wait_for()
+    listed = f"{count} version{'' if count == 1 else 's'}"
+    page.get_by_test_id("versions-state").filter(has_text=listed).wait_for()
     rows = page.locator("[data-testid=versions-table] tbody tr")
     page.wait_for_function(
         "([rig, n]) => [...document.querySelectorAll('[data-testid=versions-table] tbody tr')]"
@@ -165,6 +166,11 @@ def test_lab_approves_and_activates_a_draft_and_compares_two(page: Any, base: st
         {"name": "tank.json", "mimeType": "application/json", "buffer": document}
     )
     form.locator("input[name=rig]").fill(rig)
+    # a verge position of 2.5 steps: the form's own line (not a native tooltip over an old line)
+    form.locator("input[name=verge_steps]").fill("2.5")
+    form.locator("[data-control=version-import]").click()
+    page.get_by_test_id("import-message").filter(has_text="not 2.5").wait_for()
+    assert page.get_by_test_id("import-message").inner_text().startswith("verge position: a whole")
     form.locator("input[name=verge_steps]").fill("-2")
     form.locator("[data-control=version-import]").click()
     done = page.get_by_test_id("import-message").filter(has_text="imported as v")
@@ -195,6 +201,9 @@ def test_support_reads_only_and_downloads_an_export(browser: Any, base: str) -> 
     try:
         _open_view(page, base, "support", rig, 2)
         _row(page, k3).wait_for()
+        # the RMS column is inside the phone's width (it was cut off at 390 px)
+        cell = _row(page, k3).get_by_test_id("version-metric").bounding_box()
+        assert cell and cell["x"] + cell["width"] <= PHONE["width"], cell
         screenshot(page, "dashboard-calibrations-support-phone")
         _row(page, plain).click()
         detail = page.get_by_test_id("version-detail")
@@ -249,3 +258,34 @@ def test_admin_downloads_a_backup(page: Any, base: str) -> None:
     assert versions >= 1
     panel.scroll_into_view_if_needed()
     screenshot(page, "dashboard-calibrations-backup")
+
+
+def test_a_version_with_warnings_says_so_before_it_is_activated(page: Any, base: str) -> None:
+    """``metrics.warnings`` (the stereo job's checks; an import carries none, so the detail's
+    answer gets two here): amber in the detail, named in the confirm, ⚠ in the list."""
+    rig = f"ui-{secrets.token_hex(3)}"
+    v = _import(base, rig, stereo_doc())["id"]
+    warnings = ["baseline 0.050 m, the rig says 0.290 m", "epipolar RMS 3.10 px (above 1 px)"]
+
+    def add_warnings(route: Any) -> None:
+        answer = route.fetch()
+        body = answer.json()
+        body["metrics"]["warnings"] = warnings
+        route.fulfill(response=answer, json=body)
+
+    page.route(re.compile(rf"/api/versions/{v}$"), add_warnings)
+    _open_view(page, base, "lab", rig, 1)
+    _row(page, v).click()
+    detail = page.get_by_test_id("version-detail")
+    box = detail.get_by_test_id("detail-warnings")
+    box.wait_for()
+    assert box.inner_text().startswith(f"⚠ v{v} has 2 warnings")
+    assert warnings[0] in box.inner_text()
+    page.get_by_test_id(f"warn-mark-{v}").wait_for()
+    page.locator("[data-control=version-activate]").click()
+    confirm = page.get_by_test_id("confirm-text")
+    confirm.wait_for()
+    text = confirm.inner_text()
+    assert f"v{v} has 2 warnings: {warnings[0]}; {warnings[1]}. Activate anyway?" in text, text
+    screenshot(page, "dashboard-calibrations-warnings")
+    page.get_by_role("button", name="Cancel").click()
