@@ -17,13 +17,17 @@ import numpy as np
 from backend.calibration.board import ChessBoard
 from backend.calibration.detect import find_corners
 from backend.stereo.model import StereoModel
-from backend.stereo.rectify import rectify_pair
+from backend.stereo.rectify import rectification, rectify_pair
 
 LINE_COLOUR = (0, 255, 255)
 """BGR of the epipolar lines (yellow)."""
 
 CORNER_COLOUR = (0, 200, 0)
 """BGR of the corners found in the rectified images (green)."""
+
+MIN_INSIDE = 0.05
+"""Smallest share of a rectified image's pixels that come from inside the raw image (below it
+the preview would be a black or smeared image, and is refused instead)."""
 
 
 @dataclass(frozen=True)
@@ -92,7 +96,9 @@ def rectified_preview(
         The preview.
 
     Raises:
-        ValueError: the images are not the model's size, or not a horizontal pair.
+        ValueError: the images are not the model's size, not a horizontal pair, or the model
+            maps less than ``MIN_INSIDE`` of a rectified image from inside the raw one (an
+            extreme distortion).
     """
     w, h = model.image_size
     for name, image in (("left", left), ("right", right)):
@@ -101,6 +107,7 @@ def rectified_preview(
                 f"the {name} image is {image.shape[1]}x{image.shape[0]} px, "
                 f"the calibration's {w}x{h}"
             )
+    _check_maps(model)
     rect_left, rect_right = rectify_pair(model, _bgr(left), _bgr(right))
     rows = None
     found: list[np.ndarray] = []
@@ -123,6 +130,20 @@ def rectified_preview(
         cv2.line(out, (0, y), (2 * w - 1, y), LINE_COLOUR, thick, cv2.LINE_AA)
     cv2.line(out, (w, 0), (w, h - 1), (0, 0, 0), max(2, thick))
     return RectifiedPreview(out, rows)
+
+
+def _check_maps(model: StereoModel) -> None:
+    """Refuse a model whose remap tables take less than ``MIN_INSIDE`` from the raw images."""
+    w, h = model.image_size
+    rect = rectification(model)
+    for side, (mx, my) in (("left", rect.map_left), ("right", rect.map_right)):
+        inside = float(np.mean((mx >= 0) & (mx <= w - 1) & (my >= 0) & (my <= h - 1)))
+        if not inside >= MIN_INSIDE:
+            dist = [round(float(v), 3) for v in getattr(model, side).dist_array.ravel()]
+            raise ValueError(
+                f"the calibration maps {inside:.0%} of the rectified {side} image from inside "
+                f"the raw one (its distortion {dist} does not describe a lens)"
+            )
 
 
 def _bgr(image: np.ndarray) -> np.ndarray:

@@ -61,7 +61,9 @@ def render_preview(
 
     Raises:
         PreviewError: no such version (404) or pair (404); a version that is not a stereo
-            calibration (422) or has no dataset of pairs (409); images it cannot rectify (422).
+            calibration (422) or has no dataset of pairs (409); images it cannot rectify (422,
+            "cannot rectify pair P by version V: ...": another size, the right camera not to the
+            right, an extreme distortion, an OpenCV error), never a 500 nor a broken image.
     """
     try:
         version = versions.get_version(session, version_id)
@@ -109,8 +111,15 @@ def render_preview(
         )
     try:
         preview = rectified_preview(model, images[0], images[1], board=board)
-    except ValueError as exc:
-        raise PreviewError(f"version {version_id}, pair {chosen}: {exc}", status=422) from None
-    ok, encoded = cv2.imencode(".jpg", preview.image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-    assert ok
+        ok, encoded = cv2.imencode(".jpg", preview.image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    except (ValueError, cv2.error) as exc:  # a model OpenCV cannot rectify by: one line, 422
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise PreviewError(
+            f"cannot rectify pair {chosen} by version {version_id}: {message}", status=422
+        ) from None
+    if not ok:
+        raise PreviewError(
+            f"cannot rectify pair {chosen} by version {version_id}: the image does not encode",
+            status=422,
+        )
     return Preview(encoded.tobytes(), chosen, names, preview.rows)
