@@ -49,7 +49,7 @@ function coverageBars(side: Side, rows: CoverageRow[]): HTMLElement {
 /** The camera source's line: how to start the simulated chessboard when the simulated cameras
  * show something else (health's cameras detail names the URL); nothing otherwise. */
 function simulatedLine(context: ViewContext): HTMLElement {
-  const el = h("p", { class: "cal-line warn", "data-testid": "cal-sim-hint", hidden: true }, "");
+  const el = h("p", { class: "cal-line warn cal-sim", "data-testid": "cal-sim-hint", hidden: true }, "");
   context.api
     .get("/api/health")
     .then((health) => {
