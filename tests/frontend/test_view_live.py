@@ -159,7 +159,21 @@ def test_an_operator_sees_the_cloud_and_measures_points(page: Any, base: str) ->
         assert "#4 · disparity" in page.get_by_test_id("live-measure-detail").inner_text()
         label = page.get_by_test_id("live-left-markers").locator(".marker-label").inner_text()
         assert page.get_by_test_id("live-measure-range").inner_text().startswith(label + " ± ")
-
+        # every marker and label whole inside its image, #1 too (clicked 8 px from the left edge);
+        # read in one go: the markers are redrawn with each frame
+        outside = page.evaluate(
+            """() => ['left', 'disparity'].flatMap((name) => {
+                const find = (id) => document.querySelector(`[data-testid=${id}]`);
+                const img = find(`live-${name}`).getBoundingClientRect();
+                const layer = find(`live-${name}-markers`);
+                const items = layer.querySelectorAll(".marker, .marker-label");
+                return [...items].map((e) => [name, e.textContent, e.getBoundingClientRect()])
+                    .filter(([, , b]) => b.left < img.left - 0.5 || b.right > img.right + 0.5
+                        || b.top < img.top - 0.5 || b.bottom > img.bottom + 0.5)
+                    .map(([n, t, b]) => `${n} ${t}: ${b.left},${b.top} .. ${b.right},${b.bottom}`);
+            })"""
+        )
+        assert outside == [], outside
         page.wait_for_timeout(3000)  # the viewer draws a few clouds
         screenshot(page, "dashboard-live-measure")
         page.get_by_test_id("live-viewer").scroll_into_view_if_needed()

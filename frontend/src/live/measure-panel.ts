@@ -6,7 +6,7 @@ import { ApiError } from "../api/errors";
 import type { ViewContext } from "../views/view";
 import { h, replace } from "../dom";
 import { rangeLine, rangeParts, rangeShort, ReadingLog, refusalLine, supportLine, type Reading, type Target } from "./measure";
-import { cssToPixel, pixelToCss } from "./pointer";
+import { containedRect, cssToPixel, keepInside, labelLeft, pixelToCss, type Point } from "./pointer";
 
 const KEEP = 5;
 
@@ -107,19 +107,29 @@ export function measurePanel(context: ViewContext, targets: MeasureTargets): Mea
       const { img, layer } = targets[name];
       const box = { width: img.clientWidth, height: img.clientHeight };
       const natural = { width: img.naturalWidth, height: img.naturalHeight };
-      replace(
-        layer,
-        ...readings.list().flatMap((r, i) => {
-          const at = pixelToCss(r.pixel, box, natural);
-          if (!at) return [];
-          const style = `left: ${at.x}px; top: ${at.y}px`;
-          const marker = h("span", { class: `marker ${r.state}${i === 0 ? " newest" : ""}`, style, title: `#${r.n}` }, String(r.n));
-          if (i !== 0 || !r.result) return [marker];
-          // the newest range beside its marker, read at a glance where the eye already is
-          const side = at.x > box.width * 0.6 ? " before" : "";
-          return [marker, h("span", { class: `marker-label${side}`, style }, rangeShort(r.result))];
-        }),
-      );
+      const placed: { at: Point; marker: HTMLElement; label: HTMLElement | null }[] = [];
+      for (const [i, r] of readings.list().entries()) {
+        const at = pixelToCss(r.pixel, box, natural);
+        if (!at) continue;
+        const marker = h("span", { class: `marker ${r.state}${i === 0 ? " newest" : ""}`, title: `#${r.n}` }, String(r.n));
+        // the newest range beside its marker, read at a glance where the eye already is
+        const label = i === 0 && r.result ? h("span", { class: "marker-label" }, rangeShort(r.result)) : null;
+        placed.push({ at, marker, label });
+      }
+      replace(layer, ...placed.flatMap((p) => (p.label ? [p.marker, p.label] : [p.marker])));
+      // placed once drawn (their sizes known): whole inside the image, even for a click at its edge
+      const rect = containedRect(box, natural);
+      for (const { at, marker, label } of placed) {
+        const size = { width: marker.offsetWidth, height: marker.offsetHeight };
+        const centre = keepInside(at, size, rect);
+        marker.style.left = `${centre.x}px`;
+        marker.style.top = `${centre.y}px`;
+        if (!label) continue;
+        const gap = size.width / 2 + 6;
+        const y = keepInside(centre, { width: 0, height: label.offsetHeight }, rect).y;
+        label.style.left = `${labelLeft(centre.x, label.offsetWidth, gap, rect)}px`;
+        label.style.top = `${y}px`;
+      }
     }
   };
 

@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { containedRect, cssToPixel, pixelToCss } from "./pointer";
+import { containedRect, cssToPixel, keepInside, labelLeft, pixelToCss } from "./pointer";
 
 const natural = { width: 323, height: 241 }; // the quarter-size simulated frames
 
@@ -54,5 +54,21 @@ describe("cssToPixel", () => {
       expect(back.x).toBeCloseTo(offset.x, 9);
       expect(back.y).toBeCloseTo(offset.y, 9);
     }
+  });
+});
+
+describe("markers and labels at the image's edge", () => {
+  const rect = { x: 0, y: 10, width: 400, height: 300 };
+  const marker = { width: 24, height: 24 };
+  it("keeps a marker whole inside the drawn image", () => {
+    expect(keepInside({ x: 200, y: 100 }, marker, rect)).toEqual({ x: 200, y: 100 });
+    expect(keepInside({ x: 0.5, y: 10.5 }, marker, rect)).toEqual({ x: 12, y: 22 });
+    expect(keepInside({ x: 399, y: 309 }, marker, rect)).toEqual({ x: 388, y: 298 });
+    expect(keepInside({ x: 5, y: 5 }, marker, { x: 0, y: 0, width: 10, height: 10 })).toEqual({ x: 5, y: 5 });
+  });
+  it("puts a label after its marker, before it near the right edge, never outside", () => {
+    expect(labelLeft(100, 60, 18, rect)).toBe(118);
+    expect(labelLeft(370, 60, 18, rect)).toBe(292);
+    expect(labelLeft(30, 500, 18, rect)).toBe(0);
   });
 });

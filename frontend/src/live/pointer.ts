@@ -52,3 +52,19 @@ export function pixelToCss(pixel: Point, box: Size, natural: Size, frame: Size =
     y: drawn.y + ((pixel.y + 0.5) / frame.height) * drawn.height,
   };
 }
+
+/** Where to draw a marker `size` wide and high centred near `at` so it stays whole inside the
+ * drawn image `rect` (a click at the edge would be half cut off): `at` clamped inward. */
+export function keepInside(at: Point, size: Size, rect: Point & Size): Point {
+  const clamp = (v: number, lo: number, span: number, half: number) =>
+    span <= 2 * half ? lo + span / 2 : Math.min(lo + span - half, Math.max(lo + half, v));
+  return { x: clamp(at.x, rect.x, rect.width, size.width / 2), y: clamp(at.y, rect.y, rect.height, size.height / 2) };
+}
+
+/** The left edge of a label `width` wide beside a marker centred at `x` (`gap` from its centre):
+ * after it when it fits in the drawn image `rect`, else before it, and never past either edge. */
+export function labelLeft(x: number, width: number, gap: number, rect: Point & Size): number {
+  const right = rect.x + rect.width;
+  const left = x + gap + width <= right ? x + gap : x - gap - width;
+  return Math.max(rect.x, Math.min(right - width, left));
+}
