@@ -188,6 +188,13 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     assert again_version["metrics"]["rms_px"] == pytest.approx(rms2_px, abs=0.001)
     left_out = page.locator(f"[data-testid=cal-views] .cal-view[data-view='{name}']")
     assert left_out.get_attribute("aria-checked") == "true" and "by hand" in left_out.inner_text()
+    # the job's warnings (metrics.warnings), when it recorded any, in the amber box above the RMS
+    warned = again_version["metrics"].get("warnings") or []
+    assert page.get_by_test_id("cal-warnings").count() == (1 if warned else 0)
+    if warned:
+        box = page.get_by_test_id("cal-warnings").inner_text()
+        assert all(w in box for w in warned), (warned, box)
+        assert "warn" in (page.get_by_test_id("cal-rms").get_attribute("class") or "")
     # the same views marked again would make the same version: disabled, with the reason
     metrics2 = again_version["metrics"]
     if set(metrics2.get("views_rejected", [])) <= set(metrics2["views_excluded"]):
