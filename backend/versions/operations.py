@@ -66,12 +66,17 @@ def list_rows(
 
 
 def metric_summary(metrics: dict[str, Any]) -> dict[str, float]:
-    """The top-level finite numbers of a version's metrics (no lists, objects or booleans)."""
-    return {
+    """The top-level finite numbers of a version's metrics (no lists, objects or booleans), and
+    ``warning_count``, the length of its ``warnings`` (the stereo job's quality checks) when it
+    has that list, so the list can mark such a version without reading its detail."""
+    summary = {
         name: float(value)
         for name, value in metrics.items()
         if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
     }
+    if isinstance(metrics.get("warnings"), list):
+        summary["warning_count"] = float(len(metrics["warnings"]))
+    return summary
 
 
 def parse_time(text: str, *, end_of_day: bool = False) -> datetime.datetime:

@@ -91,7 +91,7 @@ export const calibrationsView: View = {
     let selected: number | null = null;
     const compare: number[] = [];
     const details = new Map<number, VersionDetail>();
-    /** The versions whose detail showed warnings: marked ⚠ in the list. */
+    /** The versions whose detail showed warnings (the list's `warning_count` marks the others): ⚠. */
     const marked = new Set<number>();
     let summaries = new Map<number, Record<string, number>>();
 
@@ -189,7 +189,7 @@ export const calibrationsView: View = {
               tabindex: 0,
             },
             h("td", {}, box),
-            h("td", { class: "vid" }, `v${v.id}`, v.state === "active" ? h("span", { class: "in-use small" }, " in use") : null, marked.has(v.id) ? h("span", { class: "warn-mark", title: "this version has warnings", "data-testid": `warn-mark-${v.id}` }, " ⚠") : null),
+            h("td", { class: "vid" }, `v${v.id}`, v.state === "active" ? h("span", { class: "in-use small" }, " in use") : null, (marked.has(v.id) || (summaries.get(v.id)?.warning_count ?? 0) > 0) ? h("span", { class: "warn-mark", title: "this version has warnings", "data-testid": `warn-mark-${v.id}` }, " ⚠") : null),
             h("td", {}, v.rig),
             h("td", {}, v.kind.replace(/_/g, " ")),
             h("td", {}, v.method.replace(/_/g, " ")),

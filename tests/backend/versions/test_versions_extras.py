@@ -143,6 +143,15 @@ def test_the_list_carries_each_version_s_metric_summary(served: Served) -> None:
     assert all(h["at"].endswith("+00:00") for h in history)
 
 
+def test_the_summary_counts_a_version_s_warnings() -> None:
+    from backend.versions.operations import metric_summary
+
+    summary = metric_summary({"rms_px": 0.3, "warnings": ["epipolar RMS 3 px", "k3 = 9"]})
+    assert summary == {"rms_px": 0.3, "warning_count": 2.0}
+    assert metric_summary({"rms_px": 0.3, "warnings": []})["warning_count"] == 0.0
+    assert "warning_count" not in metric_summary({"rms_px": 0.3})  # older versions: no checks
+
+
 def test_since_until_and_method_filter_the_list(served: Served) -> None:
     first = _import(served, "times")
     second = _import(served, "times", fx=1640.0)
