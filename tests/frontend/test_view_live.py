@@ -4,8 +4,9 @@ viewer on a free port), plus an app whose viewer port is taken (the off state).
 
 An operator shows the viser viewer in the page (its own client from the viewer's port: a canvas
 draws) and clicks the rectified left image on two objects and the disparity on a third: each
-range is within 3 % of the truth and matches ``GET /api/live/measure`` for the pixel the page
-measured; support measures too and sees no control. Screenshots: ``dashboard-live-cloud``,
+range is near the truth (3 % plus the mount's slop, ``check_against_api``) and matches
+``GET /api/live/measure`` for the pixel the page measured; support measures too and sees no
+control. Screenshots: ``dashboard-live-cloud``,
 ``dashboard-live-measure``, ``dashboard-live-measure-support-phone``, ``dashboard-live-viewer-off``.
 """
 
@@ -92,7 +93,13 @@ def check_against_api(
     truth_m: float,
 ) -> None:
     """The page's range: the API's for the same rectified pixel (another frame of the static
-    scene: within 1 %), and within 3 % of the truth."""
+    scene: within 1 %), and near the truth: 3 % plus what the mount's slop can add.
+
+    The session app is shared: a module that moves its rig (``test_view_rig``) leaves the mount
+    with newly drawn slop (up to ``verge_slop_deg`` per camera, ``hw.sim.mount``), which the
+    app's exact calibration does not follow, so the range may shift by up to ``Z / B`` times
+    the relative yaw (``dZ = Z^2 / B dphi``): 4 % at 1.1 m. The 3 % accuracy without a move is
+    ``tests/backend/stereo/test_measure_scene.py``'s."""
     answer = client.get(
         "/api/live/measure",
         params={"x": pixel[0], "y": pixel[1], "frame": "rectified"},
@@ -100,7 +107,10 @@ def check_against_api(
     )
     assert answer.status_code == 200, answer.text
     assert shown_m == pytest.approx(answer.json()["range_m"], rel=0.01, abs=0.01)
-    assert abs(shown_m - truth_m) / truth_m < 0.03, (shown_m, truth_m)
+    rig = SimRig(**RIG).rig
+    slop_rad = 2.0 * np.radians(rig.verge_slop_deg)
+    allowed = 0.03 + truth_m / rig.baseline_m * slop_rad
+    assert abs(shown_m - truth_m) / truth_m < allowed, (shown_m, truth_m, allowed)
 
 
 def test_an_operator_sees_the_cloud_and_measures_points(page: Any, base: str) -> None:
