@@ -81,7 +81,9 @@ def test_one_dive_at_a_time_and_the_running_one_is_found_after_a_restart(
         again.add_event(dive.id, "Bad Kind", "x", by="olga")
 
 
-def test_the_csv_export_has_the_dive_samples_and_events_only(store: Store, tmp_path: Path) -> None:
+def test_the_csv_export_has_the_dive_its_samples_and_events_only(
+    store: Store, tmp_path: Path
+) -> None:
     log = dive_log(store, tmp_path)
     before = time.time() - 60.0
     dive = log.start(by="olga")
@@ -96,12 +98,14 @@ def test_the_csv_export_has_the_dive_samples_and_events_only(store: Store, tmp_p
     path = log.export_csv(dive.id)
     rows = list(csv.DictReader(path.open()))
     assert [(r["record"], r["channel"] or r["kind"]) for r in rows] == [
+        ("dive", "dive_start"),  # which dive (running: no dive_end yet)
         ("event", "calibration"),
         ("sample", "cpu_c"),
         ("sample", "rh_pct"),
         ("event", "note"),
     ]
-    assert rows[1]["value"] == "41.5"
+    assert rows[0]["by"] == "olga" and rows[0]["text"].startswith(f"dive {dive.id} on rig ")
+    assert rows[2]["value"] == "41.5"
     other = log.export_csv(dive.id)
     assert other != path and other.parent == tmp_path / "exports"  # one file per export
 
