@@ -17,7 +17,7 @@ import numpy as np
 from backend.calibration.board import ChessBoard
 from backend.calibration.detect import find_corners
 from backend.stereo.model import StereoModel
-from backend.stereo.rectify import rectification, rectify_pair
+from backend.stereo.rectify import check_pair_size, rectification, rectify_pair
 
 LINE_COLOUR = (0, 255, 255)
 """BGR of the epipolar lines (yellow)."""
@@ -100,13 +100,8 @@ def rectified_preview(
             maps less than ``MIN_INSIDE`` of a rectified image from inside the raw one (an
             extreme distortion).
     """
+    check_pair_size(model, left, right)
     w, h = model.image_size
-    for name, image in (("left", left), ("right", right)):
-        if image.shape[:2] != (h, w):
-            raise ValueError(
-                f"the {name} image is {image.shape[1]}x{image.shape[0]} px, "
-                f"the calibration's {w}x{h}"
-            )
     _check_maps(model)
     rect_left, rect_right = rectify_pair(model, _bgr(left), _bgr(right))
     rows = None

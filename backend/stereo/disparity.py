@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from backend.stereo.model import StereoModel
-from backend.stereo.rectify import Rectification, rectification, rectify_pair
+from backend.stereo.rectify import Rectification, check_pair_size, rectification, rectify_pair
 
 DISPARITY_ALIGN = 16
 """SGBM needs the number of disparities to be a multiple of 16."""
@@ -206,13 +206,8 @@ def rectified_disparity(
             rectify to a horizontal pair, or a bad working range, e.g. one so near that its
             disparities would not fit in the image (one line each).
     """
-    width, height = model.image_size
-    for side, image in (("left", left), ("right", right)):
-        if image.shape[:2] != (height, width):
-            raise ValueError(
-                f"the {side} image is {image.shape[1]}x{image.shape[0]}, the calibration is "
-                f"{width}x{height}"
-            )
+    check_pair_size(model, left, right)
+    width = model.image_size[0]
     rect = rectification(model)
     search = disparity_search(rect.focal_px, rect.baseline_m, range_m)
     if search.min_disparity + search.num_disparities > width:

@@ -131,6 +131,26 @@ def _cached_rectification(model: StereoModel) -> Rectification:
     )
 
 
+def check_pair_size(model: StereoModel, left: np.ndarray, right: np.ndarray) -> None:
+    """Refuse a raw pair that is not the model's image size.
+
+    Args:
+        model: the stereo model (``image_size`` = (w, h), pixels).
+        left: (h, w) or (h, w, 3) raw left image.
+        right: the raw right image.
+
+    Raises:
+        ValueError: one line naming the image and both sizes.
+    """
+    width, height = model.image_size
+    for side, image in (("left", left), ("right", right)):
+        if image.shape[:2] != (height, width):
+            raise ValueError(
+                f"the {side} image is {image.shape[1]}x{image.shape[0]} px, the calibration "
+                f"is {width}x{height} px"
+            )
+
+
 def rectify_pair(
     model: StereoModel, left: np.ndarray, right: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -3,6 +3,16 @@
 // token is an HTTP 401 before the upgrade, which a browser sees only as a closed socket, so
 // `onRefused` lets the page check the session after a connection that never opened.
 import { backoffMs, LinkMonitor, type LinkState } from "./link";
+import type { TelemetryMessage } from "./types";
+
+/** A text message of `WS /api/ws/telemetry`, or null when it is not JSON. */
+export function parseTelemetry(text: string): TelemetryMessage | null {
+  try {
+    return JSON.parse(text) as TelemetryMessage;
+  } catch {
+    return null;
+  }
+}
 
 export interface SocketOptions {
   /** The URL of each attempt (built anew: the token may have changed). */

@@ -3,8 +3,7 @@
 import { alarmPill, alarmSummary, applyAlarmMessage, mergeAlarms, type AlarmMap } from "../api/alarms";
 import { ApiError } from "../api/errors";
 import { stateLabel, type LinkState } from "../api/link";
-import { LiveSocket } from "../api/socket";
-import type { TelemetryMessage } from "../api/types";
+import { LiveSocket, parseTelemetry } from "../api/socket";
 import { h, replace } from "../dom";
 import { userMenu } from "../users/menu";
 import { partLabel } from "./health";
@@ -79,12 +78,8 @@ export function topBar(context: ViewContext, userName: string, onLogOut: () => v
     staleAfterMs: 3000, // TEL lines come every 200 ms; the service's own alarm waits 3 s too
     onState: setLink,
     onText: (text) => {
-      let message: TelemetryMessage;
-      try {
-        message = JSON.parse(text) as TelemetryMessage;
-      } catch {
-        return;
-      }
+      const message = parseTelemetry(text);
+      if (message === null) return;
       if (message.type === "hello") readUnacknowledged();
       const next = applyAlarmMessage(active, message);
       if (next !== active) {

@@ -5,8 +5,7 @@
 // SHUTDOWNs sent (docs/frontend.md).
 import { ApiError } from "../api/errors";
 import { stateLabel } from "../api/link";
-import { LiveSocket } from "../api/socket";
-import type { TelemetryMessage } from "../api/types";
+import { LiveSocket, parseTelemetry } from "../api/socket";
 import { fmt, h, replace } from "../dom";
 import { alarmsPanel } from "../telemetry/alarms-panel";
 import { chart } from "../telemetry/chart";
@@ -154,12 +153,8 @@ export const telemetryView: View = {
         link.textContent = stateLabel(state, socket.link.ageMs(Date.now()));
       },
       onText: (text) => {
-        let message: TelemetryMessage;
-        try {
-          message = JSON.parse(text) as TelemetryMessage;
-        } catch {
-          return;
-        }
+        const message = parseTelemetry(text);
+        if (message === null) return;
         if (message.type === "sample") {
           showReading(message.sample);
           live.t.push(message.sample);
