@@ -118,3 +118,18 @@ def drag_slider_to(page: Any, value: int) -> None:
         x += direction * 2
         page.mouse.move(x, y)
     raise AssertionError(f"the slider never read {value}: {slider.input_value()}")
+
+
+def scroll_to(locator: Any, attempts: int = 5) -> None:
+    """Scroll ``locator`` into view, again when the view re-rendered it meanwhile (the alarm
+    lists are rebuilt at every telemetry message: the element found can be detached)."""
+    from playwright.sync_api import Error as PlaywrightError
+
+    for _ in range(attempts - 1):
+        try:
+            locator.scroll_into_view_if_needed()
+            return
+        except PlaywrightError as exc:
+            if "not attached" not in str(exc):
+                raise
+    locator.scroll_into_view_if_needed()

@@ -21,23 +21,20 @@ import re
 from collections.abc import Iterator
 from typing import Any
 
-import httpx
 import pytest
 
-from tests.backend.auth.auth_helpers import ADMIN_PASSWORD, role_headers
-from tests.backend.service_helpers import app_settings, running_app
 from tests.backend.story_steps import Steps
 from tests.frontend.apps import chessboard_app
-from tests.frontend.browser import DESKTOP, PHONE, require_browser, screenshot
+from tests.frontend.browser import DESKTOP, PHONE, screenshot
 from tests.frontend.pages import (
-    drag_slider_to,
-    text_of,
     PATIENCE_MS,
     alarm_line,
     calibrate_chessboard,
+    drag_slider_to,
     frames_move,
     log_in,
     open_view,
+    text_of,
 )
 
 pytestmark = pytest.mark.slow

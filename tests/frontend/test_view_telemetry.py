@@ -19,7 +19,7 @@ import pytest
 
 from tests.backend.auth.auth_helpers import login
 from tests.frontend.browser import PHONE, screenshot
-from tests.frontend.pages import log_in
+from tests.frontend.pages import log_in, scroll_to
 
 pytestmark = pytest.mark.slow
 
@@ -144,7 +144,7 @@ def test_an_alarm_appears_and_an_operator_acknowledges_it(
     row.get_by_test_id("acknowledge").click()
     row.get_by_test_id("acknowledged").filter(has_text="acknowledged by operator").wait_for()
     assert row.get_by_test_id("acknowledge").count() == 0
-    row.scroll_into_view_if_needed()
+    scroll_to(row)
     screenshot(page, "dashboard-telemetry-acknowledged")
     # dry again: the alarm clears; acknowledged and cleared, it leaves the list
     client.put("/api/sim/controller", headers=headers, json={"rh_pct": 35})
@@ -155,7 +155,7 @@ def test_an_alarm_appears_and_an_operator_acknowledges_it(
     past.filter(has_text="cleared after").wait_for()
     text = past.inner_text()
     assert "✓ operator at" in text and "humidity" in text.lower(), text
-    past.scroll_into_view_if_needed()
+    scroll_to(past)
     screenshot(page, "dashboard-telemetry-alarm-history")
     # the last hour's 6 s buckets: the humid spell's rise and fall as bands around the means
     page.locator("[data-range='1h']").click()
