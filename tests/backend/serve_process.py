@@ -122,3 +122,18 @@ def health_until(base: str, done: Callable[[dict[str, Any]], bool], *, tries: in
             break
         time.sleep(0.1)
     return health
+
+
+def log_until(tmp_path: Path, text: str, *, tries: int = 300) -> str:
+    """``serve.log`` read every 0.1 s until it holds ``text``; the log then, or AssertionError.
+
+    The service logs a part's change from its watcher thread (every 0.5 s), a moment after
+    ``/api/health`` already answers with it: wait for the line before stopping the service.
+    """
+    log = ""
+    for _ in range(tries):
+        log = (tmp_path / "serve.log").read_text()
+        if text in log:
+            return log
+        time.sleep(0.1)
+    raise AssertionError(f"{text!r} never logged:\n{log[-2000:]}")

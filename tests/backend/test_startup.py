@@ -20,7 +20,7 @@ import pytest
 
 from backend.config import ConfigFileError, Settings, check_config_file, load_settings
 from backend.hardware_checks import ConfigError, check_serial_url, check_urls
-from tests.backend.serve_process import health_until, run_serve, serving, wait_for
+from tests.backend.serve_process import health_until, log_until, run_serve, serving, wait_for
 
 REPO = Path(__file__).resolve().parents[2]
 EXAMPLE = REPO / "config" / "real-rig.env"
@@ -243,12 +243,12 @@ def test_late_cameras_and_a_wrong_then_right_controller_through_serve(tmp_path: 
         _write_pairs(pairs)  # the folder appears: picked up at the next retry
         health = health_until(base, lambda h: h["parts"]["cameras"]["ok"])
         assert health["parts"]["cameras"]["ok"], health
+        log_until(tmp_path, " INFO backend.runtime: cameras: ok")  # logged a moment later
 
     log = (tmp_path / "serve.log").read_text()
     problems = [line for line in log.splitlines() if " WARNING backend.runtime: " in line]
     assert len([p for p in problems if "cameras:" in p and "no such pairs folder" in p]) == 1
     assert len([p for p in problems if "controller:" in p and "no controller" in p]) == 1
-    assert " INFO backend.runtime: cameras: ok" in log
 
     # the wrong device unplugged, the controller plugged in instead, while the service runs
     with serving(tmp_path, "--config", str(config), VERGECAL_VIEWER="false") as base:
