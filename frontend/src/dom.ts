@@ -38,3 +38,17 @@ export function fmt(value: number | null | undefined, digits = 1, unit = ""): st
   if (value === null || value === undefined || !Number.isFinite(value)) return "–";
   return value.toFixed(digits) + (unit ? ` ${unit}` : "");
 }
+
+const lastShown = new WeakMap<HTMLImageElement, { width: number; height: number }>();
+
+/** The pixel size of the image `img` shows: its natural size, or while a new frame's `src` is
+ * loading (Chromium reports 0 x 0 for those few milliseconds) the size of the frame before, so a
+ * click or a marker in that moment is not lost. Zero only before the first frame. */
+export function shownSize(img: HTMLImageElement): { width: number; height: number } {
+  const natural = { width: img.naturalWidth, height: img.naturalHeight };
+  if (natural.width > 0 && natural.height > 0) {
+    lastShown.set(img, natural);
+    return natural;
+  }
+  return lastShown.get(img) ?? natural;
+}

@@ -63,7 +63,14 @@ def click_pixel(page: Any, testid: str, pixel: tuple[float, float]) -> None:
     """Click the shown image where its pixel ``pixel`` is drawn (``object-fit: contain``)."""
     image = page.get_by_test_id(testid)
     box = image.bounding_box()
-    natural = image.evaluate("(img) => [img.naturalWidth, img.naturalHeight]")
+    # Chromium reports 0 x 0 while a new frame's src loads: read it when a frame is shown
+    natural = image.evaluate(
+        """(img) => new Promise((done) => {
+             const poll = () => img.naturalWidth ? done([img.naturalWidth, img.naturalHeight])
+                                                 : requestAnimationFrame(poll);
+             poll();
+           })"""
+    )
     scale = min(box["width"] / natural[0], box["height"] / natural[1])
     left = (box["width"] - natural[0] * scale) / 2
     top = (box["height"] - natural[1] * scale) / 2

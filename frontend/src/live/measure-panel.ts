@@ -4,7 +4,7 @@
 // last few readings. Any role may measure (reading changes nothing).
 import { ApiError } from "../api/errors";
 import type { ViewContext } from "../views/view";
-import { h, replace } from "../dom";
+import { h, replace, shownSize } from "../dom";
 import { rangeLine, rangeParts, rangeShort, ReadingLog, refusalLine, supportLine, type Reading, type Target } from "./measure";
 import { containedRect, cssToPixel, keepInside, labelLeft, pixelToCss, type Point } from "./pointer";
 
@@ -106,7 +106,7 @@ export function measurePanel(context: ViewContext, targets: MeasureTargets): Mea
     for (const name of ["left", "disparity"] as const) {
       const { img, layer } = targets[name];
       const box = { width: img.clientWidth, height: img.clientHeight };
-      const natural = { width: img.naturalWidth, height: img.naturalHeight };
+      const natural = shownSize(img);
       const placed: { at: Point; marker: HTMLElement; label: HTMLElement | null }[] = [];
       for (const [i, r] of readings.list().entries()) {
         const at = pixelToCss(r.pixel, box, natural);
@@ -139,7 +139,7 @@ export function measurePanel(context: ViewContext, targets: MeasureTargets): Mea
     const pixel = cssToPixel(
       { x: event.clientX - box.left, y: event.clientY - box.top },
       { width: box.width, height: box.height },
-      { width: img.naturalWidth, height: img.naturalHeight },
+      shownSize(img),
     );
     if (!pixel) return; // the letterbox, or no image yet
     const rounded = { x: Math.round(pixel.x * 10) / 10, y: Math.round(pixel.y * 10) / 10 };

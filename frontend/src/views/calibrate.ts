@@ -7,7 +7,7 @@
 // docs/capture.md, docs/jobs.md.
 // Operator and admin drive it; other roles see the open session's and the running job's progress.
 import type { components } from "../api/schema";
-import { fmt, h, replace } from "../dom";
+import { fmt, h, replace, shownSize } from "../dom";
 import { coverageHints, coverageRows, pairsText, parseBoard, simulatedBoardHint, timeLeft, LOW_PERCENT, type Coverage, type CoverageRow } from "../calibrate/logic";
 import { showResults } from "../calibrate/results";
 import { loadImage, message, say } from "../calibrate/ui";
@@ -75,9 +75,8 @@ function frame(side: Side): { element: HTMLElement; img: HTMLImageElement; svg: 
 
 function drawCorners(svg: SVGSVGElement, img: HTMLImageElement, corners: number[][] | null | undefined): void {
   while (svg.firstChild) svg.removeChild(svg.firstChild);
-  const w = img.naturalWidth || 646;
-  const hgt = img.naturalHeight || 482;
-  svg.setAttribute("viewBox", `0 0 ${w} ${hgt}`);
+  const { width: w, height: hgt } = shownSize(img);
+  if (w > 0) svg.setAttribute("viewBox", `0 0 ${w} ${hgt}`); // else set when the first frame loads
   if (!corners || corners.length === 0) return;
   const ns = "http://www.w3.org/2000/svg";
   const poly = document.createElementNS(ns, "polyline");
