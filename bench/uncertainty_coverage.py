@@ -17,6 +17,7 @@ Coverage = fraction of sessions with |error| <= 1 stated sigma (0.68 if the sigm
 noise (``--noise`` px): the same study in seconds, as the test does.
 
     .venv/bin/python bench/uncertainty_coverage.py [--sessions 30] [--views 6 15] [--synthetic]
+                                                   [--fix-k3]
 """
 
 from __future__ import annotations
@@ -221,7 +222,9 @@ def main() -> int:
     parser.add_argument("--synthetic", action="store_true", help="true corners + noise")
     parser.add_argument("--noise", type=float, default=0.1, help="synthetic noise, px")
     parser.add_argument("--verbose", action="store_true", help="one line per calibration")
+    parser.add_argument("--fix-k3", action="store_true", help="solve with k3 held at 0")
     args = parser.parse_args()
+    settings = SolveSettings.for_views(fix_k3=args.fix_k3)
     outcomes = []
     for seed in range(args.first_seed, args.first_seed + args.sessions):
         start = time.perf_counter()
@@ -232,7 +235,7 @@ def main() -> int:
         )
         prepared = time.perf_counter() - start
         for views in args.views:
-            o = evaluate(session, views)
+            o = evaluate(session, views, settings)
             outcomes.append(o)
             if args.verbose:
                 print(

@@ -142,9 +142,14 @@ def stereo_warnings(
         worst = max(range(len(dist)), key=lambda i: abs(dist[i]))
         if abs(dist[worst]) > DISTORTION_MAX:
             name = DISTORTION_NAMES[worst] if worst < len(DISTORTION_NAMES) else f"d{worst}"
+            advice = (
+                "calibrate again with k3 held at 0, or add views with the board in the corners"
+                if name == "k3"
+                else "add views with the board near the image's edges and corners"
+            )
             warnings.append(
                 f"the {side} camera's distortion {name} = {dist[worst]:.4g} (|{name}| > "
-                f"{DISTORTION_MAX:g}): the views do not pin down its lens"
+                f"{DISTORTION_MAX:g}): the views do not pin down its lens; {advice}"
             )
     baseline = float(document["baseline_m"])  # type: ignore[arg-type]
     if active_baseline_m and abs(baseline / active_baseline_m - 1.0) > BASELINE_CHANGE:

@@ -29,6 +29,7 @@ from backend.calibration.result import (
     StereoCalibration,
 )
 from backend.calibration.uncertainty import (
+    FIXED_BY_FLAG,
     METHOD,
     CameraFit,
     Uncertainty,
@@ -67,6 +68,25 @@ class SolveSettings:
     camera_flags: int = 0
     uncertainty: bool = True
     range_distances: tuple[float, ...] = field(default=(0.5, 1.0, 2.0, 3.0, 5.0))
+
+    @classmethod
+    def for_views(cls, *, fix_k3: bool = False, reject_outliers: bool = True) -> SolveSettings:
+        """The settings of ``vergecal calibrate stereo`` and the stereo job: ``fix_k3`` holds
+        the third radial term at 0 (``CALIB_FIX_K3``: few views, or views that keep the board
+        away from the image corners, fit a wild k3 that bends the rectified edges)."""
+        return cls(reject_outliers=reject_outliers, camera_flags=cv2.CALIB_FIX_K3 if fix_k3 else 0)
+
+    def record(self) -> dict[str, Any]:
+        """The solve's settings for a result's provenance (``"solve"``): the intrinsics held
+        fixed by name (``"k3"`` for ``fix_k3``), outlier rejection, the raw flags."""
+        fixed = [
+            name for flag, names in FIXED_BY_FLAG if self.camera_flags & flag for name in names
+        ]
+        return {
+            "fixed_intrinsics": fixed,
+            "reject_outliers": self.reject_outliers,
+            "camera_flags": self.camera_flags,
+        }
 
 
 _CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-7)
@@ -298,7 +318,7 @@ def calibrate_stereo(
         },
         rectification=rect,
         uncertainty=uncertainty,
-        provenance=dict(provenance or {}),
+        provenance={**(provenance or {}), "solve": settings.record()},
     )
 
 

@@ -53,6 +53,11 @@ def add_parser(commands: Any) -> None:
     stereo.add_argument(
         "--no-reject", action="store_true", help="keep every view (no automatic outlier rejection)"
     )
+    stereo.add_argument(
+        "--fix-k3",
+        action="store_true",
+        help="hold the third radial distortion term at 0 (few views, or none near the corners)",
+    )
     stereo.set_defaults(run=run_stereo)
     _add_verged(actions)
     calibrate_curve.add_parser(actions)
@@ -139,7 +144,9 @@ def run_stereo(args: argparse.Namespace) -> int:
             run.pairs,
             board,
             medium=args.medium,
-            settings=SolveSettings(reject_outliers=not args.no_reject),
+            settings=SolveSettings.for_views(
+                fix_k3=args.fix_k3, reject_outliers=not args.no_reject
+            ),
             provenance=provenance,
         )
         if air is not None:

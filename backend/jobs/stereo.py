@@ -11,9 +11,10 @@ Calibrating again without some views (the wizard's "Calibrate again without N vi
 ``exclude_views`` names pairs of the dataset that the solve leaves out by hand (checked before
 the job is queued: every name a pair of the dataset, enough pairs left), recorded in the
 version's metrics (``views_excluded``) and its document's provenance; ``parent`` is the version
-it re-calibrates (the new draft's parent, so the lineage shows it). A dataset that a stereo job
-saved holds its corner cache (``corners/``): it seeds this job's cache, so nothing is detected
-twice.
+it re-calibrates (the new draft's parent, so the lineage shows it); ``fix_k3`` holds the
+lenses' third radial term at 0 (the answer to the "k3 = -86" warning of few views). A dataset
+that a stereo job saved holds its corner cache (``corners/``): it seeds this job's cache, so
+nothing is detected twice.
 
 Quality checks (``backend.calibration.quality``): the draft's ``metrics.warnings`` lists, one line
 each, what a small RMS does not show (too few distinct board poses, a large epipolar RMS, an
@@ -70,6 +71,7 @@ class StereoInputs:
         subpix_window: ``cornerSubPix`` half window, pixels.
         exclude_views: pair names of the dataset left out by hand.
         parent: the stereo version this one re-calibrates (its parent), or None.
+        fix_k3: hold the third radial distortion term at 0 (``SolveSettings.for_views``).
     """
 
     dataset: int
@@ -82,6 +84,7 @@ class StereoInputs:
     subpix_window: int = 5
     exclude_views: tuple[str, ...] = ()
     parent: int | None = None
+    fix_k3: bool = False
 
 
 def check_stereo(session: Session, inputs: StereoInputs) -> None:
@@ -134,7 +137,11 @@ def compute_stereo(ctx: JobContext) -> JobResult:
         "code_version": code_version(),
     }
     result = calibrate_stereo(
-        detections, board, medium=inputs.medium, settings=SolveSettings(), provenance=provenance
+        detections,
+        board,
+        medium=inputs.medium,
+        settings=SolveSettings.for_views(fix_k3=inputs.fix_k3),
+        provenance=provenance,
     )
     document = result.to_dict()
     warnings = stereo_warnings(
@@ -149,6 +156,8 @@ def compute_stereo(ctx: JobContext) -> JobResult:
     notes = f"stereo job {ctx.job_id} on dataset {inputs.dataset}"
     if excluded:
         notes += f", without {len(excluded)} view(s) left out by hand ({', '.join(excluded)})"
+    if inputs.fix_k3:
+        notes += ", k3 held at 0"
     return JobResult(
         rig=inputs.rig,
         document=document_from_dict(document, medium=inputs.medium),

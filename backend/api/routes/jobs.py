@@ -84,7 +84,8 @@ class StereoJobCreate(BaseModel):
     ``board`` counts inner corners ``COLSxROWS`` (``9x6``); ``square_m`` is in metres (every
     length of the result is in its unit); ``verge_steps`` is the stepper position of the pairs.
     To calibrate again without some views: ``exclude_views`` (pair names of the dataset, left
-    out by hand) and ``parent`` (the stereo version re-calibrated: the new draft's parent).
+    out by hand) and ``parent`` (the stereo version re-calibrated: the new draft's parent);
+    ``fix_k3`` holds the lenses' third radial term at 0.
     """
 
     kind: Literal["stereo"]
@@ -103,6 +104,10 @@ class StereoJobCreate(BaseModel):
     parent: Id | None = Field(
         default=None, description="the stereo version this job re-calibrates (the new parent)"
     )
+    fix_k3: bool = Field(
+        default=False,
+        description="hold the third radial distortion term k3 at 0 (few views fit a wild k3)",
+    )
 
     def inputs(self, settings: Settings) -> StereoInputs:
         """The job's inputs."""
@@ -118,6 +123,7 @@ class StereoJobCreate(BaseModel):
             rig=self.rig or settings.rig,
             exclude_views=tuple(dict.fromkeys(self.exclude_views)),
             parent=self.parent,
+            fix_k3=self.fix_k3,
         )
 
 

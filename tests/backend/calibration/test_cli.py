@@ -60,6 +60,12 @@ def test_json_on_the_opencv_pairs(opencv_pairs: Path, tmp_path: Path) -> None:
     assert json.loads(out.read_text())["R"] == data["R"]
     again = _run(*args, "--cache", str(cache))  # from the corner cache
     assert again.returncode == 0 and json.loads(again.stdout)["T"] == data["T"]
+    assert data["provenance"]["solve"]["fixed_intrinsics"] == [] and data["left"]["dist"][4] != 0
+    held = _run(*args, "--cache", str(cache), "--fix-k3")
+    assert held.returncode == 0, held.stderr
+    held_data = json.loads(held.stdout)
+    assert held_data["left"]["dist"][4] == 0 and held_data["right"]["dist"][4] == 0
+    assert held_data["provenance"]["solve"]["fixed_intrinsics"] == ["k3"]
 
 
 def test_air_reference_fills_the_water_air_ratio(opencv_pairs: Path, tmp_path: Path) -> None:

@@ -104,7 +104,8 @@ def test_each_check_has_its_line(
         "(repeated poses?)",
         f"the right camera is not to the right of the left one: T = ({T}) m (the live pipeline "
         "refuses it)",
-        "the right camera's distortion k3 = 1236 (|k3| > 5): the views do not pin down its lens",
+        "the right camera's distortion k3 = 1236 (|k3| > 5): the views do not pin down its lens; "
+        "calibrate again with k3 held at 0, or add views with the board in the corners",
         f"baseline {opencv.baseline:.3f} m is far from the rig's active calibration's 1.000 m "
         "(more than 25% off)",
     ]
@@ -113,3 +114,15 @@ def test_each_check_has_its_line(
     vertical["T"] = [0.069, -0.339, 0.030]  # the new user's first draft: T along y
     assert live_refusal(vertical).startswith("the right camera is not to the right")
     assert np.isclose(opencv.baseline, np.linalg.norm(good["T"]))
+
+
+def test_the_distortion_advice_names_the_term(
+    opencv: StereoCalibration, opencv_detections: list[PairDetection]
+) -> None:
+    wild = opencv.to_dict()
+    wild["left"]["dist"][0] = -7.5  # k1: holding k3 would not help, more views would
+    (line,) = stereo_warnings(wild, opencv_detections, OPENCV_BOARD, active_baseline_m=None)
+    assert line == (
+        "the left camera's distortion k1 = -7.5 (|k1| > 5): the views do not pin down its lens; "
+        "add views with the board near the image's edges and corners"
+    )

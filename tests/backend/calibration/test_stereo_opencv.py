@@ -59,6 +59,22 @@ def test_11x11_window_rejects_pair_02(opencv_pairs: Path) -> None:
     assert kept.rms_px > result.rms_px
 
 
+def test_fix_k3_holds_k3_at_zero_and_says_so(
+    opencv_detections: list[PairDetection], calibration: StereoCalibration
+) -> None:
+    held = calibrate_stereo(
+        opencv_detections, OPENCV_BOARD, settings=SolveSettings.for_views(fix_k3=True)
+    )
+    assert held.left.dist[4] == 0.0 and held.right.dist[4] == 0.0
+    assert calibration.left.dist[4] != 0.0  # free, it is fitted
+    assert held.provenance["solve"]["fixed_intrinsics"] == ["k3"]
+    assert calibration.provenance["solve"]["fixed_intrinsics"] == []
+    # a held k3 is known: no uncertainty of its own, and one free term fewer to explain the views
+    assert held.uncertainty.left_std["k3"] == 0.0 < calibration.uncertainty.left_std["k3"]
+    assert calibration.rms_px <= held.rms_px < calibration.rms_px * 1.2
+    assert held.baseline == pytest.approx(calibration.baseline, rel=0.01)
+
+
 def test_coverage_and_uncertainty_reported(calibration: StereoCalibration) -> None:
     for cov in calibration.coverage.values():
         assert all(0.0 <= v <= 1.0 for v in (cov.x, cov.y, cov.size, cov.skew))

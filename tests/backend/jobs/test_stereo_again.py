@@ -84,6 +84,36 @@ def test_a_stereo_job_again_without_two_views(served: dict[str, Any]) -> None:
     assert [v["id"] for v in lineage["descendants"]] == [second["id"]]
 
 
+def test_a_stereo_job_again_with_k3_held_at_zero(served: dict[str, Any]) -> None:
+    client, operator, first = served["client"], served["roles"]["operator"], served["first"]
+    assert first["parameters"]["left"]["dist"][4] != 0.0
+    assert first["parameters"]["provenance"]["solve"]["fixed_intrinsics"] == []
+    job = stereo_job(
+        client, operator, first["dataset"], verge_steps=0, fix_k3=True, parent=first["id"]
+    )
+    assert job["inputs"]["fix_k3"] is True
+    done = wait_job(client, operator, job["id"], lambda j: j["state"] in FINAL, "an end")
+    assert done["state"] == "finished", done
+    held = client.get(f"/api/versions/{done['result_version_id']}", headers=operator).json()
+    for side in ("left", "right"):
+        assert held["parameters"][side]["dist"][4] == 0.0
+    assert held["parameters"]["provenance"]["solve"]["fixed_intrinsics"] == ["k3"]
+    assert held["notes"].endswith(", k3 held at 0") and held["parent"] == first["id"]
+    assert first["metrics"]["rms_px"] <= held["metrics"]["rms_px"] < 0.5
+    refused = client.post(
+        "/api/jobs",
+        json={
+            "kind": "stereo",
+            "dataset": first["dataset"],
+            "board": "9x6",
+            "square_m": 0.025,
+            "fix_k3": "maybe",
+        },
+        headers=operator,
+    )
+    assert refused.status_code == 422 and refused.json()["detail"][0]["loc"][-1] == "fix_k3"
+
+
 def test_views_to_leave_out_are_checked_before_queueing(served: dict[str, Any]) -> None:
     client, operator = served["client"], served["roles"]["operator"]
     dataset, first = served["dataset"], served["first"]
