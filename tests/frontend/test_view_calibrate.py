@@ -162,6 +162,10 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     )
     _preview_loads(page)
 
+    # "hold k3 at 0": checked by itself when the draft's warnings call its k3 wild (few views)
+    fix_k3 = page.locator("[data-control=cal-fix-k3]")
+    wild_k3 = any("distortion k3 = " in w for w in version["metrics"].get("warnings") or [])
+    assert fix_k3.is_checked() == wild_k3
     # mark a view the solve kept (the rejected ones are marked already) and calibrate again
     again = page.locator("[data-control=cal-again-without]")
     marked = page.locator("[data-testid=cal-views] .cal-view[aria-checked=true]").count()
@@ -173,7 +177,12 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     assert view.get_attribute("aria-checked") == "true"
     assert again.inner_text() == f"Calibrate again without {marked + 1} view" + (
         "s" if marked else ""
-    )
+    ) + (", k3 held at 0" if wild_k3 else "")
+    if not wild_k3:
+        fix_k3.check()  # held at 0 all the same: the job gets fix_k3 either way
+    assert again.inner_text().endswith(", k3 held at 0")
+    again.scroll_into_view_if_needed()
+    screenshot(page, "dashboard-calibrate-again-choice")
     again.click()
     page.get_by_test_id("cal-rms-before").filter(has_text=f"{rms_px:.3f} px").wait_for(
         timeout=120_000
@@ -185,6 +194,8 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     again_version = client.get(f"/api/versions/{second.group(1)}", headers=roles["lab"]).json()
     assert again_version["parent"] == int(found.group(1))
     assert name in again_version["metrics"]["views_excluded"]
+    assert [again_version["parameters"][side]["dist"][4] for side in ("left", "right")] == [0, 0]
+    assert fix_k3.is_checked()  # the second draft held it: still checked, "this version held it"
     assert again_version["metrics"]["rms_px"] == pytest.approx(rms2_px, abs=0.001)
     left_out = page.locator(f"[data-testid=cal-views] .cal-view[data-view='{name}']")
     assert left_out.get_attribute("aria-checked") == "true" and "by hand" in left_out.inner_text()

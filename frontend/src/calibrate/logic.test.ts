@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { againBody, againLabel, barWidth, coverageHints, coverageRows, initialMarks, metricWarnings, pairsText, parseBoard, percent, rangeAt, readResults, rowsLine, sameViews, simulatedBoardHint, timeLeft, warningsText } from "./logic";
+import { againBody, againLabel, barWidth, coverageHints, coverageRows, initialMarks, metricWarnings, pairsText, parseBoard, percent, rangeAt, readResults, rowsLine, sameViews, simulatedBoardHint, timeLeft, warningsText, wildK3 } from "./logic";
 
 describe("calibrate logic", () => {
   it("parses boards", () => {
@@ -102,6 +102,13 @@ describe("calibrate logic", () => {
     expect([...marks].sort()).toEqual(["0001", "0004", "0009"]);
     expect(againLabel(1)).toBe("Calibrate again without 1 view");
     expect(againLabel(3)).toBe("Calibrate again without 3 views");
+    expect(againLabel(2, "held")).toBe("Calibrate again without 2 views, k3 held at 0");
+    expect(againLabel(0, "held")).toBe("Calibrate again with k3 held at 0");
+    expect(againLabel(1, "freed")).toBe("Calibrate again without 1 view, k3 fitted");
+    expect(againLabel(0, "free")).toBe("Calibrate again without 0 views");
+    expect(wildK3(["the left camera's distortion k3 = -86.2 (|k3| > 5): the views do not pin down its lens; calibrate again with k3 held at 0, or add views with the board in the corners"])).toBe(true);
+    expect(wildK3(["the left camera's distortion k1 = -7.5 (|k1| > 5): ..."])).toBe(false);
+    expect(wildK3([])).toBe(false);
     marks.add("0000");
     const inputs = { dataset: 7, cols: 9, rows: 6, square_m: 0.034, medium: "air", verge_steps: 0, rig: "tank", subpix_window: 5 };
     expect(againBody(inputs, { id: 12, dataset: 15, rig: "tank" }, marks)).toEqual({
@@ -114,7 +121,9 @@ describe("calibrate logic", () => {
       rig: "tank",
       exclude_views: ["0000", "0001", "0004", "0009"],
       parent: 12,
+      fix_k3: false,
     });
+    expect(againBody(inputs, { id: 12, dataset: 15 }, [], true)?.fix_k3).toBe(true);
     expect(againBody({ ...inputs, verge_steps: null }, { id: 12 }, [])?.dataset).toBe(7);
     expect(againBody({ intrinsics: 3 }, { id: 12 }, [])).toBeNull();
   });

@@ -195,21 +195,34 @@ export function sameViews(marked: Iterable<string>, excluded: string[]): boolean
   return a.size === b.size && [...a].every((n) => b.has(n));
 }
 
-/** The label of the button that calibrates again without the marked views. */
-export function againLabel(count: number): string {
-  return `Calibrate again without ${count} view${count === 1 ? "" : "s"}`;
+/** What the next solve does with the lenses' third radial term k3: `held` at 0 (the box
+ * checked), `freed` (fitted again after a version that held it), `free` (fitted, as before). */
+export type K3Choice = "held" | "freed" | "free";
+
+/** The label of the button that calibrates again without the marked views and with `k3`. */
+export function againLabel(count: number, k3: K3Choice = "free"): string {
+  const k3Text = k3 === "held" ? "k3 held at 0" : k3 === "freed" ? "k3 fitted" : "";
+  if (count === 0 && k3Text) return `Calibrate again with ${k3Text}`;
+  return `Calibrate again without ${count} view${count === 1 ? "" : "s"}${k3Text ? `, ${k3Text}` : ""}`;
+}
+
+/** Whether a version's warnings (`metrics.warnings`) say its k3 is wild (quality.py's line
+ * "the left camera's distortion k3 = -86 (|k3| > 5): ..."): the wizard then offers k3 held. */
+export function wildK3(warnings: string[]): boolean {
+  return warnings.some((w) => /distortion k3 = /.test(w));
 }
 
 export type StereoJobCreate = components["schemas"]["StereoJobCreate"];
 
 /** The stereo job that calibrates `version` again without the `marked` views: the same board,
  * medium, verge position and rig as the job that made it (`inputs`, a stereo job's stored
- * inputs), on the version's own dataset (its pairs and corner cache), the version its parent.
- * Null when the inputs are not a stereo job's. */
+ * inputs), on the version's own dataset (its pairs and corner cache), the version its parent;
+ * `fixK3` holds k3 at 0. Null when the inputs are not a stereo job's. */
 export function againBody(
   inputs: Record<string, unknown>,
   version: { id: number; dataset?: number | null; rig?: string | null },
   marked: Iterable<string>,
+  fixK3 = false,
 ): StereoJobCreate | null {
   const cols = num(inputs.cols);
   const rows = num(inputs.rows);
@@ -227,6 +240,7 @@ export function againBody(
     rig: version.rig ?? (typeof inputs.rig === "string" ? inputs.rig : null),
     exclude_views: [...new Set(marked)].sort(),
     parent: version.id,
+    fix_k3: fixK3,
   };
 }
 

@@ -2,13 +2,14 @@
 // "Calibrate again", the previous version's beside it), the per-view errors as bars that the
 // operator marks to leave out (the rejected outliers and the views left out before are marked
 // already), "Calibrate again without N views" (a new stereo job on the version's dataset with
-// `exclude_views`, the version its parent), the rectified preview of one pair with the corners'
+// `exclude_views`, the version its parent; "hold k3 at 0" adds `fix_k3`, checked by itself when
+// the version's warnings call its k3 wild), the rectified preview of one pair with the corners'
 // row agreement, and the expected range error. docs/frontend.md "The Calibrate wizard".
 import type { ApiClient } from "../api/client";
 import type { components } from "../api/schema";
 import { fmt, h, replace } from "../dom";
 import { loadImage, message, say } from "./ui";
-import { againBody, againLabel, barWidth, initialMarks, rangeAt, readResults, rowsLine, sameViews, timeLeft, warningsText, type Results } from "./logic";
+import { againBody, againLabel, barWidth, initialMarks, rangeAt, readResults, rowsLine, sameViews, timeLeft, warningsText, wildK3, type K3Choice, type Results } from "./logic";
 
 type Job = components["schemas"]["JobPublic"];
 type Version = Record<string, unknown> & { id: number; dataset?: number | null; rig?: string | null };
@@ -99,18 +100,36 @@ function outliers(body: HTMLElement, context: ResultsContext, job: Job, version:
   const marks = initialMarks(r);
   const names = [...r.views.map((v) => v.name), ...r.rejectedOnly, ...r.excluded.filter((n) => !r.views.some((v) => v.name === n))];
   const again = h("button", { class: "big primary", "data-control": "cal-again-without" }, "");
+  // k3 held at 0 for the next solve: checked as this version was solved, or when its k3 is wild
+  const heldBefore = job.inputs.fix_k3 === true;
+  const k3Box = h("input", { type: "checkbox", "data-control": "cal-fix-k3" });
+  k3Box.checked = heldBefore || wildK3(r.warnings);
+  const k3Label = h(
+    "label",
+    { class: "check cal-k3", title: "CALIB_FIX_K3: few views, or none with the board in the image corners, fit a wild k3 that bends the rectified edges" },
+    k3Box,
+    "hold k3 at 0",
+    h("span", { class: "muted" }, heldBefore ? "(this version held it)" : "(few views: the lens's third radial term)"),
+  );
   const reason = h("span", { class: "muted", "data-testid": "cal-again-reason" }, "");
   const status = h("p", { class: "cal-line", "data-testid": "cal-again-line", role: "status" }, "");
   const bar = h("div", { class: "cal-progress", role: "progressbar", "data-testid": "cal-again-progress" }, h("div", { style: "width: 0%" }));
   bar.hidden = true;
   const update = () => {
-    again.textContent = againLabel(marks.size);
+    const k3: K3Choice = k3Box.checked ? "held" : heldBefore ? "freed" : "free";
+    const k3Changed = k3Box.checked !== heldBefore;
+    again.textContent = againLabel(marks.size, k3);
     const left = names.length - marks.size;
     const same = r.excluded.length > 0 && sameViews(marks, r.excluded);
-    again.disabled = marks.size === 0 || left < MIN_VIEWS || same;
-    again.title = marks.size === 0 ? "click the views to leave out" : left < MIN_VIEWS ? `a calibration needs ${MIN_VIEWS} views; ${left} would be left` : same ? `version ${version.id} already left out these views: mark another view to change the solve` : "";
+    again.disabled = left < MIN_VIEWS || (!k3Changed && (marks.size === 0 || same));
+    again.title =
+      left < MIN_VIEWS ? `a calibration needs ${MIN_VIEWS} views; ${left} would be left`
+      : !again.disabled ? ""
+      : marks.size === 0 ? "click the views to leave out, or change k3"
+      : `version ${version.id} already left out these views: mark another view or change k3 to change the solve`;
     reason.textContent = again.disabled && marks.size > 0 ? again.title : "";
   };
+  k3Box.addEventListener("change", update);
   const row = (name: string) => {
     const view = r.views.find((v) => v.name === name);
     const byHand = r.excluded.includes(name);
@@ -140,10 +159,11 @@ function outliers(body: HTMLElement, context: ResultsContext, job: Job, version:
     return toggle;
   };
   again.addEventListener("click", () => {
-    const request = againBody(job.inputs, version, marks);
+    const request = againBody(job.inputs, version, marks, k3Box.checked);
     if (!request) return say(status, `job ${job.id} is not a stereo job: start a new calibration`, "bad");
     again.disabled = true;
-    say(status, `starting a stereo job without ${request.exclude_views?.join(", ")}…`);
+    const without = request.exclude_views?.length ? ` without ${request.exclude_views.join(", ")}` : "";
+    say(status, `starting a stereo job${without}${request.fix_k3 ? ", k3 held at 0" : ""}…`);
     context.api
       .post("/api/jobs", request)
       .then((started) => follow(body, context, started, bar, status, { id: version.id, rms_px: r.rms_px, used: usedCount(r) }, update))
@@ -156,7 +176,7 @@ function outliers(body: HTMLElement, context: ResultsContext, job: Job, version:
   return [
     h("h3", {}, `Per-view error (${names.length} views) `, h("span", { class: "muted" }, "red: rejected as an outlier · click a view to leave it out, again to keep it")),
     h("div", { class: "cal-views", "data-testid": "cal-views" }, ...names.map(row)),
-    h("div", { class: "cal-actions" }, again, reason),
+    h("div", { class: "cal-actions" }, again, k3Label, reason),
     bar,
     status,
   ];

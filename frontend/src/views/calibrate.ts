@@ -499,6 +499,7 @@ export const calibrateView: View = {
             square_m: s.square_m,
             medium: s.medium as "air" | "water",
             verge_steps: done.verge_steps ?? null,
+            fix_k3: false, // the first solve fits k3; the results offer it held at 0
           });
         })
         .then((j) => {
