@@ -53,6 +53,16 @@ def test_live_frames_arrive_and_the_connection_says_connected(page: Any, base: s
     page.get_by_test_id("alarm-count").filter(has_text=re.compile(r"^1 active")).wait_for()
     # an admin sees the controls: STOP and the pipeline settings
     assert page.get_by_test_id("stop").is_visible()
+    # at 1280 px the top bar is one row: every item's middle at the STOP button's height
+    middles = page.evaluate(
+        """() => [...document.querySelectorAll('header.topbar > *, .bar-right > *')]
+             .filter((e) => e.getClientRects().length && !e.classList.contains('bar-right'))
+             .map((e) => { const r = e.getBoundingClientRect(); return r.top + r.height / 2; })"""
+    )
+    assert max(middles) - min(middles) < 8, middles
+    pill = page.get_by_test_id("alarm-count")  # and the alarm line whole, not cut short
+    assert pill.evaluate("(e) => e.scrollWidth <= e.clientWidth"), pill.bounding_box()
+    assert pill.get_attribute("title") == pill.inner_text()
     page.get_by_test_id("live-settings-form").wait_for()  # shown once the settings are read
     page.wait_for_timeout(1500)  # a few more frames, so the figures are not the first ones
     screenshot(page, "dashboard-live")

@@ -51,6 +51,7 @@ export function topBar(context: ViewContext, userName: string, onLogOut: () => v
     const pill = alarmPill(alarmSummary(active), linkState);
     alarms.className = `pill big ${pill.tone}`;
     alarms.textContent = pill.text;
+    alarms.title = pill.text; // the whole line when the pill is cut short (a narrow window)
   };
   // alarms that cleared before anyone acknowledged them: the hello lists only the open ones
   const readUnacknowledged = () => {
