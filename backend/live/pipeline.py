@@ -402,10 +402,12 @@ class LivePipeline:
             self._latest = result
             subscribers = [s for s in self._subscribers if not s.closed]
             self._subscribers = subscribers
+            # the state with the result, under one lock: a reader woken by the result (or
+            # reading the status after it) never sees the state of the pair before
+            if frame.error is not None:
+                self._set_state("error", frame.error)
+            else:
+                self._set_state("running", f"pair {seq} with calibration {calibration.key}")
             self._cond.notify_all()
-        if frame.error is not None:
-            self._set_state("error", frame.error)
-        else:
-            self._set_state("running", f"pair {seq} with calibration {calibration.key}")
         for sub in subscribers:
             sub.offer(result)
