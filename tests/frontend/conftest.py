@@ -1,5 +1,10 @@
-"""Fixtures of the dashboard's browser tests: ONE app for the whole session (every view's test
-module shares it, to keep ``make test`` short), one headless Chromium, a fresh page per test.
+"""Fixtures of the dashboard's browser tests: ONE app for the package (every view's test module
+shares it, to keep ``make test`` short), one headless Chromium, a fresh page per test.
+
+Both end with the package's last test (``scope="package"``), not with the session: Playwright's
+sync API keeps an event loop running in the main thread while its browser is open, and a later
+test of another package that calls ``asyncio.run`` would fail ("cannot be called from a running
+event loop"; ``pytest tests/frontend tests/backend`` showed it).
 
 The app: the simulated tank in water at quarter size, 5 fps, its exact refractive calibration
 active (the live view shows rectified images and a disparity with its scale), a CPU warning rule
@@ -25,7 +30,7 @@ from tests.frontend.browser import DESKTOP, chromium, require_browser
 from tests.frontend.pages import PATIENCE_MS
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def base(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """The base URL of the running app (see the module docstring)."""
     require_browser()
@@ -46,9 +51,9 @@ def base(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
         yield url
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def browser() -> Iterator[Any]:
-    """One headless Chromium for the session (``playwright.sync_api.Browser``)."""
+    """One headless Chromium for the package (``playwright.sync_api.Browser``)."""
     require_browser()
     with chromium() as browser:
         yield browser
