@@ -159,7 +159,11 @@ def run_stereo(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(str(exc)) from exc
     if emit(args, result.to_json(), result.to_dict()):
+        from backend.calibration.quality import stereo_warnings
+
         _print_summary(result, args.out)
+        for line in stereo_warnings(result.to_dict(), run.pairs, board, active_baseline_m=None):
+            print(f"warning: {line}")
     return 0
 
 
@@ -171,6 +175,9 @@ def _print_summary(result: Any, out: str | None) -> None:
         f"{result.baseline:.4f} m, epipolar RMS {result.epipolar_rms_px:.3f} px "
         f"(mean |dy| {result.epipolar_mean_abs_px:.3f}); rejected: {rejected}"
     )
+    held = result.provenance.get("solve", {}).get("fixed_intrinsics", [])
+    if held:
+        print(f"held at 0 (not fitted): {', '.join(held)}")
     if result.views_without_board:
         print(f"board not found in both images of: {', '.join(result.views_without_board)}")
     for side, cov in result.coverage.items():

@@ -128,3 +128,23 @@ def test_bad_input_is_one_line_and_writes_nothing(
     assert len(lines) == 1 and lines[0].startswith("vergecal"), result.stderr
     assert "Traceback" not in result.stderr and result.stdout == ""
     assert not out.exists() and not list(tmp_path.glob(".calib.json*"))
+
+
+def test_the_summary_warns_what_a_small_rms_hides(opencv_pairs: Path, tmp_path: Path) -> None:
+    board = ["--board", "9x6", "--square", "0.025"]
+    clean = _run(str(opencv_pairs), *board)
+    assert clean.returncode == 0, clean.stderr
+    assert "warning:" not in clean.stdout and "held at 0" not in clean.stdout
+    same = tmp_path / "same"  # one board pose, five times: RMS 0.16 px, the geometry meaningless
+    same.mkdir()
+    for k in range(1, 6):
+        for side in ("left", "right"):
+            shutil.copy(opencv_pairs / f"{side}01.jpg", same / f"{side}{k:02d}.jpg")
+    result = _run(str(same), *board, "--fix-k3")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert "held at 0 (not fitted): k3" in lines
+    assert (
+        "warning: only 1 distinct board pose(s) in 5 views (>= 3 needed): repeated poses do not "
+        "pin down the calibration"
+    ) in lines
