@@ -23,7 +23,7 @@ The checks and their limits (docs/jobs.md):
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -53,6 +53,24 @@ DISTORTION_NAMES = ("k1", "k2", "p1", "p2", "k3")
 
 BASELINE_CHANGE = 0.25
 """Largest relative change of the baseline from the rig's active stereo version."""
+
+
+def _distortion_name(index: int) -> str:
+    return DISTORTION_NAMES[index] if index < len(DISTORTION_NAMES) else f"d{index}"
+
+
+def wild_distortion(document: Mapping[str, object]) -> dict[str, list[str]]:
+    """Per camera (``"left"``, ``"right"``) the names of the distortion coefficients beyond
+    ``DISTORTION_MAX`` in absolute value (OpenCV's order: k1, k2, p1, p2, k3), [] when none.
+
+    The stereo job stores their union as ``metrics.wild_distortion``: the wizard offers k3 held at
+    0 when it holds ``"k3"``, whichever term is the largest.
+    """
+    out: dict[str, list[str]] = {}
+    for side in ("left", "right"):
+        dist = [float(v) for v in document[side]["dist"]]  # type: ignore[index]
+        out[side] = [_distortion_name(k) for k, v in enumerate(dist) if abs(v) > DISTORTION_MAX]
+    return out
 
 
 def pose_distance(
@@ -137,14 +155,15 @@ def stereo_warnings(
     refusal = live_refusal(document)
     if refusal:
         warnings.append(refusal)
+    wild = wild_distortion(document)
     for side in ("left", "right"):
         dist = [float(v) for v in document[side]["dist"]]  # type: ignore[index]
         worst = max(range(len(dist)), key=lambda i: abs(dist[i]))
-        if abs(dist[worst]) > DISTORTION_MAX:
-            name = DISTORTION_NAMES[worst] if worst < len(DISTORTION_NAMES) else f"d{worst}"
+        if wild[side]:
+            name = _distortion_name(worst)
             advice = (
                 "calibrate again with k3 held at 0, or add views with the board in the corners"
-                if name == "k3"
+                if "k3" in wild[side]
                 else "add views with the board near the image's edges and corners"
             )
             warnings.append(

@@ -318,7 +318,10 @@ def calibrate_stereo(
         },
         rectification=rect,
         uncertainty=uncertainty,
-        provenance={**(provenance or {}), "solve": settings.record()},
+        provenance={
+            **(provenance or {}),
+            "solve": {**settings.record(), "intrinsics_given": intrinsics is not None},
+        },
     )
 
 

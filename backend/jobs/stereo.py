@@ -36,7 +36,7 @@ from sqlalchemy.orm import Session
 from backend.calibration import SolveSettings, calibrate_stereo
 from backend.calibration.board import ChessBoard
 from backend.calibration.documents import document_from_dict
-from backend.calibration.quality import live_refusal, stereo_warnings
+from backend.calibration.quality import live_refusal, stereo_warnings, wild_distortion
 from backend.calibration.stereo import MIN_VIEWS
 from backend.jobs.detection import corner_files, detect_folder_pairs
 from backend.jobs.inputs import (
@@ -163,7 +163,11 @@ def compute_stereo(ctx: JobContext) -> JobResult:
         document=document_from_dict(document, medium=inputs.medium),
         notes=notes,
         files={**folder_files(folder), **corner_files(cache_dir)},
-        metrics={"views_excluded": excluded, "warnings": warnings},
+        metrics={
+            "views_excluded": excluded,
+            "warnings": warnings,
+            "wild_distortion": sorted(set().union(*wild_distortion(document).values())),
+        },
         verge_steps=inputs.verge_steps,
         parent=inputs.parent,
     )

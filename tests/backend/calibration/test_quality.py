@@ -22,6 +22,7 @@ from backend.calibration.quality import (
     distinct_poses,
     live_refusal,
     stereo_warnings,
+    wild_distortion,
 )
 from backend.capture.detection import detect_pair
 from backend.capture.session import KeptPair, dataset_files
@@ -125,4 +126,19 @@ def test_the_distortion_advice_names_the_term(
     assert line == (
         "the left camera's distortion k1 = -7.5 (|k1| > 5): the views do not pin down its lens; "
         "add views with the board near the image's edges and corners"
+    )
+
+
+def test_wild_distortion_names_every_wild_term_and_k3_gets_its_advice(
+    opencv: StereoCalibration, opencv_detections: list[PairDetection]
+) -> None:
+    assert wild_distortion(opencv.to_dict()) == {"left": [], "right": []}
+    wild = opencv.to_dict()
+    wild["right"]["dist"][1] = 40.0  # k2 the largest, k3 wild too (few views: often both)
+    wild["right"]["dist"][4] = -12.0
+    assert wild_distortion(wild) == {"left": [], "right": ["k2", "k3"]}
+    (line,) = stereo_warnings(wild, opencv_detections, OPENCV_BOARD, active_baseline_m=None)
+    assert line.startswith("the right camera's distortion k2 = 40 (|k2| > 5)")
+    assert line.endswith(
+        "calibrate again with k3 held at 0, or add views with the board in the corners"
     )

@@ -88,6 +88,7 @@ def test_a_stereo_job_again_with_k3_held_at_zero(served: dict[str, Any]) -> None
     client, operator, first = served["client"], served["roles"]["operator"], served["first"]
     assert first["parameters"]["left"]["dist"][4] != 0.0
     assert first["parameters"]["provenance"]["solve"]["fixed_intrinsics"] == []
+    assert first["metrics"]["wild_distortion"] == []  # OpenCV's sample: nothing wild
     job = stereo_job(
         client, operator, first["dataset"], verge_steps=0, fix_k3=True, parent=first["id"]
     )
