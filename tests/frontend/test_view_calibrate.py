@@ -162,9 +162,9 @@ def test_an_operator_calibrates_a_chessboard_to_a_draft_version(
     )
     _preview_loads(page)
 
-    # "hold k3 at 0": checked by itself when the draft's warnings call its k3 wild (few views)
+    # "hold k3 at 0": checked by itself when the draft's k3 is wild (few views; its warning says so)
     fix_k3 = page.locator("[data-control=cal-fix-k3]")
-    wild_k3 = any("distortion k3 = " in w for w in version["metrics"].get("warnings") or [])
+    wild_k3 = "k3" in version["metrics"]["wild_distortion"]
     assert fix_k3.is_checked() == wild_k3
     # mark a view the solve kept (the rejected ones are marked already) and calibrate again
     again = page.locator("[data-control=cal-again-without]")

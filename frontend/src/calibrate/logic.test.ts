@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { againBody, againLabel, barWidth, coverageHints, coverageRows, initialMarks, metricWarnings, pairsText, parseBoard, percent, rangeAt, readResults, rowsLine, sameViews, simulatedBoardHint, timeLeft, warningsText, wildK3 } from "./logic";
+import { againBody, againLabel, againState, barWidth, coverageHints, coverageRows, initialMarks, metricWarnings, pairsText, parseBoard, percent, rangeAt, readResults, rowsLine, sameViews, simulatedBoardHint, timeLeft, warningsText, wildK3 } from "./logic";
 
 describe("calibrate logic", () => {
   it("parses boards", () => {
@@ -106,9 +106,10 @@ describe("calibrate logic", () => {
     expect(againLabel(0, "held")).toBe("Calibrate again with k3 held at 0");
     expect(againLabel(1, "freed")).toBe("Calibrate again without 1 view, k3 fitted");
     expect(againLabel(0, "free")).toBe("Calibrate again without 0 views");
-    expect(wildK3(["the left camera's distortion k3 = -86.2 (|k3| > 5): the views do not pin down its lens; calibrate again with k3 held at 0, or add views with the board in the corners"])).toBe(true);
-    expect(wildK3(["the left camera's distortion k1 = -7.5 (|k1| > 5): ..."])).toBe(false);
-    expect(wildK3([])).toBe(false);
+    expect(wildK3({ wild_distortion: ["k2", "k3"] })).toBe(true);
+    expect(wildK3({ wild_distortion: ["k1"] })).toBe(false);
+    expect(wildK3({ warnings: [] })).toBe(false); // a version from before wild_distortion
+    expect(wildK3(null)).toBe(false);
     marks.add("0000");
     const inputs = { dataset: 7, cols: 9, rows: 6, square_m: 0.034, medium: "air", verge_steps: 0, rig: "tank", subpix_window: 5 };
     expect(againBody(inputs, { id: 12, dataset: 15, rig: "tank" }, marks)).toEqual({
@@ -126,6 +127,26 @@ describe("calibrate logic", () => {
     expect(againBody(inputs, { id: 12, dataset: 15 }, [], true)?.fix_k3).toBe(true);
     expect(againBody({ ...inputs, verge_steps: null }, { id: 12 }, [])?.dataset).toBe(7);
     expect(againBody({ intrinsics: 3 }, { id: 12 }, [])).toBeNull();
+  });
+  it("enables Calibrate again only when the solve would change", () => {
+    const base = { marked: [] as string[], excluded: [] as string[], total: 6, held: false, heldBefore: false, versionId: 8 };
+    const state = (o: Partial<typeof base>) => againState({ ...base, ...o });
+    expect(state({})).toEqual({ label: "Calibrate again without 0 views", disabled: true, title: "click the views to leave out, or change k3" });
+    expect(state({ marked: ["0001"] })).toEqual({ label: "Calibrate again without 1 view", disabled: false, title: "" });
+    // only the box changed: enabled, either way
+    expect(state({ held: true })).toEqual({ label: "Calibrate again with k3 held at 0", disabled: false, title: "" });
+    expect(state({ heldBefore: true })).toEqual({ label: "Calibrate again with k3 fitted", disabled: false, title: "" });
+    // k3 held before and still: the views decide
+    expect(state({ held: true, heldBefore: true }).disabled).toBe(true);
+    expect(state({ held: true, heldBefore: true, marked: ["0002"] }).label).toBe("Calibrate again without 1 view, k3 held at 0");
+    // exactly the views this version left out: the same version, unless k3 changes
+    const same = state({ marked: ["0003", "0001"], excluded: ["0001", "0003"] });
+    expect(same.disabled).toBe(true);
+    expect(same.title).toBe("version 8 already left out these views: mark another view or change k3 to change the solve");
+    expect(state({ marked: ["0003", "0001"], excluded: ["0001", "0003"], held: true }).disabled).toBe(false);
+    // too few views left: disabled whatever k3 does
+    const few = state({ marked: ["a", "b", "c", "d"], held: true });
+    expect(few).toEqual({ label: "Calibrate again without 4 views, k3 held at 0", disabled: true, title: "a calibration needs 3 views; 2 would be left" });
   });
   it("says how well the rectified rows agree", () => {
     const headers = (values: Record<string, string>) => ({ get: (name: string) => values[name] ?? null });

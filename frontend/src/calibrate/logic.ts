@@ -206,10 +206,41 @@ export function againLabel(count: number, k3: K3Choice = "free"): string {
   return `Calibrate again without ${count} view${count === 1 ? "" : "s"}${k3Text ? `, ${k3Text}` : ""}`;
 }
 
-/** Whether a version's warnings (`metrics.warnings`) say its k3 is wild (quality.py's line
- * "the left camera's distortion k3 = -86 (|k3| > 5): ..."): the wizard then offers k3 held. */
-export function wildK3(warnings: string[]): boolean {
-  return warnings.some((w) => /distortion k3 = /.test(w));
+/** Whether a version's k3 is wild in either camera: its metrics' `wild_distortion` (the stereo
+ * job's, backend/calibration/quality.py `wild_distortion`) names "k3". The wizard then offers k3
+ * held at 0. False for versions without it (made before it existed, or imported). */
+export function wildK3(metrics: unknown): boolean {
+  const wild = metrics && typeof metrics === "object" ? (metrics as Record<string, unknown>).wild_distortion : null;
+  return Array.isArray(wild) && wild.includes("k3");
+}
+
+/** The MIN_VIEWS of the stereo solve (backend/calibration/stereo.py): the server refuses fewer. */
+export const MIN_VIEWS = 3;
+
+/** The "Calibrate again" button of a version: its label, whether it is disabled, and why. */
+export interface AgainState {
+  label: string;
+  disabled: boolean;
+  /** Why it is disabled ("" when it is not). */
+  title: string;
+}
+
+/**
+ * The "Calibrate again" button for the views `marked` of `total` (the version left `excluded` out
+ * by hand), k3 `held` at 0 in the next solve or not, `heldBefore` in version `versionId`'s. It is
+ * disabled when fewer than MIN_VIEWS views would be left, or when nothing would change: k3 as
+ * before and no view marked, or exactly the views this version left out.
+ */
+export function againState(o: { marked: Iterable<string>; excluded: string[]; total: number; held: boolean; heldBefore: boolean; versionId: number }): AgainState {
+  const marks = new Set(o.marked);
+  const left = o.total - marks.size;
+  const k3Changed = o.held !== o.heldBefore;
+  const same = o.excluded.length > 0 && sameViews(marks, o.excluded);
+  const label = againLabel(marks.size, o.held ? "held" : o.heldBefore ? "freed" : "free");
+  if (left < MIN_VIEWS) return { label, disabled: true, title: `a calibration needs ${MIN_VIEWS} views; ${left} would be left` };
+  if (k3Changed || (marks.size > 0 && !same)) return { label, disabled: false, title: "" };
+  if (marks.size === 0) return { label, disabled: true, title: "click the views to leave out, or change k3" };
+  return { label, disabled: true, title: `version ${o.versionId} already left out these views: mark another view or change k3 to change the solve` };
 }
 
 export type StereoJobCreate = components["schemas"]["StereoJobCreate"];

@@ -9,13 +9,10 @@ import type { ApiClient } from "../api/client";
 import type { components } from "../api/schema";
 import { fmt, h, replace } from "../dom";
 import { loadImage, message, say } from "./ui";
-import { againBody, againLabel, barWidth, initialMarks, rangeAt, readResults, rowsLine, sameViews, timeLeft, warningsText, wildK3, type K3Choice, type Results } from "./logic";
+import { againBody, againState, barWidth, initialMarks, rangeAt, readResults, rowsLine, timeLeft, warningsText, wildK3, type Results } from "./logic";
 
 type Job = components["schemas"]["JobPublic"];
 type Version = Record<string, unknown> & { id: number; dataset?: number | null; rig?: string | null };
-
-/** The MIN_VIEWS of the stereo solve (backend/calibration/stereo.py): the server refuses fewer. */
-const MIN_VIEWS = 3;
 
 export interface ResultsContext {
   api: ApiClient;
@@ -103,7 +100,7 @@ function outliers(body: HTMLElement, context: ResultsContext, job: Job, version:
   // k3 held at 0 for the next solve: checked as this version was solved, or when its k3 is wild
   const heldBefore = job.inputs.fix_k3 === true;
   const k3Box = h("input", { type: "checkbox", "data-control": "cal-fix-k3" });
-  k3Box.checked = heldBefore || wildK3(r.warnings);
+  k3Box.checked = heldBefore || wildK3(version.metrics);
   const k3Label = h(
     "label",
     { class: "check cal-k3", title: "CALIB_FIX_K3: few views, or none with the board in the image corners, fit a wild k3 that bends the rectified edges" },
@@ -115,19 +112,18 @@ function outliers(body: HTMLElement, context: ResultsContext, job: Job, version:
   const status = h("p", { class: "cal-line", "data-testid": "cal-again-line", role: "status" }, "");
   const bar = h("div", { class: "cal-progress", role: "progressbar", "data-testid": "cal-again-progress" }, h("div", { style: "width: 0%" }));
   bar.hidden = true;
+  let running = false; // a job of this step runs: nothing starts another until it ends
   const update = () => {
-    const k3: K3Choice = k3Box.checked ? "held" : heldBefore ? "freed" : "free";
-    const k3Changed = k3Box.checked !== heldBefore;
-    again.textContent = againLabel(marks.size, k3);
-    const left = names.length - marks.size;
-    const same = r.excluded.length > 0 && sameViews(marks, r.excluded);
-    again.disabled = left < MIN_VIEWS || (!k3Changed && (marks.size === 0 || same));
-    again.title =
-      left < MIN_VIEWS ? `a calibration needs ${MIN_VIEWS} views; ${left} would be left`
-      : !again.disabled ? ""
-      : marks.size === 0 ? "click the views to leave out, or change k3"
-      : `version ${version.id} already left out these views: mark another view or change k3 to change the solve`;
-    reason.textContent = again.disabled && marks.size > 0 ? again.title : "";
+    const state = againState({ marked: marks, excluded: r.excluded, total: names.length, held: k3Box.checked, heldBefore, versionId: version.id });
+    again.textContent = state.label;
+    again.disabled = running || state.disabled;
+    again.title = state.title;
+    reason.textContent = state.disabled && marks.size > 0 ? state.title : "";
+  };
+  const ended = () => {
+    running = false;
+    k3Box.disabled = false;
+    update();
   };
   k3Box.addEventListener("change", update);
   const row = (name: string) => {
@@ -161,15 +157,17 @@ function outliers(body: HTMLElement, context: ResultsContext, job: Job, version:
   again.addEventListener("click", () => {
     const request = againBody(job.inputs, version, marks, k3Box.checked);
     if (!request) return say(status, `job ${job.id} is not a stereo job: start a new calibration`, "bad");
+    running = true;
     again.disabled = true;
+    k3Box.disabled = true;
     const without = request.exclude_views?.length ? ` without ${request.exclude_views.join(", ")}` : "";
     say(status, `starting a stereo job${without}${request.fix_k3 ? ", k3 held at 0" : ""}…`);
     context.api
       .post("/api/jobs", request)
-      .then((started) => follow(body, context, started, bar, status, { id: version.id, rms_px: r.rms_px, used: usedCount(r) }, update))
+      .then((started) => follow(body, context, started, bar, status, { id: version.id, rms_px: r.rms_px, used: usedCount(r) }, ended))
       .catch((error) => {
         say(status, message(error), "bad");
-        update();
+        ended();
       });
   });
   update();

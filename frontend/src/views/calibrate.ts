@@ -410,8 +410,13 @@ export const calibrateView: View = {
               imageLine.textContent = response.status === 503 ? "no frame from the cameras yet" : `camera image: ${response.status}`;
               continue;
             }
-            frames[side].svg.setAttribute("viewBox", `0 0 ${img.naturalWidth} ${img.naturalHeight}`);
-            imageLine.textContent = `live camera images, ${img.naturalWidth}×${img.naturalHeight} px; corners of the last grab drawn over them`;
+            const { width, height } = shownSize(img);
+            if (width === 0) {
+              imageLine.textContent = `the ${side} camera image did not decode`; // the overlay waits
+              continue;
+            }
+            frames[side].svg.setAttribute("viewBox", `0 0 ${width} ${height}`);
+            imageLine.textContent = `live camera images, ${width}×${height} px; corners of the last grab drawn over them`;
           }
         } catch {
           imageLine.textContent = "the camera images do not load";
