@@ -109,7 +109,9 @@ def test_a_session_that_the_service_ends_goes_back_to_the_log_in(page: Any, base
         # an admin disables the user: its token ends; the next request of the page gets 401
         answer = client.post("/api/users/temp/disable", headers=admin)
         assert answer.status_code == 200, answer.text
-    page.locator("nav a[data-view=rig]").click()  # the Rig view reads /api/rig/state: 401
+    # the Rig view reads /api/rig/state: 401. The page may have met its 401 already (the live
+    # stream, the health poll) and be back at the log-in: then there is no link to click.
+    page.evaluate("() => document.querySelector('nav a[data-view=rig]')?.click()")
     page.get_by_test_id("login-form").wait_for()
     assert "session ended" in page.get_by_test_id("login-error").inner_text()
     assert page.evaluate("() => sessionStorage.getItem('vergecal-token')") is None
