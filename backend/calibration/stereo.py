@@ -29,10 +29,10 @@ from backend.calibration.result import (
     StereoCalibration,
 )
 from backend.calibration.uncertainty import (
-    FIXED_BY_FLAG,
     METHOD,
     CameraFit,
     Uncertainty,
+    fixed_intrinsics,
     free_intrinsics,
     intrinsic_std,
     propagate,
@@ -79,11 +79,8 @@ class SolveSettings:
     def record(self) -> dict[str, Any]:
         """The solve's settings for a result's provenance (``"solve"``): the intrinsics held
         fixed by name (``"k3"`` for ``fix_k3``), outlier rejection, the raw flags."""
-        fixed = [
-            name for flag, names in FIXED_BY_FLAG if self.camera_flags & flag for name in names
-        ]
         return {
-            "fixed_intrinsics": fixed,
+            "fixed_intrinsics": fixed_intrinsics(self.camera_flags),
             "reject_outliers": self.reject_outliers,
             "camera_flags": self.camera_flags,
         }

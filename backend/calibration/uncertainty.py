@@ -203,13 +203,19 @@ FIXED_BY_FLAG = (
 """``cv2.calibrateCamera`` flags that hold intrinsics (named as ``INTRINSIC_NAMES``) fixed."""
 
 
+def fixed_intrinsics(flags: int) -> list[str]:
+    """The intrinsics (``INTRINSIC_NAMES``) that ``cv2.calibrateCamera`` ``flags`` hold fixed,
+    in ``FIXED_BY_FLAG``'s order: ``["k3"]`` for ``CALIB_FIX_K3``, [] for 0."""
+    return [name for flag, names in FIXED_BY_FLAG if flags & flag for name in names]
+
+
 def free_intrinsics(flags: int, dist_count: int = 5) -> tuple[int, ...]:
     """Indices into (fx, fy, cx, cy, dist...) of the intrinsics ``cv2.calibrateCamera`` fits.
 
     Flags other than those of ``FIXED_BY_FLAG`` leave everything free (``CALIB_FIX_ASPECT_RATIO``
     ties fx to fy: counting both as free slightly overstates the uncertainty).
     """
-    fixed = {name for flag, names in FIXED_BY_FLAG if flags & flag for name in names}
+    fixed = set(fixed_intrinsics(flags))
     names = INTRINSIC_NAMES[: 4 + min(dist_count, 5)] + tuple(f"d{k}" for k in range(5, dist_count))
     return tuple(k for k, name in enumerate(names) if name not in fixed)
 
